@@ -1,0 +1,72 @@
+"""Exception and warning types of plantwise.
+
+Every error a user can trigger with bad input is one of these, raised at the
+boundary of a public function with a message that says what was wrong and what
+to do about it. They subclass the matching built-in (``ValueError``,
+``RuntimeError``, ...) so generic handlers keep working.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "PlantwiseError",
+    "DataError",
+    "InsufficientDataError",
+    "ExcitationError",
+    "FileFormatError",
+    "ModelError",
+    "StabilityError",
+    "StructureError",
+    "AlgebraicLoopError",
+    "NumericalError",
+    "ConvergenceError",
+    "PlantwiseWarning",
+]
+
+
+class PlantwiseError(Exception):
+    """Base class of every exception raised by plantwise."""
+
+
+class DataError(PlantwiseError, ValueError):
+    """Input/output data are malformed: shapes, NaN/inf, sample time, names."""
+
+
+class InsufficientDataError(DataError):
+    """Too few samples for the requested orders, horizon or split."""
+
+
+class ExcitationError(DataError):
+    """The data do not excite the model: a rank-deficient regressor or Gram."""
+
+
+class FileFormatError(DataError):
+    """A file could not be read as the expected format."""
+
+
+class ModelError(PlantwiseError, ValueError):
+    """A model is malformed or does not support the requested operation."""
+
+
+class StabilityError(ModelError):
+    """A model is unstable where stability is required."""
+
+
+class StructureError(PlantwiseError, ValueError):
+    """A plant structure or model structure (orders, connections) is inconsistent."""
+
+
+class AlgebraicLoopError(StructureError):
+    """An interconnection has an algebraic loop (singular I - L_uy D_M)."""
+
+
+class NumericalError(PlantwiseError, ArithmeticError):
+    """A computation failed numerically: singular or non-PSD matrices, overflow."""
+
+
+class ConvergenceError(PlantwiseError, RuntimeError):
+    """An iterative method stopped without meeting its convergence criterion."""
+
+
+class PlantwiseWarning(UserWarning):
+    """A result was computed but deserves the user's attention."""

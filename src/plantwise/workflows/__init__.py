@@ -1,0 +1,5 @@
+"""End-to-end jobs and the bundled demo plant."""
+
+from plantwise.workflows.demo import UnitDemoResult, boiler_arx, boiler_unit, run_unit_demo
+
+__all__ = ["boiler_unit", "boiler_arx", "run_unit_demo", "UnitDemoResult"]
