@@ -20,6 +20,7 @@ __all__ = [
     "AlgebraicLoopError",
     "NumericalError",
     "ConvergenceError",
+    "MissingDependencyError",
     "PlantwiseWarning",
 ]
 
@@ -66,6 +67,10 @@ class NumericalError(PlantwiseError, ArithmeticError):
 
 class ConvergenceError(PlantwiseError, RuntimeError):
     """An iterative method stopped without meeting its convergence criterion."""
+
+
+class MissingDependencyError(PlantwiseError, ImportError):
+    """An optional dependency needed for the requested feature is not installed."""
 
 
 class PlantwiseWarning(UserWarning):

@@ -97,7 +97,8 @@ def test_frequency_response_agrees_with_python_control(model):
     omega = np.linspace(0.01, np.pi, 50)
     ours = model.freqresp(omega).response
     theirs = model.to_control().frequency_response(omega)
-    np.testing.assert_allclose(ours, np.asarray(theirs.complex).reshape(ours.shape), rtol=1e-10, atol=1e-12)
+    theirs = np.moveaxis(np.asarray(theirs.complex).reshape(1, model.n_inputs, -1), -1, 0)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-10, atol=1e-12)
     ss = model.to_statespace().freqresp(omega)
     np.testing.assert_allclose(ours, ss, rtol=1e-9, atol=1e-12)
 
@@ -132,7 +133,9 @@ def test_magnitude_band_contains_the_nominal_response():
 
 
 def test_parameter_draws_have_the_model_mean_and_covariance():
-    cov = np.array([[2.0, 0.5, 0.0, 0.0], [0.5, 1.0, 0.2, 0.0], [0.0, 0.2, 1.5, 0.0], [0.0, 0.0, 0.0, 0.5]])
+    cov = np.diag([2.0, 1.0, 1.5, 0.5, 0.8])
+    cov[0, 1] = cov[1, 0] = 0.5
+    cov[1, 2] = cov[2, 1] = 0.2
     model = ARX2.with_parameters(ARX2.parameters, covariance=cov, noise_variance=0.01)
     draws = model.sample(20000, np.random.default_rng(4))
     # Sample mean within 4.5 standard errors; covariance within 5 %.
@@ -143,7 +146,7 @@ def test_parameter_draws_have_the_model_mean_and_covariance():
 
 
 def test_sampled_models_keep_structure_and_drop_covariance():
-    model = ARX2.with_parameters(ARX2.parameters, covariance=np.eye(4))
+    model = ARX2.with_parameters(ARX2.parameters, covariance=np.eye(5))
     drawn = model.sample_models(3, 0)
     assert all(isinstance(m, ARX) and m.nb == ARX2.nb and not m.has_covariance for m in drawn)
 
@@ -189,7 +192,7 @@ def test_covariance_of_wrong_size_is_rejected():
 
 
 def test_non_psd_covariance_is_rejected():
-    bad = np.diag([1.0, 1.0, -1.0, 1.0])
+    bad = np.diag([1.0, 1.0, -1.0, 1.0, 1.0])
     with pytest.raises(NumericalError, match="positive semidefinite"):
         ARX2.with_parameters(ARX2.parameters, covariance=bad)
 

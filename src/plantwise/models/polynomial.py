@@ -23,6 +23,7 @@ import numpy as np
 from numpy.polynomial import polynomial as npoly
 from scipy import signal, stats
 
+from plantwise._optional import import_optional
 from plantwise.errors import DataError, ModelError
 from plantwise.models.provenance import Provenance
 from plantwise.models.statespace import StateSpace
@@ -685,10 +686,7 @@ class PolynomialModel:
 
     def to_control(self) -> Any:
         """Return a 1 x m ``control.TransferFunction`` (discrete, dt = Ts)."""
-        try:
-            import control
-        except ImportError as exc:  # pragma: no cover - exercised only without the extra
-            raise ModelError("python-control is not installed: pip install 'plantwise[control]'") from exc
+        control = import_optional("control", "control")
         nums, dens = [], []
         for j in range(self.n_inputs):
             num, den = self.transfer_function(j)

@@ -110,7 +110,7 @@ def run_unit_demo(
     independent random binary signals; 60 % estimation, 40 % validation.
     """
     rng = np.random.default_rng(seed)
-    true = boiler_arx(Ts=Ts, noise_variance=4.0)
+    true = boiler_arx(Ts=Ts, noise_variance=0.25)
     u = idinput(n_samples, "rbs", band=(0.0, 0.2), n_channels=2, rng=rng) * np.array([1.0, 0.1])
     e = np.sqrt(true.noise_variance) * rng.standard_normal(n_samples)
     y = true.simulate(u, e=e)
