@@ -57,6 +57,29 @@ def best_time(run: Callable[[], np.ndarray], repeats: int) -> tuple[float, np.nd
     return best, out
 
 
+def save_figure(result: dict, folder: Path) -> Path:
+    """Bar chart of the three timings (log scale) in ``folder``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = ["plantwise", "scipy dlsim", "control"]
+    times = [result["plantwise_s"], result["scipy_dlsim_s"], result["control_s"]]
+    pairs = [(lab, t) for lab, t in zip(labels, times) if t is not None]
+    fig, ax = plt.subplots(figsize=(5, 3))
+    ax.bar([p[0] for p in pairs], [p[1] for p in pairs], color=["tab:green", "tab:blue", "tab:orange"][: len(pairs)])
+    ax.set_yscale("log")
+    ax.set_ylabel("wall time (s), best of repeats")
+    ax.set_title(f"simulate {N_STATES} states, {N_INPUTS} inputs, N = {result['n']:,}")
+    fig.tight_layout()
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"simulate_n{result['n']}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="N = 10^5 instead of 10^6")
@@ -64,7 +87,7 @@ def main(argv: list[str] | None = None) -> dict:
         "--output",
         type=Path,
         default=Path(__file__).resolve().parent / "results",
-        help="directory for simulate.json (default: benchmarks/results)",
+        help="directory for simulate.json and the figure folder simulate/ (default: benchmarks/results)",
     )
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (best is kept)")
     args = parser.parse_args(argv)
@@ -133,8 +156,9 @@ def main(argv: list[str] | None = None) -> dict:
     }
 
     args.output.mkdir(parents=True, exist_ok=True)
-    path = args.output / "simulate.json"
+    path = args.output / ("simulate_quick.json" if args.quick else "simulate.json")
     path.write_text(json.dumps(record, indent=2) + "\n")
+    figure = save_figure(result, args.output / "simulate")
 
     def fmt(seconds: float | None) -> str:
         return "   n/a" if seconds is None else f"{seconds:8.4f} s"
@@ -147,7 +171,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"  control.forced_response  {fmt(control_s)}   x{control_s / plantwise_s:.1f}")
     print(f"  max |y_plantwise - y_ref| = {result['max_abs_diff']:.3g} "
           f"(max |y| = {record['max_abs_output']:.3g})")
-    print(f"  wrote {path}")
+    print(f"  wrote {path} and {figure}")
     print(json.dumps(result))
     return result
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from plantwise.errors import DataError, ModelError, NumericalError
+from plantwise.errors import DataError, ModelError, NumericalError, StructureError
 
 __all__ = [
     "as_signal",
@@ -20,6 +20,7 @@ __all__ = [
     "check_names",
     "check_sample_time",
     "check_order",
+    "check_orders_per_input",
     "check_rng",
     "check_covariance",
 ]
@@ -36,11 +37,14 @@ def check_finite(x: np.ndarray, name: str, error: type[Exception] = DataError) -
         )
 
 
-def as_signal(x: Any, name: str, n_samples: int | None = None) -> np.ndarray:
-    """Return ``x`` as a finite float array of shape (N, channels).
+def as_signal(x: Any, name: str, n_samples: int | None = None, finite: bool = True) -> np.ndarray:
+    """Return ``x`` as a real float array of shape (N, channels), copied.
 
     A 1-D array is one channel. ``n_samples`` checks the number of rows.
+    ``finite=False`` leaves the NaN/inf check to a caller that can name channels.
     """
+    if np.iscomplexobj(x):
+        raise DataError(f"{name} must be real-valued; got complex data.")
     try:
         arr = np.array(x, dtype=float, copy=True)
     except (TypeError, ValueError) as exc:
@@ -53,7 +57,8 @@ def as_signal(x: Any, name: str, n_samples: int | None = None) -> np.ndarray:
         )
     if n_samples is not None and arr.shape[0] != n_samples:
         raise DataError(f"{name} has {arr.shape[0]} samples, expected {n_samples}.")
-    check_finite(arr, name)
+    if finite:
+        check_finite(arr, name)
     return arr
 
 
@@ -123,6 +128,14 @@ def check_order(value: Any, name: str, minimum: int = 0) -> int:
     if value < minimum:
         raise ModelError(f"{name} must be >= {minimum}; got {value}.")
     return int(value)
+
+
+def check_orders_per_input(value: Any, n_inputs: int, name: str, minimum: int = 0) -> tuple[int, ...]:
+    """Return one order or delay per input from a scalar (broadcast) or a sequence."""
+    values = [value] * n_inputs if np.isscalar(value) else list(value)
+    if len(values) != n_inputs:
+        raise StructureError(f"{name} needs one value per input ({n_inputs} inputs); got {len(values)}.")
+    return tuple(check_order(v, f"{name}[{j}]", minimum) for j, v in enumerate(values))
 
 
 def check_rng(rng: Any) -> np.random.Generator:

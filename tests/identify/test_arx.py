@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from plantwise.data import IOData
-from plantwise.errors import DataError, ExcitationError, InsufficientDataError, ModelError
+from plantwise.errors import DataError, ExcitationError, InsufficientDataError, ModelError, StructureError
 from plantwise.identify import arx, fir, information_criteria
 from plantwise.models import ARX, FIR
 
@@ -185,7 +185,7 @@ def test_constant_input_with_two_lags_is_rank_deficient():
 
 def test_wrong_number_of_orders_per_input_is_reported():
     rng = np.random.default_rng(13)
-    with pytest.raises(DataError, match="one value per input"):
+    with pytest.raises(StructureError, match="one value per input"):
         arx(_experiment(rng, 100), na=1, nb=[1, 2], nk=1)
 
 

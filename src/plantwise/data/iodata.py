@@ -29,7 +29,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from plantwise.errors import DataError, FileFormatError, InsufficientDataError
-from plantwise.validation import as_matrix, check_names, check_sample_time
+from plantwise.validation import as_matrix, as_signal, check_names, check_sample_time
 
 __all__ = ["IOData", "Trend", "merge_experiments"]
 
@@ -140,8 +140,8 @@ class IOData:
         name: str | None = None,
         allow_constant: bool = False,
     ) -> None:
-        y_arr = _as_channels(y, "y")
-        u_arr = np.empty((y_arr.shape[0], 0)) if u is None else _as_channels(u, "u")
+        y_arr = as_signal(y, "y", finite=False)
+        u_arr = np.empty((y_arr.shape[0], 0)) if u is None else as_signal(u, "u", finite=False)
         if u_arr.shape[0] != y_arr.shape[0]:
             hint = ""
             if y_arr.shape[0] < y_arr.shape[1] or u_arr.shape[0] < u_arr.shape[1]:
@@ -1106,21 +1106,6 @@ class Trend:
 
 
 # ---------------------------------------------------------------------- helpers
-
-
-def _as_channels(x: Any, what: str) -> np.ndarray:
-    """Copy ``x`` to a float array (N, channels); finiteness is checked once names are known."""
-    if np.iscomplexobj(x):
-        raise DataError(f"{what} must be real-valued; got complex data.")
-    try:
-        arr = np.array(x, dtype=float, copy=True)
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"{what} must be numeric array-like; got {type(x).__name__}: {exc}") from None
-    if arr.ndim == 1:
-        arr = arr[:, None]
-    if arr.ndim != 2:
-        raise DataError(f"{what} must have shape (N,) or (N, channels); got shape {arr.shape}.")
-    return arr
 
 
 def _check_channels_finite(x: np.ndarray, names: tuple[str, ...], what: str, where: str) -> None:

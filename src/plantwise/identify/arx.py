@@ -18,7 +18,7 @@ from plantwise.data import IOData
 from plantwise.errors import DataError, ExcitationError, InsufficientDataError
 from plantwise.models.polynomial import ARX, FIR, nrmse_fit
 from plantwise.models.provenance import Provenance
-from plantwise.validation import check_order
+from plantwise.validation import check_order, check_orders_per_input
 
 __all__ = ["arx", "fir", "arx_regressor", "information_criteria"]
 
@@ -85,13 +85,6 @@ def information_criteria(loss: float, n_samples: int, n_params: int) -> tuple[fl
     return float(fpe), float(aic)
 
 
-def _per_input(value: int | Sequence[int], m: int, name: str, minimum: int) -> tuple[int, ...]:
-    values = [value] * m if np.isscalar(value) else list(value)
-    if len(values) != m:
-        raise DataError(f"{name} needs one value per input ({m} inputs); got {len(values)}.")
-    return tuple(check_order(v, f"{name}[{j}]", minimum) for j, v in enumerate(values))
-
-
 def arx(
     data: IOData | tuple[Any, Any],
     na: int,
@@ -154,8 +147,8 @@ def arx(
     data = _as_iodata(data)
     m = data.n_inputs
     na = check_order(na, "na", 0)
-    nb_t = _per_input(nb, m, "nb", 0)
-    nk_t = _per_input(nk, m, "nk", 0)
+    nb_t = check_orders_per_input(nb, m, "nb", 0)
+    nk_t = check_orders_per_input(nk, m, "nk", 0)
     if output is None:
         outputs = list(range(data.n_outputs))
     else:

@@ -32,6 +32,7 @@ from plantwise.validation import (
     check_covariance,
     check_names,
     check_order,
+    check_orders_per_input,
     check_rng,
     check_sample_time,
 )
@@ -138,13 +139,6 @@ def _coefficients(values: Any, name: str) -> np.ndarray:
     return arr
 
 
-def _per_input(value: Any, m: int, name: str, minimum: int) -> tuple[int, ...]:
-    values = [value] * m if np.isscalar(value) else list(value)
-    if len(values) != m:
-        raise ModelError(f"{name} needs one value per input ({m}); got {len(values)}.")
-    return tuple(check_order(v, f"{name}[{j}]", minimum) for j, v in enumerate(values))
-
-
 def _observer_form(den: np.ndarray, nums: Sequence[np.ndarray]) -> tuple[np.ndarray, ...]:
     """Observer canonical realization of y = sum_j nums_j(q^-1)/den(q^-1) u_j.
 
@@ -227,7 +221,7 @@ class PolynomialModel:
         if len(f) != m:
             raise ModelError(f"F needs one polynomial per input ({m}); got {len(f)}.")
         self._f = tuple(_monic(fj, f"F[{j}]") for j, fj in enumerate(f))
-        self._nk = _per_input(nk, m, "nk", 0)
+        self._nk = check_orders_per_input(nk, m, "nk", 0)
         self._Ts = check_sample_time(Ts)
         s2 = float(noise_variance)
         if not np.isfinite(s2) or s2 < 0:
@@ -476,9 +470,8 @@ class PolynomialModel:
         return [(None, self._check_u(data, None))], False
 
     def _check_u(self, u: Any, n_samples: int | None) -> np.ndarray:
-        if self.n_inputs == 0:
-            if u is None:
-                raise DataError("a time-series model needs the number of samples; pass an (N, 0) array.")
+        if u is None and self.n_inputs == 0 and n_samples is not None:
+            return np.zeros((n_samples, 0))
         u = as_signal(u, "u", n_samples)
         if u.shape[1] != self.n_inputs:
             raise DataError(f"u has {u.shape[1]} channels; the model has {self.n_inputs} inputs {list(self._input_names)}.")

@@ -1129,7 +1129,7 @@ class StateSpace:
         ModelError
             ``sys`` is not a python-control LTI system, or its time base is
             unspecified (``dt=True`` or ``None``).
-        ImportError
+        MissingDependencyError
             python-control is not installed.
 
         Examples
