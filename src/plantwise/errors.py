@@ -22,6 +22,7 @@ __all__ = [
     "ConvergenceError",
     "MissingDependencyError",
     "PlantwiseWarning",
+    "StoreError",
 ]
 
 
@@ -75,3 +76,7 @@ class MissingDependencyError(PlantwiseError, ImportError):
 
 class PlantwiseWarning(UserWarning):
     """A result was computed but deserves the user's attention."""
+
+
+class StoreError(PlantwiseError):
+    """A model store cannot be opened, read or written, or has no such model or version."""

@@ -1,5 +1,6 @@
 """End-to-end jobs and the bundled demo plant."""
 
+from plantwise.workflows.boiler_house import BOILERS, boiler_house, header_unit
 from plantwise.workflows.demo import UnitDemoResult, boiler_arx, boiler_unit, run_unit_demo
 
-__all__ = ["boiler_unit", "boiler_arx", "run_unit_demo", "UnitDemoResult"]
+__all__ = ["boiler_unit", "boiler_arx", "run_unit_demo", "UnitDemoResult", "boiler_house", "header_unit", "BOILERS"]

@@ -1,0 +1,170 @@
+"""Assembly of the plant-wide model from block-diagonal submodels and the interconnection L.
+
+Seed Sec. 2.1: the submodels form M = diag(M_i) with stacked inputs u and
+outputs y; the static interconnection is [z; u] = L [w; y]. With
+H = (I - L_uy D_M)^-1 and G = (I - D_M L_uy)^-1 the plant-wide model is
+
+    A = A_M + B_M H L_uy C_M        B = B_M H L_uw
+    C = L_zy G C_M                  D = L_zw + L_zy G D_M L_uw
+
+(the seed prints D without the factor G). Only one solve is needed: with
+X_1 = H L_uy C_M and X_2 = H L_uw, the push-through identity
+G = I + D_M H L_uy gives C = L_zy (C_M + D_M X_1) and D = L_zw + L_zy D_M X_2.
+Rows of I - L_uy D_M that carry no feedthrough are rows of the identity, so
+only the rows R touched by feedthrough are factorized (sparse LU of size |R|).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+from scipy.sparse import linalg as splinalg
+
+from plantwise.errors import AlgebraicLoopError
+
+__all__ = ["Interconnection", "block_diagonal", "lft_matrices"]
+
+_LOOP_RCOND = 1e-12
+_SOLVE_BLOCK = 512
+
+
+@dataclass(frozen=True)
+class Interconnection:
+    """The static interconnection ``[z; u] = L [w; y]`` with its signal names.
+
+    Attributes
+    ----------
+    L_zw, L_zy, L_uw, L_uy : scipy.sparse.csr_array
+        Blocks of L.
+    w, z, u, y : tuple of str
+        Names of external inputs, external outputs, submodel inputs
+        (``unit.signal``) and submodel outputs, in the order of L's rows and columns.
+    """
+
+    L_zw: sp.csr_array
+    L_zy: sp.csr_array
+    L_uw: sp.csr_array
+    L_uy: sp.csr_array
+    w: tuple[str, ...]
+    z: tuple[str, ...]
+    u: tuple[str, ...]
+    y: tuple[str, ...]
+
+    @property
+    def L(self) -> sp.csr_array:
+        """The whole matrix ``[[L_zw, L_zy], [L_uw, L_uy]]``."""
+        return sp.block_array([[self.L_zw, self.L_zy], [self.L_uw, self.L_uy]], format="csr")
+
+    @property
+    def row_names(self) -> tuple[str, ...]:
+        return self.z + self.u
+
+    @property
+    def column_names(self) -> tuple[str, ...]:
+        return self.w + self.y
+
+
+def block_diagonal(blocks: Sequence[np.ndarray | sp.sparray], shape: tuple[int, int]) -> sp.csr_array:
+    """Sparse block-diagonal matrix of dense or sparse blocks, built in one COO pass."""
+    rows, cols, vals = [], [], []
+    r0 = c0 = 0
+    for block in blocks:
+        coo = sp.coo_array(block)
+        rows.append(coo.row + r0)
+        cols.append(coo.col + c0)
+        vals.append(coo.data)
+        r0 += block.shape[0]
+        c0 += block.shape[1]
+    if (r0, c0) != shape:
+        raise ValueError(f"blocks fill {(r0, c0)}, expected {shape}")
+    if not rows:
+        return sp.csr_array(shape)
+    data = np.concatenate(vals).astype(float)
+    return sp.csr_array((data, (np.concatenate(rows), np.concatenate(cols))), shape=shape)
+
+
+def _loop_members(K: sp.csr_array, rows: np.ndarray, owners: Sequence[str]) -> list[list[str]]:
+    """Submodels on each feedthrough cycle whose loop matrix is (nearly) singular."""
+    n_comp, labels = csgraph.connected_components(K, directed=True, connection="strong")
+    loops = []
+    for comp in range(n_comp):
+        members = np.flatnonzero(labels == comp)
+        sub = K[members][:, members].toarray()
+        if members.size == 1 and sub[0, 0] == 0.0:
+            continue
+        loop = np.eye(members.size) - sub
+        sv = np.linalg.svd(loop, compute_uv=False)
+        if sv[-1] <= _LOOP_RCOND * max(sv[0], 1.0):
+            loops.append(sorted({owners[rows[i]] for i in members}))
+    return loops
+
+
+def _solve_feedthrough(K: sp.csr_array, rhs: sp.csr_array, owners: Sequence[str]) -> sp.csr_array:
+    """Solve ``(I - K) X = rhs`` exploiting that rows without feedthrough are identity rows."""
+    R = np.unique(K.tocoo().row)
+    if R.size == 0:
+        return rhs
+    Rc = np.setdiff1d(np.arange(K.shape[0]), R)
+    K_R = K[R]
+    M_RR = (sp.eye_array(R.size) - K_R[:, R]).tocsc()
+    try:
+        lu = splinalg.splu(M_RR)
+        rcond_ok = np.all(np.abs(lu.U.diagonal()) > _LOOP_RCOND * max(1.0, float(np.abs(M_RR).max())))
+    except RuntimeError:
+        rcond_ok = False
+    if not rcond_ok:
+        loops = _loop_members(K[R][:, R], R, owners)
+        if loops:
+            described = "; ".join(" -> ".join(loop) for loop in loops)
+            raise AlgebraicLoopError(
+                f"algebraic loop through direct feedthrough: {described}. I - L_uy D_M is singular, "
+                "so the loop has no unique solution; break it with a submodel without feedthrough "
+                "(D = 0) or change a gain on the loop."
+            )
+        lu = splinalg.splu(M_RR)
+    b_R = (rhs[R] + K_R[:, Rc] @ rhs[Rc]).tocsc()
+    nonzero_cols = np.flatnonzero(np.diff(b_R.indptr))
+    rows, cols, vals = [], [], []
+    for start in range(0, nonzero_cols.size, _SOLVE_BLOCK):
+        block = nonzero_cols[start : start + _SOLVE_BLOCK]
+        x = lu.solve(b_R[:, block].toarray())
+        r, c = np.nonzero(x)
+        rows.append(R[r])
+        cols.append(block[c])
+        vals.append(x[r, c])
+    x_R = sp.csr_array(
+        (np.concatenate(vals) if vals else np.zeros(0),
+         (np.concatenate(rows) if rows else np.zeros(0, int), np.concatenate(cols) if cols else np.zeros(0, int))),
+        shape=rhs.shape,
+    )
+    keep = sp.diags_array(np.isin(np.arange(K.shape[0]), Rc).astype(float))
+    return (keep @ rhs + x_R).tocsr()
+
+
+def lft_matrices(
+    A_M: sp.csr_array,
+    B_M: sp.csr_array,
+    C_M: sp.csr_array,
+    D_M: sp.csr_array,
+    conn: Interconnection,
+    input_owner: Sequence[str],
+) -> tuple[sp.csr_array, sp.csr_array, sp.csr_array, sp.csr_array]:
+    """Plant-wide (A, B, C, D) of seed Sec. 2.1, all sparse.
+
+    ``input_owner[k]`` names the submodel of stacked input k (for loop messages).
+    """
+    K = (conn.L_uy @ D_M).tocsr()
+    K.eliminate_zeros()
+    rhs = sp.hstack([conn.L_uy @ C_M, conn.L_uw], format="csr")
+    X = _solve_feedthrough(K, rhs, input_owner)
+    n_x = A_M.shape[0]
+    X1, X2 = X[:, :n_x], X[:, n_x:]
+    A = (A_M + B_M @ X1).tocsr()
+    B = (B_M @ X2).tocsr()
+    C = (conn.L_zy @ (C_M + D_M @ X1)).tocsr()
+    D = (conn.L_zw + conn.L_zy @ (D_M @ X2)).tocsr()
+    return A, B, C, D

@@ -1,0 +1,580 @@
+"""A plant: named submodels plus a static interconnection by signal names (seed Sec. 2.1).
+
+The plant keeps the model current as its structure changes: units are added,
+removed, replaced by re-identified models, switched off and on. Every change
+is validated on a copy and applied only when the result is consistent, so a
+failed change leaves the plant as it was.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from plantwise.errors import DataError, ModelError, StructureError
+from plantwise.models import PolynomialModel, StateSpace
+from plantwise.plant.assembly import Interconnection, block_diagonal, lft_matrices
+from plantwise.plant.expressions import Term, format_terms, parse_terms, resolve
+from plantwise.validation import check_sample_time
+
+__all__ = ["Plant", "Submodel"]
+
+_NAME = re.compile(r"^[A-Za-z_][\w-]*$")
+_DENSE_LIMIT = 400
+
+
+@dataclass(frozen=True)
+class Submodel:
+    """One unit of a plant: its model (None until identified), signal names and on/off state."""
+
+    name: str
+    model: StateSpace | None
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    active: bool = True
+
+    @property
+    def identified(self) -> bool:
+        return self.model is not None
+
+    def signal(self, local: str) -> str:
+        return f"{self.name}.{local}"
+
+
+def _check_unit_name(name: str, what: str = "submodel name") -> str:
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise StructureError(
+            f"{what} {name!r} is not valid: use letters, digits, '_' and '-', starting with a "
+            "letter or '_' (a '.' separates a unit from its signals)."
+        )
+    return name
+
+
+def _check_external_name(name: str, what: str) -> str:
+    if not isinstance(name, str) or not re.match(r"^[A-Za-z_][\w-]*$", name):
+        raise StructureError(f"{what} {name!r} is not valid: external signals are plain names without '.'.")
+    return name
+
+
+class Plant:
+    """Named submodels and connections between named signals.
+
+    Parameters
+    ----------
+    name : str, optional
+        Plant name.
+    Ts : float or None
+        Common sample time of the submodels (None: continuous time).
+
+    Notes
+    -----
+    Signals are named ``unit.signal`` for submodel inputs and outputs and by
+    plain names for external inputs ``w`` and outputs ``z``. A connection
+    defines a submodel input or an external output as a weighted sum of
+    external inputs and submodel outputs (:mod:`plantwise.plant.expressions`).
+    :meth:`global_model` assembles the plant-wide model with the LFT formulas of
+    seed Sec. 2.1, in sparse arithmetic.
+
+    Examples
+    --------
+    >>> from plantwise.models import StateSpace
+    >>> from plantwise.plant import Plant
+    >>> tank = StateSpace([[0.9]], [[0.1]], [[1.0]], input_names=["inflow"], output_names=["level"])
+    >>> plant = Plant("two tanks")
+    >>> plant.add_input("feed")
+    >>> plant.add_submodel("tank1", tank)
+    >>> plant.add_submodel("tank2", tank)
+    >>> plant.connect("tank1.inflow", "feed")
+    >>> plant.connect("tank2.inflow", "0.5*tank1.level")
+    >>> plant.add_output("level2", "tank2.level")
+    >>> plant.global_model().state_names
+    ('tank1.x0', 'tank2.x0')
+    """
+
+    def __init__(self, name: str | None = None, Ts: float | None = 1.0) -> None:
+        self.name = name
+        try:
+            self._Ts = check_sample_time(Ts, allow_continuous=True)
+        except DataError as exc:
+            raise ModelError(str(exc)) from None
+        self._units: dict[str, Submodel] = {}
+        self._inputs: tuple[str, ...] = ()
+        self._outputs: dict[str, tuple[Term, ...]] = {}
+        self._connections: dict[str, tuple[Term, ...]] = {}
+
+    # ---------------------------------------------------------------- queries
+    @property
+    def Ts(self) -> float | None:
+        return self._Ts
+
+    @property
+    def submodels(self) -> dict[str, Submodel]:
+        """Submodels by name, in insertion order (a copy)."""
+        return dict(self._units)
+
+    def __getitem__(self, name: str) -> Submodel:
+        try:
+            return self._units[name]
+        except KeyError:
+            raise StructureError(f"no submodel {name!r}; the plant has {list(self._units)}.") from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._units
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """External input names w."""
+        return self._inputs
+
+    @property
+    def outputs(self) -> dict[str, tuple[Term, ...]]:
+        """External outputs z and their defining terms."""
+        return dict(self._outputs)
+
+    @property
+    def connections(self) -> dict[str, tuple[Term, ...]]:
+        """Submodel inputs and their defining terms."""
+        return dict(self._connections)
+
+    @property
+    def active_submodels(self) -> tuple[str, ...]:
+        return tuple(n for n, u in self._units.items() if u.active)
+
+    def sources(self, active_only: bool = False) -> tuple[str, ...]:
+        """Names a connection can read: external inputs and submodel outputs."""
+        outs = [u.signal(o) for u in self._units.values() if u.active or not active_only for o in u.outputs]
+        return self._inputs + tuple(outs)
+
+    def targets(self) -> tuple[str, ...]:
+        """Names a connection can define: submodel inputs and external outputs."""
+        ins = [u.signal(i) for u in self._units.values() for i in u.inputs]
+        return tuple(ins) + tuple(self._outputs)
+
+    def __repr__(self) -> str:
+        active = len(self.active_submodels)
+        return (
+            f"Plant({self.name!r}, {len(self._units)} submodels ({active} on), inputs={list(self._inputs)}, "
+            f"outputs={list(self._outputs)}, Ts={self._Ts})"
+        )
+
+    # -------------------------------------------------------------- changes
+    def _apply(self, **state: Any) -> None:
+        """Validate a changed copy of the plant, then take its state (all or nothing)."""
+        candidate = Plant(self.name, self._Ts)
+        candidate._units = state.get("units", self._units)
+        candidate._inputs = state.get("inputs", self._inputs)
+        candidate._outputs = state.get("outputs", self._outputs)
+        candidate._connections = state.get("connections", self._connections)
+        candidate._validate()
+        self._units, self._inputs = candidate._units, candidate._inputs
+        self._outputs, self._connections = candidate._outputs, candidate._connections
+
+    def _validate(self) -> None:
+        sources = set(self.sources())
+        unit_inputs = {u.signal(i) for u in self._units.values() for i in u.inputs}
+        clash = set(self._inputs) & set(self._units)
+        if clash:
+            raise StructureError(f"names {sorted(clash)} are used for both an external input and a submodel.")
+        clash = set(self._outputs) & (set(self._inputs) | set(self._units))
+        if clash:
+            raise StructureError(f"external output names {sorted(clash)} are already used by inputs or submodels.")
+        for target, terms in itertools.chain(self._connections.items(), self._outputs.items()):
+            if target in self._connections and target not in unit_inputs:
+                raise StructureError(f"{target!r} is not an input of any submodel; inputs are {sorted(unit_inputs)}.")
+            for term in terms:
+                if not term.is_pattern and term.source not in sources:
+                    raise StructureError(
+                        f"the connection of {target!r} reads {term.source!r}, which is neither an external "
+                        f"input nor a submodel output. Known sources: {_short(sorted(sources))}."
+                    )
+
+    def _adopt(self, name: str, model: StateSpace | PolynomialModel) -> StateSpace:
+        if isinstance(model, PolynomialModel):
+            model = model.to_statespace()
+        if not isinstance(model, StateSpace):
+            raise ModelError(
+                f"submodel {name!r} must be a StateSpace or a polynomial model; got {type(model).__name__}."
+            )
+        if model.n_states == 0 and model.Ts != self._Ts:
+            model = StateSpace.static(model.D, self._Ts, model.input_names, model.output_names, model.name)
+        if (model.Ts is None) != (self._Ts is None) or (
+            model.Ts is not None and not np.isclose(model.Ts, self._Ts, rtol=1e-9, atol=0)
+        ):
+            raise ModelError(
+                f"submodel {name!r} has Ts={model.Ts}, but the plant has Ts={self._Ts}; "
+                "resample or discretize the model first (StateSpace.discretize)."
+            )
+        return model
+
+    def add_input(self, *names: str) -> None:
+        """Declare external inputs w."""
+        new = tuple(_check_external_name(n, "input name") for n in names)
+        dup = sorted(set(new) & set(self._inputs)) or sorted({n for n in new if new.count(n) > 1})
+        if dup:
+            raise StructureError(f"external inputs {dup} are already declared.")
+        self._apply(inputs=self._inputs + new)
+
+    def remove_input(self, name: str) -> None:
+        """Remove an external input; connections reading it lose that term."""
+        if name not in self._inputs:
+            raise StructureError(f"no external input {name!r}; inputs are {list(self._inputs)}.")
+        self._apply(
+            inputs=tuple(n for n in self._inputs if n != name),
+            **self._without_sources(lambda src: src == name),
+        )
+
+    def add_output(self, name: str, expression: str | Mapping[str, float] | Iterable[Term]) -> None:
+        """Define an external output z as a weighted sum of sources."""
+        _check_external_name(name, "output name")
+        if name in self._outputs:
+            raise StructureError(f"external output {name!r} is already defined; remove_output it first.")
+        self._apply(outputs={**self._outputs, name: self._parse_for(name, expression)})
+
+    def remove_output(self, name: str) -> None:
+        if name not in self._outputs:
+            raise StructureError(f"no external output {name!r}; outputs are {list(self._outputs)}.")
+        self._apply(outputs={k: v for k, v in self._outputs.items() if k != name})
+
+    def add_submodel(self, name: str, model: StateSpace | PolynomialModel, active: bool = True) -> None:
+        """Add a unit; its signals are ``name.<input>`` and ``name.<output>`` from the model's names."""
+        _check_unit_name(name)
+        if name in self._units:
+            raise StructureError(f"submodel {name!r} exists; use replace_submodel to change its model.")
+        model = self._adopt(name, model)
+        unit = Submodel(name, model, model.input_names, model.output_names, bool(active))
+        self._apply(units={**self._units, name: unit})
+
+    def declare_submodel(self, name: str, inputs: Sequence[str], outputs: Sequence[str], active: bool = True) -> None:
+        """Add a unit that is not identified yet: its signals, without a model."""
+        _check_unit_name(name)
+        if name in self._units:
+            raise StructureError(f"submodel {name!r} exists.")
+        ins, outs = tuple(str(s) for s in inputs), tuple(str(s) for s in outputs)
+        for group, what in ((ins, "inputs"), (outs, "outputs")):
+            if len(set(group)) != len(group):
+                raise StructureError(f"submodel {name!r} has duplicate {what} {list(group)}.")
+        self._apply(units={**self._units, name: Submodel(name, None, ins, outs, bool(active))})
+
+    def replace_submodel(self, name: str, model: StateSpace | PolynomialModel) -> None:
+        """Replace a unit's model (e.g. re-identified); input and output names must stay the same."""
+        old = self[name]
+        model = self._adopt(name, model)
+        if model.input_names != old.inputs or model.output_names != old.outputs:
+            raise StructureError(
+                f"the new model of {name!r} has inputs {list(model.input_names)} and outputs "
+                f"{list(model.output_names)}; the plant connects {list(old.inputs)} and {list(old.outputs)}. "
+                "Rename the model's signals (model.with_names) to match."
+            )
+        self._apply(units={**self._units, name: replace(old, model=model)})
+
+    def remove_submodel(self, name: str) -> None:
+        """Remove a unit and every connection term that reads or feeds it by name."""
+        self[name]
+        prefix = f"{name}."
+        state = self._without_sources(lambda src: src.startswith(prefix) and not any(c in src for c in "*?["))
+        state["connections"] = {k: v for k, v in state["connections"].items() if not k.startswith(prefix)}
+        self._apply(units={k: v for k, v in self._units.items() if k != name}, **state)
+
+    def rename_submodel(self, old: str, new: str) -> None:
+        """Rename a unit; connections naming it follow (patterns are left as written)."""
+        unit = self[old]
+        _check_unit_name(new)
+        if new in self._units:
+            raise StructureError(f"submodel {new!r} exists already.")
+
+        def rename(sig: str) -> str:
+            return new + sig[len(old):] if sig.startswith(old + ".") else sig
+
+        def rename_terms(terms: tuple[Term, ...]) -> tuple[Term, ...]:
+            return tuple(t if t.is_pattern else Term(rename(t.source), t.gain) for t in terms)
+
+        units = {(new if k == old else k): (replace(unit, name=new) if k == old else v) for k, v in self._units.items()}
+        self._apply(
+            units=units,
+            connections={rename(k): rename_terms(v) for k, v in self._connections.items()},
+            outputs={k: rename_terms(v) for k, v in self._outputs.items()},
+        )
+
+    def switch_off(self, *names: str) -> None:
+        """Switch units off: their states leave the global model, their outputs drop out of the sums."""
+        self._set_active(names, False)
+
+    def switch_on(self, *names: str) -> None:
+        """Switch units back on."""
+        self._set_active(names, True)
+
+    def _set_active(self, names: Sequence[str], active: bool) -> None:
+        for n in names:
+            self[n]
+        self._apply(units={k: (replace(v, active=active) if k in names else v) for k, v in self._units.items()})
+
+    def connect(self, target: str, expression: str | Mapping[str, float] | Iterable[Term]) -> None:
+        """Add terms to the definition of a submodel input (several calls sum up).
+
+        Examples: ``connect("header.inflow", "boiler1.steam_flow")``,
+        ``connect("header.net", "sum(boiler*.steam_flow) - demand")``.
+        """
+        terms = self._parse_for(target, expression)
+        old = self._connections.get(target, ())
+        sources = self.sources()
+        repeated = sorted(
+            {t.source for t in terms} & {t.source for t in old} | set(resolve(terms, sources)) & set(resolve(old, sources))
+        )
+        if repeated:
+            raise StructureError(f"{target!r} already reads {repeated}; disconnect first to change the gain.")
+        self._apply(connections={**self._connections, target: old + terms})
+
+    def disconnect(self, target: str, source: str | None = None) -> None:
+        """Remove the whole definition of ``target``, or only the term reading ``source``."""
+        if target not in self._connections:
+            raise StructureError(f"{target!r} is not connected; connected inputs are {_short(sorted(self._connections))}.")
+        conns = dict(self._connections)
+        if source is None:
+            del conns[target]
+        else:
+            kept = tuple(t for t in conns[target] if t.source != source)
+            if len(kept) == len(conns[target]):
+                raise StructureError(f"{target!r} does not read {source!r}.")
+            if kept:
+                conns[target] = kept
+            else:
+                del conns[target]
+        self._apply(connections=conns)
+
+    def _parse_for(self, target: str, expression: str | Mapping[str, float] | Iterable[Term]) -> tuple[Term, ...]:
+        terms = parse_terms(expression)
+        sources = self.sources()
+        for term in terms:
+            if term.is_pattern and not resolve([term], sources):
+                raise StructureError(
+                    f"the pattern {term.source!r} in the connection of {target!r} matches no signal; "
+                    f"known sources: {_short(sorted(sources))}."
+                )
+        return terms
+
+    def _without_sources(self, drop: Any) -> dict[str, Any]:
+        def keep(terms: tuple[Term, ...]) -> tuple[Term, ...]:
+            return tuple(t for t in terms if not drop(t.source))
+
+        conns = {k: keep(v) for k, v in self._connections.items()}
+        outs = {k: keep(v) for k, v in self._outputs.items()}
+        return {
+            "connections": {k: v for k, v in conns.items() if v},
+            "outputs": {k: (v if v else ()) for k, v in outs.items()},
+        }
+
+    def copy(self) -> Plant:
+        """An independent copy (submodel models are immutable and shared)."""
+        other = Plant(self.name, self._Ts)
+        other._units, other._inputs = dict(self._units), self._inputs
+        other._outputs, other._connections = dict(self._outputs), dict(self._connections)
+        return other
+
+    # -------------------------------------------------------------- assembly
+    def unconnected_inputs(self) -> tuple[str, ...]:
+        """Inputs of active submodels that no connection defines."""
+        return tuple(
+            u.signal(i) for u in self._units.values() if u.active for i in u.inputs
+            if u.signal(i) not in self._connections
+        )
+
+    def interconnection(self, unconnected: str = "error") -> Interconnection:
+        """The matrix L = [[L_zw, L_zy], [L_uw, L_uy]] of the active submodels, with signal names.
+
+        Parameters
+        ----------
+        unconnected : {"error", "external"}
+            What to do with active submodel inputs that no connection defines:
+            raise StructureError, or treat each as an extra external input
+            named ``unit.signal``.
+        """
+        if unconnected not in ("error", "external"):
+            raise StructureError(f"unconnected must be 'error' or 'external'; got {unconnected!r}.")
+        loose = self.unconnected_inputs()
+        if loose and unconnected == "error":
+            raise StructureError(
+                f"submodel inputs {_short(list(loose))} are not connected; connect them, or pass "
+                "unconnected='external' to treat them as external inputs."
+            )
+        active = [u for u in self._units.values() if u.active]
+        w = self._inputs + (loose if unconnected == "external" else ())
+        z = tuple(self._outputs)
+        u_names = tuple(unit.signal(i) for unit in active for i in unit.inputs)
+        y_names = tuple(unit.signal(o) for unit in active for o in unit.outputs)
+        w_index = {n: k for k, n in enumerate(w)}
+        y_index = {n: k for k, n in enumerate(y_names)}
+        available = self._inputs + y_names
+
+        def matrices(rows: Sequence[str], definitions: Mapping[str, tuple[Term, ...]]) -> tuple[sp.csr_array, sp.csr_array]:
+            wr, wc, wv, yr, yc, yv = [], [], [], [], [], []
+            for r, target in enumerate(rows):
+                if target in loose and unconnected == "external":
+                    wr.append(r), wc.append(w_index[target]), wv.append(1.0)
+                    continue
+                for source, gain in resolve(definitions.get(target, ()), available).items():
+                    if source in w_index:
+                        wr.append(r), wc.append(w_index[source]), wv.append(gain)
+                    elif source in y_index:
+                        yr.append(r), yc.append(y_index[source]), yv.append(gain)
+            Lw = sp.csr_array((wv, (wr, wc)), shape=(len(rows), len(w)))
+            Ly = sp.csr_array((yv, (yr, yc)), shape=(len(rows), len(y_names)))
+            return Lw, Ly
+
+        L_zw, L_zy = matrices(z, self._outputs)
+        L_uw, L_uy = matrices(u_names, self._connections)
+        return Interconnection(L_zw, L_zy, L_uw, L_uy, w, z, u_names, y_names)
+
+    def global_model(self, unconnected: str = "error", sparse: bool | None = None) -> StateSpace:
+        """The plant-wide StateSpace from external inputs w to external outputs z.
+
+        Parameters
+        ----------
+        unconnected : {"error", "external"}
+            See :meth:`interconnection`.
+        sparse : bool, optional
+            Return sparse A, B, C; by default sparse above 400 states.
+
+        Returns
+        -------
+        StateSpace
+            States named ``unit.state``, inputs w, outputs z.
+
+        Raises
+        ------
+        StructureError
+            Unidentified or unconnected submodels.
+        AlgebraicLoopError
+            Direct feedthrough around a loop makes I - L_uy D_M singular; the
+            message names the submodels on the loop.
+
+        Notes
+        -----
+        Seed Sec. 2.1 with the factor G in D; :mod:`plantwise.plant.assembly`.
+        Cost is proportional to the non-zeros of the submodels and of L, plus
+        one sparse LU of the rows coupled by direct feedthrough.
+        """
+        missing = [u.name for u in self._units.values() if u.active and u.model is None]
+        if missing:
+            raise StructureError(
+                f"submodels {missing} have no model yet; identify them (replace_submodel) or switch them off."
+            )
+        conn = self.interconnection(unconnected)
+        active = [u for u in self._units.values() if u.active]
+        models = [u.model for u in active]
+        n_x = sum(m.n_states for m in models)
+        n_u = sum(m.n_inputs for m in models)
+        n_y = sum(m.n_outputs for m in models)
+        A_M = block_diagonal([m.A for m in models], (n_x, n_x))
+        B_M = block_diagonal([m.B for m in models], (n_x, n_u))
+        C_M = block_diagonal([m.C for m in models], (n_y, n_x))
+        D_M = block_diagonal([m.D for m in models], (n_y, n_u))
+        owners = [u.name for u in active for _ in u.inputs]
+        A, B, C, D = lft_matrices(A_M, B_M, C_M, D_M, conn, owners)
+        states = [f"{u.name}.{s}" for u in active for s in u.model.state_names]
+        use_sparse = n_x > _DENSE_LIMIT if sparse is None else sparse
+        if not use_sparse:
+            A, B, C = A.toarray(), B.toarray(), C.toarray()
+        return StateSpace(
+            A, B, C, D.toarray(), Ts=self._Ts, input_names=conn.w, output_names=conn.z,
+            state_names=states, name=self.name,
+        )
+
+    def configurations(
+        self, group: Sequence[str], include_empty: bool = False, **options: Any
+    ) -> Iterator[tuple[tuple[str, ...], StateSpace]]:
+        """Every on/off configuration of ``group`` with its global model.
+
+        Yields ``(units_on, model)`` for each subset of ``group`` (the rest of the
+        plant as it is), from all on to single units; the plant itself is not changed.
+        ``options`` go to :meth:`global_model`.
+        """
+        for n in group:
+            self[n]
+        for size in range(len(group), -1 if include_empty else 0, -1):
+            for on in itertools.combinations(group, size):
+                variant = self.copy()
+                variant.switch_on(*on)
+                off = [n for n in group if n not in on]
+                if off:
+                    variant.switch_off(*off)
+                yield on, variant.global_model(**options)
+
+    # -------------------------------------------------------------- storage
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe description: topology, on/off states and submodel models."""
+        return {
+            "kind": "plant",
+            "name": self.name,
+            "Ts": self._Ts,
+            "inputs": list(self._inputs),
+            "outputs": {k: _terms_dict(v) for k, v in self._outputs.items()},
+            "submodels": {
+                n: {
+                    "active": u.active,
+                    "model": None if u.model is None else u.model.to_dict(),
+                    "inputs": list(u.inputs),
+                    "outputs": list(u.outputs),
+                }
+                for n, u in self._units.items()
+            },
+            "connections": {k: _terms_dict(v) for k, v in self._connections.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> Plant:
+        """Rebuild a plant written by :meth:`to_dict` (every change validated as it is made)."""
+        try:
+            plant = cls(values.get("name"), values["Ts"])
+            if values["inputs"]:
+                plant.add_input(*values["inputs"])
+            for name, spec in values["submodels"].items():
+                active = bool(spec.get("active", True))
+                if spec.get("model") is None:
+                    plant.declare_submodel(name, spec["inputs"], spec["outputs"], active)
+                else:
+                    plant.add_submodel(name, StateSpace.from_dict(spec["model"]), active)
+            for target, terms in values.get("connections", {}).items():
+                plant.connect(target, terms)
+            for name, terms in values.get("outputs", {}).items():
+                if terms:
+                    plant.add_output(name, terms)
+                else:
+                    plant._apply(outputs={**plant._outputs, name: ()})
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise StructureError(f"malformed plant description: missing or wrong field {exc}.") from None
+        return plant
+
+    def describe(self) -> str:
+        """Human-readable listing of submodels, signals and connections."""
+        lines = [repr(self), "submodels:"]
+        for u in self._units.values():
+            state = "on " if u.active else "off"
+            if u.model is None:
+                info = "not identified"
+            else:
+                stable = "stable" if u.model.n_states == 0 or u.model.is_stable() else "NOT stable"
+                info = f"{u.model.n_states} states, {stable}"
+            lines.append(f"  [{state}] {u.name}: inputs {list(u.inputs)} outputs {list(u.outputs)}; {info}")
+        lines.append("connections:")
+        lines += [f"  {t} = {format_terms(v)}" for t, v in self._connections.items()]
+        lines.append("external outputs:")
+        lines += [f"  {t} = {format_terms(v) if v else '0'}" for t, v in self._outputs.items()]
+        loose = self.unconnected_inputs()
+        if loose:
+            lines.append(f"unconnected inputs: {list(loose)}")
+        return "\n".join(lines)
+
+
+def _terms_dict(terms: tuple[Term, ...]) -> dict[str, float]:
+    return {t.source: t.gain for t in terms}
+
+
+def _short(names: Sequence[str], limit: int = 12) -> str:
+    shown = ", ".join(repr(n) for n in names[:limit])
+    return f"[{shown}{', ...' if len(names) > limit else ''}] ({len(names)})" if len(names) > limit else f"[{shown}]"

@@ -1,0 +1,187 @@
+"""The store's tables and transactions, in SQLAlchemy Core for every database.
+
+SQLite (the default) is set up for safe concurrent use by several processes:
+write-ahead logging, a busy timeout, and SQLite's own transaction control in
+place of the ``sqlite3`` module's implicit one, so that a write transaction is
+``BEGIN IMMEDIATE``: it takes the write lock before it reads the latest
+version number, and two writers can never allocate the same number. Other
+databases get the same statements; there the primary key on (name, version)
+catches a concurrent allocation and the caller retries.
+
+Every SQLAlchemy or driver error leaves this module as a
+:class:`~plantwise.errors.StoreError` that names the store and the action.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy import event
+from sqlalchemy.engine import Connection, Engine
+
+from plantwise.errors import MissingDependencyError, StoreError
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "metadata",
+    "models",
+    "active",
+    "info",
+    "open_engine",
+    "read",
+    "write",
+    "translate_errors",
+    "prepare",
+]
+
+SCHEMA_VERSION = 1
+
+metadata = sa.MetaData()
+
+info = sa.Table(
+    "plantwise_store",
+    metadata,
+    sa.Column("key", sa.String(64), primary_key=True),
+    sa.Column("value", sa.Text, nullable=False),
+)
+
+models = sa.Table(
+    "plantwise_models",
+    metadata,
+    sa.Column("name", sa.String(255), primary_key=True),
+    sa.Column("version", sa.Integer, primary_key=True, autoincrement=False),
+    sa.Column("kind", sa.String(32), nullable=False),
+    sa.Column("created", sa.String(40), nullable=False),
+    sa.Column("note", sa.Text, nullable=False),
+    sa.Column("method", sa.String(64)),
+    sa.Column("data_fingerprint", sa.String(128)),
+    sa.Column("fit_percent", sa.Float),
+    sa.Column("document", sa.Text, nullable=False),
+    sa.Index("ix_plantwise_models_fingerprint", "data_fingerprint"),
+)
+
+active = sa.Table(
+    "plantwise_active",
+    metadata,
+    sa.Column("name", sa.String(255), primary_key=True),
+    sa.Column("version", sa.Integer, nullable=False),
+    sa.ForeignKeyConstraint(["name", "version"], ["plantwise_models.name", "plantwise_models.version"]),
+)
+
+_WRITE = "plantwise_write"
+
+
+@contextmanager
+def translate_errors(url: str, action: str) -> Iterator[None]:
+    """Turn database errors inside the block into a StoreError about ``action`` on ``url``."""
+    try:
+        yield
+    except sa.exc.SQLAlchemyError as exc:
+        reason = getattr(exc, "orig", None) or exc
+        hint = ""
+        if "not a database" in str(reason) or "malformed" in str(reason):
+            hint = "; the file is not a valid SQLite database (damaged, or another format)"
+        raise StoreError(f"cannot {action} in the model store {url}: {reason}{hint}.") from exc
+
+
+def open_engine(url: str, timeout: float) -> Engine:
+    """Create the engine; for SQLite add WAL, the busy timeout and explicit BEGIN.
+
+    Raises
+    ------
+    MissingDependencyError
+        The URL names a database driver that is not installed.
+    StoreError
+        The URL is not a valid SQLAlchemy URL.
+    """
+    try:
+        parsed = sa.make_url(url)
+        sqlite = parsed.get_backend_name() == "sqlite"
+        engine = sa.create_engine(parsed, connect_args={"timeout": timeout} if sqlite else {})
+    except ImportError as exc:
+        raise MissingDependencyError(
+            f"the database driver for {url!r} is not installed ({exc}); install it with pip, "
+            "e.g. `pip install psycopg` for postgresql+psycopg://."
+        ) from None
+    except sa.exc.ArgumentError as exc:
+        raise StoreError(f"{url!r} is not a database URL or SQLite file name: {exc}.") from None
+    if sqlite:
+        event.listen(engine, "connect", _sqlite_connect)
+        event.listen(engine, "begin", _sqlite_begin)
+    return engine
+
+
+def _sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
+    # Hand transaction control to SQLite itself; _sqlite_begin emits BEGIN.
+    dbapi_connection.isolation_level = None
+    cursor = dbapi_connection.cursor()
+    try:
+        cursor.execute("PRAGMA journal_mode=WAL")
+        # FULL: a committed version survives a power cut too, not only a killed process.
+        cursor.execute("PRAGMA synchronous=FULL")
+        cursor.execute("PRAGMA foreign_keys=ON")
+    finally:
+        cursor.close()
+
+
+def _sqlite_begin(conn: Connection) -> None:
+    conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get(_WRITE) else "BEGIN")
+
+
+@contextmanager
+def read(engine: Engine) -> Iterator[Connection]:
+    """A read transaction: one consistent snapshot of the store."""
+    with engine.connect() as conn, conn.begin():
+        yield conn
+
+
+@contextmanager
+def write(engine: Engine) -> Iterator[Connection]:
+    """A write transaction: committed whole at the end of the block, or not at all."""
+    with engine.connect() as conn:
+        conn.execution_options(**{_WRITE: True})
+        with conn.begin():
+            yield conn
+
+
+def prepare(engine: Engine, url: str, create: bool) -> None:
+    """Check that ``engine`` holds a plantwise store of this schema; create it if allowed.
+
+    Raises
+    ------
+    StoreError
+        The database has no store and ``create`` is False, its store has
+        another schema version, or it holds foreign tables of the store's names.
+    """
+    with translate_errors(url, "open"):
+        with read(engine) as conn:
+            found = _schema_version(conn, url)
+        if found is not None:
+            return
+        if not create:
+            raise StoreError(f"{url} holds no plantwise model store; create one with ModelStore({url!r}).")
+        with write(engine) as conn:
+            # Re-checked under the write lock: another process may have created it meanwhile.
+            if _schema_version(conn, url) is None:
+                metadata.create_all(conn)
+                conn.execute(sa.insert(info).values(key="schema_version", value=str(SCHEMA_VERSION)))
+
+
+def _schema_version(conn: Connection, url: str) -> int | None:
+    tables = set(sa.inspect(conn).get_table_names())
+    ours = {t.name for t in metadata.sorted_tables}
+    if info.name not in tables:
+        clash = sorted(tables & ours)
+        if clash:
+            raise StoreError(f"{url} has tables {clash} that do not belong to a plantwise model store.")
+        return None
+    value = conn.execute(sa.select(info.c.value).where(info.c.key == "schema_version")).scalar()
+    if value != str(SCHEMA_VERSION):
+        raise StoreError(
+            f"{url} is a plantwise model store of schema version {value}; this plantwise reads version "
+            f"{SCHEMA_VERSION}. Open it with the plantwise version that wrote it and export the models."
+        )
+    return SCHEMA_VERSION
