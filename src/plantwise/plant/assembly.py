@@ -69,22 +69,37 @@ class Interconnection:
 
 
 def block_diagonal(blocks: Sequence[np.ndarray | sp.sparray], shape: tuple[int, int]) -> sp.csr_array:
-    """Sparse block-diagonal matrix of dense or sparse blocks, built in one COO pass."""
+    """Sparse block-diagonal matrix of dense or sparse blocks.
+
+    Dense blocks of equal shape are stacked and scanned for non-zeros in one
+    vectorized pass, so 10,000 small blocks cost a few array operations.
+    """
+    sizes = np.array([b.shape for b in blocks], dtype=np.int64).reshape(-1, 2)
+    if tuple(sizes.sum(axis=0)) != tuple(shape):
+        raise ValueError(f"blocks fill {tuple(sizes.sum(axis=0))}, expected {shape}")
+    offsets = np.vstack([np.zeros((1, 2), dtype=np.int64), np.cumsum(sizes, axis=0)[:-1]])
+    groups: dict[tuple[int, int], list[int]] = {}
     rows, cols, vals = [], [], []
-    r0 = c0 = 0
-    for block in blocks:
-        coo = sp.coo_array(block)
-        rows.append(coo.row + r0)
-        cols.append(coo.col + c0)
-        vals.append(coo.data)
-        r0 += block.shape[0]
-        c0 += block.shape[1]
-    if (r0, c0) != shape:
-        raise ValueError(f"blocks fill {(r0, c0)}, expected {shape}")
+    for k, block in enumerate(blocks):
+        if sp.issparse(block):
+            coo = sp.coo_array(block)
+            rows.append(coo.row + offsets[k, 0])
+            cols.append(coo.col + offsets[k, 1])
+            vals.append(coo.data)
+        elif block.size:
+            groups.setdefault(block.shape, []).append(k)
+    for members in groups.values():
+        stack = np.stack([np.asarray(blocks[k], dtype=float) for k in members])
+        which, i, j = np.nonzero(stack)
+        index = np.asarray(members)[which]
+        rows.append(i + offsets[index, 0])
+        cols.append(j + offsets[index, 1])
+        vals.append(stack[which, i, j])
     if not rows:
         return sp.csr_array(shape)
-    data = np.concatenate(vals).astype(float)
-    return sp.csr_array((data, (np.concatenate(rows), np.concatenate(cols))), shape=shape)
+    return sp.csr_array(
+        (np.concatenate(vals).astype(float), (np.concatenate(rows), np.concatenate(cols))), shape=shape
+    )
 
 
 def _loop_members(K: sp.csr_array, rows: np.ndarray, owners: Sequence[str]) -> list[list[str]]:

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from plantwise.errors import DataError, ModelError, StructureError
 from plantwise.models import PolynomialModel, StateSpace
 from plantwise.plant.assembly import Interconnection, block_diagonal, lft_matrices
-from plantwise.plant.expressions import Term, format_terms, parse_terms, resolve
+from plantwise.plant.expressions import Term, format_terms, is_pattern, parse_terms, resolve
 from plantwise.validation import check_sample_time
 
 __all__ = ["Plant", "Submodel"]
@@ -107,6 +107,7 @@ class Plant:
         self._inputs: tuple[str, ...] = ()
         self._outputs: dict[str, tuple[Term, ...]] = {}
         self._connections: dict[str, tuple[Term, ...]] = {}
+        self._cache: tuple[frozenset[str], frozenset[str]] | None = None
 
     # ---------------------------------------------------------------- queries
     @property
@@ -164,35 +165,26 @@ class Plant:
         )
 
     # -------------------------------------------------------------- changes
-    def _apply(self, **state: Any) -> None:
-        """Validate a changed copy of the plant, then take its state (all or nothing)."""
-        candidate = Plant(self.name, self._Ts)
-        candidate._units = state.get("units", self._units)
-        candidate._inputs = state.get("inputs", self._inputs)
-        candidate._outputs = state.get("outputs", self._outputs)
-        candidate._connections = state.get("connections", self._connections)
-        candidate._validate()
-        self._units, self._inputs = candidate._units, candidate._inputs
-        self._outputs, self._connections = candidate._outputs, candidate._connections
+    # Each change checks what it touches before it mutates anything, so a
+    # failed change leaves the plant as it was; checks cost O(change), not
+    # O(plant), so building a plant of 10,000 units stays linear.
+    def _signal_sets(self) -> tuple[frozenset[str], frozenset[str]]:
+        """(sources, submodel inputs) as sets, cached until the units or inputs change."""
+        if self._cache is None:
+            sources = frozenset(self.sources())
+            unit_inputs = frozenset(u.signal(i) for u in self._units.values() for i in u.inputs)
+            self._cache = (sources, unit_inputs)
+        return self._cache
 
-    def _validate(self) -> None:
-        sources = set(self.sources())
-        unit_inputs = {u.signal(i) for u in self._units.values() for i in u.inputs}
-        clash = set(self._inputs) & set(self._units)
-        if clash:
-            raise StructureError(f"names {sorted(clash)} are used for both an external input and a submodel.")
-        clash = set(self._outputs) & (set(self._inputs) | set(self._units))
-        if clash:
-            raise StructureError(f"external output names {sorted(clash)} are already used by inputs or submodels.")
-        for target, terms in itertools.chain(self._connections.items(), self._outputs.items()):
-            if target in self._connections and target not in unit_inputs:
-                raise StructureError(f"{target!r} is not an input of any submodel; inputs are {sorted(unit_inputs)}.")
-            for term in terms:
-                if not term.is_pattern and term.source not in sources:
-                    raise StructureError(
-                        f"the connection of {target!r} reads {term.source!r}, which is neither an external "
-                        f"input nor a submodel output. Known sources: {_short(sorted(sources))}."
-                    )
+    def _set_units(self, units: dict[str, Submodel]) -> None:
+        self._units = units
+        self._cache = None
+
+    def _check_new_name(self, name: str) -> None:
+        if name in self._units:
+            raise StructureError(f"submodel {name!r} exists; use replace_submodel to change its model.")
+        if name in self._inputs or name in self._outputs:
+            raise StructureError(f"{name!r} is already an external signal name; choose another submodel name.")
 
     def _adopt(self, name: str, model: StateSpace | PolynomialModel) -> StateSpace:
         if isinstance(model, PolynomialModel):
@@ -218,48 +210,53 @@ class Plant:
         dup = sorted(set(new) & set(self._inputs)) or sorted({n for n in new if new.count(n) > 1})
         if dup:
             raise StructureError(f"external inputs {dup} are already declared.")
-        self._apply(inputs=self._inputs + new)
+        clash = sorted(set(new) & (set(self._units) | set(self._outputs)))
+        if clash:
+            raise StructureError(f"names {clash} are already used by submodels or external outputs.")
+        self._inputs += new
+        self._cache = None
 
     def remove_input(self, name: str) -> None:
         """Remove an external input; connections reading it lose that term."""
         if name not in self._inputs:
             raise StructureError(f"no external input {name!r}; inputs are {list(self._inputs)}.")
-        self._apply(
-            inputs=tuple(n for n in self._inputs if n != name),
-            **self._without_sources(lambda src: src == name),
-        )
+        self._drop_sources(lambda src: src == name)
+        self._inputs = tuple(n for n in self._inputs if n != name)
+        self._cache = None
 
     def add_output(self, name: str, expression: str | Mapping[str, float] | Iterable[Term]) -> None:
         """Define an external output z as a weighted sum of sources."""
         _check_external_name(name, "output name")
         if name in self._outputs:
             raise StructureError(f"external output {name!r} is already defined; remove_output it first.")
-        self._apply(outputs={**self._outputs, name: self._parse_for(name, expression)})
+        if name in self._inputs or name in self._units:
+            raise StructureError(f"{name!r} is already used by an external input or a submodel.")
+        self._outputs[name] = self._parse_for(name, expression)
 
     def remove_output(self, name: str) -> None:
+        """Remove an external output."""
         if name not in self._outputs:
             raise StructureError(f"no external output {name!r}; outputs are {list(self._outputs)}.")
-        self._apply(outputs={k: v for k, v in self._outputs.items() if k != name})
+        del self._outputs[name]
 
     def add_submodel(self, name: str, model: StateSpace | PolynomialModel, active: bool = True) -> None:
         """Add a unit; its signals are ``name.<input>`` and ``name.<output>`` from the model's names."""
         _check_unit_name(name)
-        if name in self._units:
-            raise StructureError(f"submodel {name!r} exists; use replace_submodel to change its model.")
+        self._check_new_name(name)
         model = self._adopt(name, model)
-        unit = Submodel(name, model, model.input_names, model.output_names, bool(active))
-        self._apply(units={**self._units, name: unit})
+        self._units[name] = Submodel(name, model, model.input_names, model.output_names, bool(active))
+        self._cache = None
 
     def declare_submodel(self, name: str, inputs: Sequence[str], outputs: Sequence[str], active: bool = True) -> None:
         """Add a unit that is not identified yet: its signals, without a model."""
         _check_unit_name(name)
-        if name in self._units:
-            raise StructureError(f"submodel {name!r} exists.")
+        self._check_new_name(name)
         ins, outs = tuple(str(s) for s in inputs), tuple(str(s) for s in outputs)
         for group, what in ((ins, "inputs"), (outs, "outputs")):
             if len(set(group)) != len(group):
                 raise StructureError(f"submodel {name!r} has duplicate {what} {list(group)}.")
-        self._apply(units={**self._units, name: Submodel(name, None, ins, outs, bool(active))})
+        self._units[name] = Submodel(name, None, ins, outs, bool(active))
+        self._cache = None
 
     def replace_submodel(self, name: str, model: StateSpace | PolynomialModel) -> None:
         """Replace a unit's model (e.g. re-identified); input and output names must stay the same."""
@@ -271,22 +268,21 @@ class Plant:
                 f"{list(model.output_names)}; the plant connects {list(old.inputs)} and {list(old.outputs)}. "
                 "Rename the model's signals (model.with_names) to match."
             )
-        self._apply(units={**self._units, name: replace(old, model=model)})
+        self._units[name] = replace(old, model=model)
 
     def remove_submodel(self, name: str) -> None:
         """Remove a unit and every connection term that reads or feeds it by name."""
         self[name]
         prefix = f"{name}."
-        state = self._without_sources(lambda src: src.startswith(prefix) and not any(c in src for c in "*?["))
-        state["connections"] = {k: v for k, v in state["connections"].items() if not k.startswith(prefix)}
-        self._apply(units={k: v for k, v in self._units.items() if k != name}, **state)
+        self._drop_sources(lambda src: src.startswith(prefix) and not is_pattern(src))
+        self._connections = {k: v for k, v in self._connections.items() if not k.startswith(prefix)}
+        self._set_units({k: v for k, v in self._units.items() if k != name})
 
     def rename_submodel(self, old: str, new: str) -> None:
         """Rename a unit; connections naming it follow (patterns are left as written)."""
         unit = self[old]
         _check_unit_name(new)
-        if new in self._units:
-            raise StructureError(f"submodel {new!r} exists already.")
+        self._check_new_name(new)
 
         def rename(sig: str) -> str:
             return new + sig[len(old):] if sig.startswith(old + ".") else sig
@@ -294,12 +290,10 @@ class Plant:
         def rename_terms(terms: tuple[Term, ...]) -> tuple[Term, ...]:
             return tuple(t if t.is_pattern else Term(rename(t.source), t.gain) for t in terms)
 
-        units = {(new if k == old else k): (replace(unit, name=new) if k == old else v) for k, v in self._units.items()}
-        self._apply(
-            units=units,
-            connections={rename(k): rename_terms(v) for k, v in self._connections.items()},
-            outputs={k: rename_terms(v) for k, v in self._outputs.items()},
-        )
+        self._connections = {rename(k): rename_terms(v) for k, v in self._connections.items()}
+        self._outputs = {k: rename_terms(v) for k, v in self._outputs.items()}
+        self._set_units({(new if k == old else k): (replace(unit, name=new) if k == old else v)
+                         for k, v in self._units.items()})
 
     def switch_off(self, *names: str) -> None:
         """Switch units off: their states leave the global model, their outputs drop out of the sums."""
@@ -312,7 +306,8 @@ class Plant:
     def _set_active(self, names: Sequence[str], active: bool) -> None:
         for n in names:
             self[n]
-        self._apply(units={k: (replace(v, active=active) if k in names else v) for k, v in self._units.items()})
+        for n in names:
+            self._units[n] = replace(self._units[n], active=active)
 
     def connect(self, target: str, expression: str | Mapping[str, float] | Iterable[Term]) -> None:
         """Add terms to the definition of a submodel input (several calls sum up).
@@ -320,60 +315,71 @@ class Plant:
         Examples: ``connect("header.inflow", "boiler1.steam_flow")``,
         ``connect("header.net", "sum(boiler*.steam_flow) - demand")``.
         """
+        sources, unit_inputs = self._signal_sets()
+        if target not in unit_inputs:
+            raise StructureError(
+                f"{target!r} is not an input of any submodel; inputs are {_short(sorted(unit_inputs))}."
+            )
         terms = self._parse_for(target, expression)
         old = self._connections.get(target, ())
-        sources = self.sources()
-        repeated = sorted(
-            {t.source for t in terms} & {t.source for t in old} | set(resolve(terms, sources)) & set(resolve(old, sources))
-        )
-        if repeated:
-            raise StructureError(f"{target!r} already reads {repeated}; disconnect first to change the gain.")
-        self._apply(connections={**self._connections, target: old + terms})
+        if old:
+            listed = tuple(sources)
+            repeated = sorted(
+                ({t.source for t in terms} & {t.source for t in old})
+                | (set(resolve(terms, listed)) & set(resolve(old, listed)))
+            )
+            if repeated:
+                raise StructureError(f"{target!r} already reads {repeated}; disconnect first to change the gain.")
+        self._connections[target] = old + terms
 
     def disconnect(self, target: str, source: str | None = None) -> None:
         """Remove the whole definition of ``target``, or only the term reading ``source``."""
         if target not in self._connections:
             raise StructureError(f"{target!r} is not connected; connected inputs are {_short(sorted(self._connections))}.")
-        conns = dict(self._connections)
         if source is None:
-            del conns[target]
+            del self._connections[target]
+            return
+        kept = tuple(t for t in self._connections[target] if t.source != source)
+        if len(kept) == len(self._connections[target]):
+            raise StructureError(f"{target!r} does not read {source!r}.")
+        if kept:
+            self._connections[target] = kept
         else:
-            kept = tuple(t for t in conns[target] if t.source != source)
-            if len(kept) == len(conns[target]):
-                raise StructureError(f"{target!r} does not read {source!r}.")
-            if kept:
-                conns[target] = kept
-            else:
-                del conns[target]
-        self._apply(connections=conns)
+            del self._connections[target]
 
     def _parse_for(self, target: str, expression: str | Mapping[str, float] | Iterable[Term]) -> tuple[Term, ...]:
+        """Parse a connection and check that every name exists and every pattern matches."""
         terms = parse_terms(expression)
-        sources = self.sources()
+        sources, _ = self._signal_sets()
         for term in terms:
-            if term.is_pattern and not resolve([term], sources):
+            if term.is_pattern:
+                if not resolve([term], self.sources()):
+                    raise StructureError(
+                        f"the pattern {term.source!r} in the connection of {target!r} matches no signal; "
+                        f"known sources: {_short(sorted(sources))}."
+                    )
+            elif term.source not in sources:
                 raise StructureError(
-                    f"the pattern {term.source!r} in the connection of {target!r} matches no signal; "
-                    f"known sources: {_short(sorted(sources))}."
+                    f"the connection of {target!r} reads {term.source!r}, which is neither an external "
+                    f"input nor a submodel output. Known sources: {_short(sorted(sources))}."
                 )
         return terms
 
-    def _without_sources(self, drop: Any) -> dict[str, Any]:
+    def _drop_sources(self, drop: Any) -> None:
+        """Remove the terms whose source satisfies ``drop``; emptied inputs become unconnected."""
         def keep(terms: tuple[Term, ...]) -> tuple[Term, ...]:
             return tuple(t for t in terms if not drop(t.source))
 
         conns = {k: keep(v) for k, v in self._connections.items()}
-        outs = {k: keep(v) for k, v in self._outputs.items()}
-        return {
-            "connections": {k: v for k, v in conns.items() if v},
-            "outputs": {k: (v if v else ()) for k, v in outs.items()},
-        }
+        self._connections = {k: v for k, v in conns.items() if v}
+        self._outputs = {k: keep(v) for k, v in self._outputs.items()}
 
     def copy(self) -> Plant:
         """An independent copy (submodel models are immutable and shared)."""
         other = Plant(self.name, self._Ts)
         other._units, other._inputs = dict(self._units), self._inputs
         other._outputs, other._connections = dict(self._outputs), dict(self._connections)
+        other._cache = self._cache
         return other
 
     # -------------------------------------------------------------- assembly
@@ -545,7 +551,8 @@ class Plant:
                 if terms:
                     plant.add_output(name, terms)
                 else:
-                    plant._apply(outputs={**plant._outputs, name: ()})
+                    _check_external_name(name, "output name")
+                    plant._outputs[name] = ()
         except (KeyError, TypeError, AttributeError) as exc:
             raise StructureError(f"malformed plant description: missing or wrong field {exc}.") from None
         return plant

@@ -84,30 +84,28 @@ def translate_errors(url: str, action: str) -> Iterator[None]:
         hint = ""
         if "not a database" in str(reason) or "malformed" in str(reason):
             hint = "; the file is not a valid SQLite database (damaged, or another format)"
-        raise StoreError(f"cannot {action} in the model store {url}: {reason}{hint}.") from exc
+        raise StoreError(f"model store {url}: cannot {action}: {reason}{hint}.") from exc
 
 
 def open_engine(url: str, timeout: float) -> Engine:
     """Create the engine; for SQLite add WAL, the busy timeout and explicit BEGIN.
 
+    ``url`` must be a valid SQLAlchemy URL.
+
     Raises
     ------
     MissingDependencyError
         The URL names a database driver that is not installed.
-    StoreError
-        The URL is not a valid SQLAlchemy URL.
     """
+    parsed = sa.make_url(url)
+    sqlite = parsed.get_backend_name() == "sqlite"
     try:
-        parsed = sa.make_url(url)
-        sqlite = parsed.get_backend_name() == "sqlite"
-        engine = sa.create_engine(parsed, connect_args={"timeout": timeout} if sqlite else {})
-    except ImportError as exc:
+        engine = sa.create_engine(url, connect_args={"timeout": timeout} if sqlite else {})
+    except (ImportError, sa.exc.NoSuchModuleError) as exc:
         raise MissingDependencyError(
-            f"the database driver for {url!r} is not installed ({exc}); install it with pip, "
+            f"the database driver for {parsed.render_as_string(hide_password=True)!r} is not installed ({exc}); install it with pip, "
             "e.g. `pip install psycopg` for postgresql+psycopg://."
         ) from None
-    except sa.exc.ArgumentError as exc:
-        raise StoreError(f"{url!r} is not a database URL or SQLite file name: {exc}.") from None
     if sqlite:
         event.listen(engine, "connect", _sqlite_connect)
         event.listen(engine, "begin", _sqlite_begin)
@@ -156,7 +154,7 @@ def prepare(engine: Engine, url: str, create: bool) -> None:
         The database has no store and ``create`` is False, its store has
         another schema version, or it holds foreign tables of the store's names.
     """
-    with translate_errors(url, "open"):
+    with translate_errors(url, "open the store"):
         with read(engine) as conn:
             found = _schema_version(conn, url)
         if found is not None:
