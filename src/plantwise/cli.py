@@ -1,4 +1,4 @@
-"""Command line: ``plantwise demo`` (and, later, ``plantwise run PLANT.toml DATA...``)."""
+"""Command line: ``plantwise demo``, ``plantwise plant show``, ``plantwise store ls|show|diff|export``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import sys
 import click
 
 from plantwise.errors import PlantwiseError
+from plantwise.plant.cli import plant
+from plantwise.store.cli import store
 
 
 @click.group()
@@ -37,6 +39,10 @@ def demo(output_dir: str, samples: int, seed: int) -> None:
                f"one-step prediction {result.validation_fit_one_step:.2f} %")
     click.echo(f"report written to {output_dir}/unit_demo.json and unit_demo.txt")
     click.echo(json.dumps(result.summary()))
+
+
+cli.add_command(plant)
+cli.add_command(store)
 
 
 def main() -> None:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import fnmatch
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence, Set as AbstractSet
 from dataclasses import dataclass
 from typing import Any
 
@@ -151,18 +151,36 @@ def format_terms(terms: Iterable[Term]) -> str:
     for t in terms:
         name = f"sum({t.source})" if t.is_pattern else t.source
         mag = abs(t.gain)
-        body = name if mag == 1.0 else f"{mag!r}*{name}"
+        gain = str(int(mag)) if mag.is_integer() and mag < 1e15 else repr(mag)
+        body = name if mag == 1.0 else f"{gain}*{name}"
         parts.append(("- " if t.gain < 0 else "+ ") + body)
     text = " ".join(parts)
     return text[2:] if text.startswith("+ ") else "-" + text[2:]
 
 
-def resolve(terms: Iterable[Term], sources: Iterable[str]) -> dict[str, float]:
-    """Map terms onto concrete source names; patterns expand, gains of repeats add up."""
-    available = list(sources)
+def resolve(
+    terms: Iterable[Term],
+    sources: Sequence[str],
+    known: AbstractSet[str] | None = None,
+    cache: dict[str, list[str]] | None = None,
+) -> dict[str, float]:
+    """Map terms onto concrete source names; patterns expand, gains of repeats add up.
+
+    ``known`` (the set of ``sources``) and ``cache`` (pattern -> matches) let a
+    caller resolving many connections against the same sources avoid rescans.
+    """
+    known = set(sources) if known is None else known
     out: dict[str, float] = {}
     for term in terms:
-        names = fnmatch.filter(available, term.source) if term.is_pattern else [term.source]
-        for name in names:
+        if term.is_pattern:
+            if cache is None or term.source not in cache:
+                matches = fnmatch.filter(sources, term.source)
+                if cache is not None:
+                    cache[term.source] = matches
+            else:
+                matches = cache[term.source]
+        else:
+            matches = [term.source] if term.source in known else []
+        for name in matches:
             out[name] = out.get(name, 0.0) + term.gain
     return out

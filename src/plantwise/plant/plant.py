@@ -25,7 +25,7 @@ from plantwise.validation import check_sample_time
 
 __all__ = ["Plant", "Submodel"]
 
-_NAME = re.compile(r"^[A-Za-z_][\w-]*$")
+_NAME = re.compile(r"^[A-Za-z_]\w*$")
 _DENSE_LIMIT = 400
 
 
@@ -50,14 +50,14 @@ class Submodel:
 def _check_unit_name(name: str, what: str = "submodel name") -> str:
     if not isinstance(name, str) or not _NAME.match(name):
         raise StructureError(
-            f"{what} {name!r} is not valid: use letters, digits, '_' and '-', starting with a "
+            f"{what} {name!r} is not valid: use letters, digits and '_', starting with a "
             "letter or '_' (a '.' separates a unit from its signals)."
         )
     return name
 
 
 def _check_external_name(name: str, what: str) -> str:
-    if not isinstance(name, str) or not re.match(r"^[A-Za-z_][\w-]*$", name):
+    if not isinstance(name, str) or not _NAME.match(name):
         raise StructureError(f"{what} {name!r} is not valid: external signals are plain names without '.'.")
     return name
 
@@ -225,13 +225,14 @@ class Plant:
         self._cache = None
 
     def add_output(self, name: str, expression: str | Mapping[str, float] | Iterable[Term]) -> None:
-        """Define an external output z as a weighted sum of sources."""
+        """Define an external output z as a weighted sum of sources (``"0"`` or ``()``: zero)."""
         _check_external_name(name, "output name")
         if name in self._outputs:
             raise StructureError(f"external output {name!r} is already defined; remove_output it first.")
         if name in self._inputs or name in self._units:
             raise StructureError(f"{name!r} is already used by an external input or a submodel.")
-        self._outputs[name] = self._parse_for(name, expression)
+        zero = expression == "0" or (not isinstance(expression, str) and len(tuple(expression)) == 0)
+        self._outputs[name] = () if zero else self._parse_for(name, expression)
 
     def remove_output(self, name: str) -> None:
         """Remove an external output."""
@@ -416,6 +417,7 @@ class Plant:
         w_index = {n: k for k, n in enumerate(w)}
         y_index = {n: k for k, n in enumerate(y_names)}
         available = self._inputs + y_names
+        known, patterns = set(available), {}
 
         def matrices(rows: Sequence[str], definitions: Mapping[str, tuple[Term, ...]]) -> tuple[sp.csr_array, sp.csr_array]:
             wr, wc, wv, yr, yc, yv = [], [], [], [], [], []
@@ -423,7 +425,7 @@ class Plant:
                 if target in loose and unconnected == "external":
                     wr.append(r), wc.append(w_index[target]), wv.append(1.0)
                     continue
-                for source, gain in resolve(definitions.get(target, ()), available).items():
+                for source, gain in resolve(definitions.get(target, ()), available, known, patterns).items():
                     if source in w_index:
                         wr.append(r), wc.append(w_index[source]), wv.append(gain)
                     elif source in y_index:
@@ -548,11 +550,7 @@ class Plant:
             for target, terms in values.get("connections", {}).items():
                 plant.connect(target, terms)
             for name, terms in values.get("outputs", {}).items():
-                if terms:
-                    plant.add_output(name, terms)
-                else:
-                    _check_external_name(name, "output name")
-                    plant._outputs[name] = ()
+                plant.add_output(name, terms)
         except (KeyError, TypeError, AttributeError) as exc:
             raise StructureError(f"malformed plant description: missing or wrong field {exc}.") from None
         return plant

@@ -14,6 +14,9 @@ Every SQLAlchemy or driver error leaves this module as a
 
 from __future__ import annotations
 
+import functools
+import sqlite3
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -103,26 +106,43 @@ def open_engine(url: str, timeout: float) -> Engine:
         engine = sa.create_engine(url, connect_args={"timeout": timeout} if sqlite else {})
     except (ImportError, sa.exc.NoSuchModuleError) as exc:
         raise MissingDependencyError(
-            f"the database driver for {parsed.render_as_string(hide_password=True)!r} is not installed ({exc}); install it with pip, "
+            f"the database driver for {parsed.render_as_string(hide_password=True)!r} is not installed ({exc}); "
+            "install it with pip, "
             "e.g. `pip install psycopg` for postgresql+psycopg://."
         ) from None
     if sqlite:
-        event.listen(engine, "connect", _sqlite_connect)
+        event.listen(engine, "connect", functools.partial(_sqlite_connect, timeout=timeout))
         event.listen(engine, "begin", _sqlite_begin)
     return engine
 
 
-def _sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
+def _sqlite_connect(dbapi_connection: Any, _record: Any, timeout: float) -> None:
     # Hand transaction control to SQLite itself; _sqlite_begin emits BEGIN.
     dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
     try:
-        cursor.execute("PRAGMA journal_mode=WAL")
+        _set_wal(cursor, time.monotonic() + timeout)
         # FULL: a committed version survives a power cut too, not only a killed process.
         cursor.execute("PRAGMA synchronous=FULL")
         cursor.execute("PRAGMA foreign_keys=ON")
     finally:
         cursor.close()
+
+
+def _set_wal(cursor: Any, deadline: float) -> None:
+    """Switch to write-ahead logging, waiting while other processes switch a new file too.
+
+    Processes that convert a fresh file at the same moment get SQLITE_BUSY at
+    once: SQLite skips the busy handler there to avoid a deadlock.
+    """
+    while True:
+        try:
+            cursor.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError as exc:
+            if getattr(exc, "sqlite_errorname", "") != "SQLITE_BUSY" or time.monotonic() > deadline:
+                raise
+            time.sleep(0.005)
 
 
 def _sqlite_begin(conn: Connection) -> None:

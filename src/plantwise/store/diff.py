@@ -129,7 +129,9 @@ class ModelDiff:
         return "\n".join([title + count, *(str(c) for c in self.changes)])
 
 
-def diff_documents(old: Mapping[str, Any], new: Mapping[str, Any], old_label: str = "old", new_label: str = "new") -> ModelDiff:
+def diff_documents(
+    old: Mapping[str, Any], new: Mapping[str, Any], old_label: str = "old", new_label: str = "new"
+) -> ModelDiff:
     """Compare two model documents (``to_dict()`` output) and return their differences.
 
     Parameters

@@ -113,7 +113,9 @@ class ModelStore:
     ~ parameters.a1: -0.5 -> -0.6
     """
 
-    def __init__(self, url: str | os.PathLike[str] = "models.db", *, create: bool = True, timeout: float = 30.0) -> None:
+    def __init__(
+        self, url: str | os.PathLike[str] = "models.db", *, create: bool = True, timeout: float = 30.0
+    ) -> None:
         full_url = _as_url(url, create)
         # Messages and repr show the URL without its password.
         self._url = sa.make_url(full_url).render_as_string(hide_password=True)
@@ -239,10 +241,15 @@ class ModelStore:
         return [_info(r, tagged) for r in rows]
 
     def info(self, name: str, version: int | None = None) -> VersionInfo:
-        """The record of one version (default: the active one, else the latest)."""
-        with db.translate_errors(self._url, f"read {name!r}"), db.read(self._engine) as conn:
-            row = self._row(conn, name, version)
-            return _info(row, _active_version(conn, name))
+        """The record of one version (default: the active one, else the latest).
+
+        Raises
+        ------
+        StoreError
+            No such name or version.
+        """
+        row, tagged = self._fetch(name, version)
+        return _info(row, tagged)
 
     def document(self, name: str, version: int | None = None) -> dict[str, Any]:
         """The stored JSON document of one version (default: the active one, else the latest).
@@ -252,12 +259,7 @@ class ModelStore:
         StoreError
             No such name or version, or the stored text is not a JSON object.
         """
-        with db.translate_errors(self._url, f"read {name!r}"), db.read(self._engine) as conn:
-            row = self._row(conn, name, version)
-        try:
-            return loads(row.document)
-        except StoreError as exc:
-            raise StoreError(f"{name!r} v{row.version} in {self._url} is damaged: {exc}") from exc
+        return self._document(name, self._fetch(name, version)[0])
 
     def get(self, name: str, version: int | None = None) -> Any:
         """The model of one version (default: the active one, else the latest).
@@ -267,13 +269,11 @@ class ModelStore:
         StoreError
             No such name or version, or the stored document does not load.
         """
-        if version is None:
-            version = self.info(name).version
-        doc = self.document(name, version)
+        row, _ = self._fetch(name, version)
         try:
-            return from_document(doc)
+            return from_document(self._document(name, row))
         except StoreError as exc:
-            raise StoreError(f"{name!r} v{version} in {self._url} does not load: {exc}") from exc
+            raise StoreError(f"{name!r} v{row.version} in {self._url} does not load: {exc}") from exc
 
     def diff(self, name: str, v1: int, v2: int) -> ModelDiff:
         """The structured difference from version ``v1`` to ``v2`` of ``name``.
@@ -298,6 +298,17 @@ class ModelStore:
         return path
 
     # ----------------------------------------------------------------- helpers
+    def _fetch(self, name: str, version: int | None) -> tuple[sa.Row[Any], int | None]:
+        """The row of one version and the active version of ``name``, read in one snapshot."""
+        with db.translate_errors(self._url, f"read {name!r}"), db.read(self._engine) as conn:
+            return self._row(conn, name, version), _active_version(conn, name)
+
+    def _document(self, name: str, row: sa.Row[Any]) -> dict[str, Any]:
+        try:
+            return loads(row.document)
+        except StoreError as exc:
+            raise StoreError(f"{name!r} v{row.version} in {self._url} is damaged: {exc}") from exc
+
     def _latest(self, conn: Connection, name: str) -> int:
         latest = _max_version(conn, name)
         if latest is None:
@@ -350,10 +361,9 @@ def _check_name(name: Any) -> str:
     return name
 
 
-def _check_version(version: Any) -> int:
+def _check_version(version: Any) -> None:
     if isinstance(version, bool) or not isinstance(version, int):
         raise StoreError(f"version must be an integer; got {version!r}.")
-    return version
 
 
 def _finite_or_none(value: Any) -> float | None:
@@ -379,7 +389,9 @@ def _as_url(url: str | os.PathLike[str], create: bool) -> str:
     if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
         path = Path(parsed.database)
         if not create and not path.is_file():
-            raise StoreError(f"no model store file {path}; check the path, or create one with ModelStore({os.fspath(url)!r}).")
+            raise StoreError(
+                f"no model store file {path}; check the path, or create one with ModelStore({os.fspath(url)!r})."
+            )
         if not path.parent.is_dir():
             raise StoreError(f"cannot create the model store {path}: the folder {path.parent} does not exist.")
     return text

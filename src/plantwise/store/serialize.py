@@ -160,7 +160,9 @@ def dumps(doc: Mapping[str, Any]) -> str:
     try:
         return json.dumps(doc, separators=(",", ":"))
     except (TypeError, ValueError) as exc:
-        raise StoreError(f"the model document is not JSON-safe: {exc}; convert such values to plain Python types.") from exc
+        raise StoreError(
+            f"the model document is not JSON-safe: {exc}; convert such values to plain Python types."
+        ) from exc
 
 
 def loads(text: str) -> dict[str, Any]:

@@ -4,3 +4,6 @@ from plantwise.workflows.boiler_house import BOILERS, boiler_house, header_unit
 from plantwise.workflows.demo import UnitDemoResult, boiler_arx, boiler_unit, run_unit_demo
 
 __all__ = ["boiler_unit", "boiler_arx", "run_unit_demo", "UnitDemoResult", "boiler_house", "header_unit", "BOILERS"]
+from plantwise.workflows.bundled import BOILER_HOUSE_FILE, bundled_boiler_house, write_boiler_house_description
+
+__all__ += ["BOILER_HOUSE_FILE", "bundled_boiler_house", "write_boiler_house_description"]
