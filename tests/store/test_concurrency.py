@@ -19,6 +19,7 @@ import sqlite3
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -26,6 +27,7 @@ import numpy as np
 import pytest
 
 from plantwise.store import ModelStore, to_document
+from plantwise.store.database import _set_wal
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL is POSIX")
 
@@ -128,6 +130,36 @@ def test_a_writer_killed_inside_its_transaction_leaves_no_trace(tmp_path):
     assert _check_complete(db, "boiler") == list(range(1, 25))
     with ModelStore(db) as store:
         assert store.put("boiler", _model(25), note="w item 25") == 25
+
+
+def test_connections_switching_a_new_file_to_wal_at_once_all_succeed(tmp_path):
+    """SQLite answers SQLITE_BUSY at once, without waiting, to some of several connections that switch a
+    new file to WAL at the same moment (about 1 in 40 here without the retry); none may fail.
+
+    Threads with their own connections meet SQLite's locks as processes do, and a barrier lines them up
+    more tightly than process start-up could.
+    """
+    failures = []
+
+    def switch(path: Path, barrier: threading.Barrier) -> None:
+        cursor = sqlite3.connect(path, timeout=30, isolation_level=None, check_same_thread=False).cursor()
+        barrier.wait()
+        try:
+            _set_wal(cursor, time.monotonic() + 30)
+            assert cursor.execute("PRAGMA journal_mode").fetchone() == ("wal",)
+        except sqlite3.OperationalError as exc:
+            failures.append(str(exc))
+        finally:
+            cursor.connection.close()
+
+    for trial in range(200):
+        barrier = threading.Barrier(4)
+        threads = [threading.Thread(target=switch, args=(tmp_path / f"{trial}.db", barrier)) for _ in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    assert failures == []
 
 
 def test_two_concurrent_writers_never_duplicate_or_skip_version_numbers(tmp_path):

@@ -106,9 +106,8 @@ def open_engine(url: str, timeout: float) -> Engine:
         engine = sa.create_engine(url, connect_args={"timeout": timeout} if sqlite else {})
     except (ImportError, sa.exc.NoSuchModuleError) as exc:
         raise MissingDependencyError(
-            f"the database driver for {parsed.render_as_string(hide_password=True)!r} is not installed ({exc}); "
-            "install it with pip, "
-            "e.g. `pip install psycopg` for postgresql+psycopg://."
+            f"the database driver for {parsed.render_as_string(hide_password=True)!r} is not installed "
+            f"({exc}); install it with pip, e.g. `pip install psycopg` for postgresql+psycopg://."
         ) from None
     if sqlite:
         event.listen(engine, "connect", functools.partial(_sqlite_connect, timeout=timeout))
