@@ -12,7 +12,7 @@ from support.cosim import CoSimulation, cosimulate
 from plantwise.errors import AlgebraicLoopError, ModelError, StructureError
 from plantwise.models import ARX, StateSpace
 from plantwise.plant import Plant
-from plantwise.workflows import boiler_house
+from plantwise.workflows import boiler_house, bundled_boiler_house
 
 
 def _random_unit(rng, n, m, p, feedthrough, Ts=1.0):
@@ -116,7 +116,8 @@ def test_printed_boiler_house_integrates():
 
 @pytest.mark.parametrize("Ts", [None, 1.0])
 def test_all_seven_boiler_configurations_match_cosimulation(Ts):
-    plant = boiler_house(Ts=Ts)
+    # Continuous: the bundled description file; sampled: each unit discretized in code.
+    plant = bundled_boiler_house() if Ts is None else boiler_house(Ts=Ts)
     configs = list(plant.configurations(["boiler1", "boiler2", "boiler3"]))
     assert len(configs) == 7
     rng = np.random.default_rng(0)
