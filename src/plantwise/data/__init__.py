@@ -1,6 +1,21 @@
-"""Input/output data: the :class:`IOData` container, its readers and writers, excitation signals."""
+"""Input/output data: the :class:`IOData` container, its readers and writers, chunk sources, excitation signals."""
 
 from plantwise.data.iodata import IOData, Trend, merge_experiments
 from plantwise.data.signals import idinput
+from plantwise.data.sources import (
+    ArraySource,
+    Chunk,
+    ChunkSource,
+    ExperimentSource,
+    HDF5Source,
+    ParquetSource,
+    StreamSource,
+    ZarrSource,
+    as_chunk_source,
+)
 
-__all__ = ["IOData", "Trend", "merge_experiments", "idinput"]
+__all__ = [
+    "IOData", "Trend", "merge_experiments", "idinput",
+    "as_chunk_source", "ChunkSource", "ExperimentSource", "Chunk",
+    "ArraySource", "ParquetSource", "HDF5Source", "ZarrSource", "StreamSource",
+]

@@ -1,5 +1,9 @@
-"""Estimators: least squares (ARX, FIR); subspace, P4SID and grey-box methods follow."""
+"""Estimators: least squares (ARX, FIR) and subspace methods (MOESP, N4SID, CVA)."""
 
 from plantwise.identify.arx import arx, arx_regressor, fir, information_criteria
+from plantwise.identify.subspace import SubspaceResult, cva, moesp, n4sid, select_order, subspace_id
 
-__all__ = ["arx", "fir", "arx_regressor", "information_criteria"]
+__all__ = [
+    "arx", "fir", "arx_regressor", "information_criteria",
+    "subspace_id", "moesp", "n4sid", "cva", "select_order", "SubspaceResult",
+]

@@ -32,6 +32,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from plantwise._optional import import_optional
+from plantwise.models.provenance import Provenance
 from plantwise.errors import (
     AlgebraicLoopError,
     DataError,
@@ -235,7 +236,7 @@ class StateSpace:
 
     __slots__ = (
         "_A", "_B", "_C", "_D", "_Ts",
-        "_input_names", "_output_names", "_state_names", "_name",
+        "_input_names", "_output_names", "_state_names", "_name", "_provenance",
     )
     # Makes ``ndarray * model`` call StateSpace.__rmul__ instead of broadcasting.
     __array_ufunc__ = None
@@ -251,6 +252,8 @@ class StateSpace:
         output_names: Sequence[str] | None = None,
         state_names: Sequence[str] | None = None,
         name: str | None = None,
+        *,
+        provenance: Provenance | None = None,
     ) -> None:
         A, B, C = (_empty_as_2d(M) for M in (A, B, C))
         sparse = any(sp.issparse(M) for M in (A, B, C))
@@ -288,6 +291,9 @@ class StateSpace:
         self._state_names = _as_model_error(check_names, state_names, n, "x", "state_names")
         if name is not None and not isinstance(name, str):
             raise ModelError(f"name must be a string or None; got {name!r}.")
+        if provenance is not None and not isinstance(provenance, Provenance):
+            raise ModelError(f"provenance must be a plantwise Provenance or None; got {type(provenance).__name__}.")
+        self._provenance = provenance
         self._name = name
 
     def __setattr__(self, key: str, value: Any) -> None:
@@ -330,6 +336,10 @@ class StateSpace:
     output_names = property(lambda self: self._output_names, doc="Names of the outputs.")
     state_names = property(lambda self: self._state_names, doc="Names of the states.")
     name = property(lambda self: self._name, doc="Name of the model, or None.")
+    provenance = property(
+        lambda self: self._provenance,
+        doc="How an estimated model was obtained (method, options, data fingerprint), or None.",
+    )
 
     @property
     def n_states(self) -> int:
@@ -382,7 +392,7 @@ class StateSpace:
         kwargs: dict[str, Any] = {
             "A": self._A, "B": self._B, "C": self._C, "D": self._D, "Ts": self._Ts,
             "input_names": self._input_names, "output_names": self._output_names,
-            "state_names": self._state_names, "name": self._name,
+            "state_names": self._state_names, "name": self._name, "provenance": self._provenance,
         }
         kwargs.update(changes)
         return StateSpace(**kwargs)
@@ -1238,6 +1248,7 @@ class StateSpace:
             "output_names": list(self._output_names),
             "state_names": list(self._state_names),
             "name": self._name,
+            "provenance": None if self._provenance is None else self._provenance.to_dict(),
         }
 
     @classmethod
@@ -1268,6 +1279,7 @@ class StateSpace:
             output_names=data.get("output_names"),
             state_names=data.get("state_names"),
             name=data.get("name"),
+            provenance=None if data.get("provenance") is None else Provenance.from_dict(data["provenance"]),
         )
 
 

@@ -1,0 +1,518 @@
+"""Subspace identification: PO-MOESP, N4SID and CVA from one core (seed Sec. 2.5).
+
+The three methods differ only in the weights W1, W2 of the unifying theorem of
+Van Overschee & De Moor (1996, Sec. 4.3): the SVD of W1 O_i W2, with the oblique
+projection O_i = Y_f /_{U_f} W_p of the future outputs along the future inputs
+onto the past data W_p = [U_p; Y_p].
+
+Every projection needs only inner products of data rows. The stacked
+block-Hankel matrix H (block rows z(k) = [u(k); y(k)], k = 0..2i-1) factors as
+H / sqrt(j) = L Q with Q orthonormal, so a data row is a row of L in the
+coordinates Q, and inner products of data rows are inner products of rows of
+L. Three ways to get L, one algorithm after it:
+
+- ``method="hankel"``: the explicit Hankel matrix and its LQ factorization, the
+  seed's "standard MOESP" (memory O((m+l) i N)); the reference for tests.
+- ``method="gram"``: the parsimonious path of seed Sec. 2.5: the Gram H H^T
+  from lagged correlations in one pass (:func:`plantwise.linalg.hankel_gram`),
+  then its Cholesky factor (memory O(((m+l) i)^2), independent of N). If the
+  Gram is not numerically positive definite it falls back to TSQR, with a warning.
+- ``method="tsqr"``: a streaming TSQR of Hankel chunks (:func:`plantwise.linalg.hankel_r_factor`),
+  which does not square the condition number.
+
+After L: the weighted SVD, the order, A and C by shift invariance of the
+extended observability matrix, B and D by least squares on the small factors
+(Verhaegen 1994: U_2^T Y_f U_f^+ = U_2^T H_i), and the Kalman gain from the
+residuals of the state sequences X_i, X_{i+1} (Van Overschee & De Moor 1996,
+Sec. 4.3.4, "robust" algorithm), all on matrices of size O((m+l) i).
+
+References
+----------
+P. Van Overschee and B. De Moor, *Subspace Identification for Linear Systems*, Kluwer, 1996.
+M. Verhaegen, "Identification of the deterministic part of MIMO state space models
+given in innovations form from input-output data", Automatica 30(1), 1994.
+J. M. Maciejowski, "Guaranteed stability with subspace methods", Systems & Control
+Letters 26, 1995 (the ``stable=True`` option).
+D. Bauer, "Order estimation for subspace methods", Automatica 37(10), 2001 (SVC).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import linalg
+
+from plantwise.data import IOData
+from plantwise.errors import (
+    DataError,
+    ExcitationError,
+    InsufficientDataError,
+    ModelError,
+    NumericalError,
+    PlantwiseWarning,
+)
+from plantwise.models import Provenance, StateSpace
+from plantwise.validation import check_order
+
+__all__ = ["SubspaceResult", "subspace_id", "moesp", "n4sid", "cva", "select_order"]
+
+_WEIGHTINGS = ("moesp", "n4sid", "cva")
+_METHODS = ("gram", "tsqr", "hankel")
+_RANK_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class SubspaceResult:
+    """A subspace estimate: the model, its stochastic part and the order evidence.
+
+    Attributes
+    ----------
+    model : StateSpace
+        Deterministic part (A, B, C, D) with provenance.
+    K : ndarray (n, l) or None
+        Kalman gain of the innovations form x+ = A x + B u + K e, y = C x + D u + e.
+    noise_covariance : ndarray (l, l) or None
+        Covariance of the innovations e.
+    singular_values : ndarray
+        Singular values of the weighted projection (order evidence).
+    """
+
+    model: StateSpace
+    K: np.ndarray | None
+    noise_covariance: np.ndarray | None
+    singular_values: np.ndarray
+    order: int
+    horizon: int
+    weighting: str
+    method: str
+
+    def innovations_form(self) -> StateSpace:
+        """The model with the innovations as extra inputs ``e@<output>`` (B_e = K, D_e = I)."""
+        if self.K is None:
+            raise ModelError("this estimate has no Kalman gain; run with stochastic=True.")
+        m = self.model
+        l = m.n_outputs
+        return StateSpace(
+            m.A, np.hstack([np.asarray(m.B), self.K]), m.C, np.hstack([m.D, np.eye(l)]), Ts=m.Ts,
+            input_names=list(m.input_names) + [f"e@{y}" for y in m.output_names],
+            output_names=m.output_names, state_names=m.state_names, provenance=m.provenance,
+        )
+
+    def predict(self, data: IOData, horizon: int = 1) -> np.ndarray:
+        """One-step-ahead prediction with the Kalman predictor (``horizon=1`` only, or None for simulation)."""
+        u, y = data.u, data.y
+        if horizon is None:
+            return self.model.simulate(u)
+        if horizon != 1:
+            raise ModelError("only one-step prediction (horizon=1) or simulation (None) is available here.")
+        if self.K is None:
+            raise ModelError("one-step prediction needs the Kalman gain; run with stochastic=True.")
+        m = self.model
+        A, B, C, D, K = (np.asarray(M) for M in (m.A, m.B, m.C, m.D, self.K))
+        predictor = StateSpace(A - K @ C, np.hstack([B - K @ D, K]), C, np.hstack([D, np.zeros((C.shape[0],) * 2)]),
+                               Ts=m.Ts)
+        return predictor.simulate(np.hstack([u, y]))
+
+    def plot_singular_values(self, ax: Any = None) -> Any:
+        """Bar plot of the singular values (log scale) with the chosen order marked."""
+        import matplotlib.pyplot as plt
+
+        ax = plt.gca() if ax is None else ax
+        k = np.arange(1, self.singular_values.size + 1)
+        ax.semilogy(k, self.singular_values, "o-")
+        ax.axvline(self.order + 0.5, color="tab:red", ls="--", label=f"order {self.order}")
+        ax.set_xlabel("index")
+        ax.set_ylabel("singular value")
+        ax.set_title(f"{self.weighting.upper()} singular values, horizon {self.horizon}")
+        ax.legend()
+        return ax
+
+
+# ----------------------------------------------------------------- data -> L
+def _experiments(data: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    if isinstance(data, IOData):
+        if data.n_inputs == 0:
+            raise DataError("subspace identification here needs inputs; the data are a time series.")
+        return [(exp.u, exp.y) for exp in data.experiments]
+    if isinstance(data, tuple) and len(data) == 2:
+        return _experiments(IOData(data[0], data[1], allow_constant=True))
+    raise DataError("data must be an IOData or a tuple (y, u); for files use plantwise.data.as_chunk_source.")
+
+
+def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -> tuple[np.ndarray, int, int, int]:
+    """Return (L, j, m, l): L L^T = H H^T / j in time-block row order."""
+    if method == "hankel":
+        from plantwise.linalg.hankel import hankel_lq_factor
+
+        experiments = _experiments(data)
+        m, l = experiments[0][0].shape[1], experiments[0][1].shape[1]
+        _check_lengths([u.shape[0] for u, _ in experiments], horizon, m + l)
+        L, j = hankel_lq_factor(experiments, horizon)
+        return L / np.sqrt(j), j, m, l
+    from plantwise.linalg import hankel_gram, hankel_r_factor
+
+    if method == "gram":
+        res = hankel_gram(data, horizon, **scale)
+        m, l, j = res.n_inputs, res.n_outputs, res.n_columns
+        _check_columns(j, horizon, m + l)
+        try:
+            return linalg.cholesky(res.gram / j, lower=True), j, m, l
+        except linalg.LinAlgError:
+            warnings.warn(
+                "the Gram of the Hankel data is not numerically positive definite (poorly excited or "
+                "collinear data); falling back to the streaming TSQR, which is stable but reads the data again.",
+                PlantwiseWarning,
+                stacklevel=3,
+            )
+    R, j = hankel_r_factor(data, horizon, **scale)
+    q = R.shape[0] // (2 * horizon)
+    l = _n_outputs(data, q)
+    _check_columns(j, horizon, q)
+    return R.T / np.sqrt(j), j, q - l, l
+
+
+def _n_outputs(data: Any, q: int) -> int:
+    if isinstance(data, IOData):
+        return data.n_outputs
+    from plantwise.data.sources import as_chunk_source
+
+    return as_chunk_source(data).n_outputs
+
+
+def _check_lengths(lengths: list[int], horizon: int, q: int) -> None:
+    short = [k for k, n in enumerate(lengths) if n < 2 * horizon]
+    if short:
+        raise InsufficientDataError(
+            f"experiments {short} are shorter than 2 * horizon = {2 * horizon} samples; "
+            "use a shorter horizon or longer records."
+        )
+    _check_columns(sum(n - 2 * horizon + 1 for n in lengths), horizon, q)
+
+
+def _check_columns(j: int, horizon: int, q: int) -> None:
+    if j < 2 * horizon * q:
+        raise InsufficientDataError(
+            f"{j} Hankel columns for {2 * horizon * q} rows (horizon {horizon}, {q} channels): the data "
+            f"must have at least {2 * horizon * q + 2 * horizon - 1} samples; shorten the horizon or use more data."
+        )
+
+
+# ---------------------------------------------------------- row-space algebra
+def _orth_rows(X: np.ndarray, what: str) -> np.ndarray:
+    """Orthonormal basis (as rows) of the row space of X; ExcitationError if X is rank deficient."""
+    q, r = linalg.qr(X.T, mode="economic")
+    d = np.abs(np.diag(r))
+    if d.size and d.min() <= _RANK_TOL * max(d.max(), np.finfo(float).tiny):
+        raise ExcitationError(
+            f"the {what} rows are rank deficient: the input is not persistently exciting of order "
+            "2 * horizon (constant or collinear inputs, or too little excitation). Excite every input "
+            "(e.g. a PRBS), remove redundant inputs or shorten the horizon."
+        )
+    return q.T
+
+
+def _perp(X: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """Rows of X with their components in the row space spanned by ``basis`` removed."""
+    return X - (X @ basis.T) @ basis
+
+
+def _oblique(Y: np.ndarray, W: np.ndarray, u_basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Y /_U W and F with Y /_U W = F W, where ``u_basis`` spans U (Van Overschee & De Moor, Sec. 1.4)."""
+    Yp, Wp = _perp(Y, u_basis), _perp(W, u_basis)
+    F = linalg.lstsq(Wp @ Wp.T, Wp @ Yp.T)[0].T
+    return F @ W, F
+
+
+def _inv_sqrt_psd(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    w, V = linalg.eigh((M + M.T) / 2)
+    if w.min() <= _RANK_TOL * max(w.max(), np.finfo(float).tiny):
+        raise ExcitationError(
+            "the future outputs are (nearly) collinear once the future inputs are removed, so the CVA "
+            "weight (Y_f Pi_perp Y_f^T)^-1/2 does not exist: CVA needs output noise (or a shorter horizon); "
+            "use MOESP or N4SID on noise-free data."
+        )
+    return (V / np.sqrt(w)) @ V.T, (V * np.sqrt(w)) @ V.T
+
+
+@dataclass
+class _Rows:
+    """Coefficient rows of the Hankel data, by time block and signal."""
+
+    L: np.ndarray
+    m: int
+    l: int
+    horizon: int
+
+    def take(self, kind: str, first: int, last: int) -> np.ndarray:
+        q = self.m + self.l
+        offset, width = (0, self.m) if kind == "u" else (self.m, self.l)
+        idx = [k * q + offset + c for k in range(first, last) for c in range(width)]
+        return self.L[idx]
+
+
+def select_order(singular_values: np.ndarray, n_columns: int, n_inputs: int, n_outputs: int, max_order: int,
+                 criterion: str = "svc") -> int:
+    """Choose the model order from singular values.
+
+    ``"svc"`` (default): Bauer's (2001) criterion s_{n+1}^2 + d(n) log(N) / N with
+    d(n) = n (2 l + m), where s are the canonical correlations between the
+    future outputs and the past (the CVA singular values, in [0, 1]).
+    ``"gap"``: the largest drop log(s_k / s_{k+1}) of the given singular values.
+    """
+    s = np.asarray(singular_values, dtype=float)
+    if criterion == "gap":
+        s = s[: max_order + 1]
+        ratios = np.log(np.maximum(s[:-1], 1e-300)) - np.log(np.maximum(s[1:], 1e-300))
+        return int(np.argmax(ratios[:max_order]) + 1)
+    if criterion == "svc":
+        n = np.arange(1, max_order + 1)
+        s_next = np.r_[s, np.zeros(max_order + 1)][1 : max_order + 1]
+        cost = s_next**2 + n * (2 * n_outputs + n_inputs) * np.log(n_columns) / n_columns
+        return int(n[np.argmin(cost)])
+    raise ModelError(f"order criterion must be 'svc' or 'gap'; got {criterion!r}.")
+
+
+# ------------------------------------------------------------------- the core
+def subspace_id(
+    data: Any,
+    order: int | None = None,
+    horizon: int = 20,
+    weighting: str = "moesp",
+    method: str = "gram",
+    *,
+    stable: bool = False,
+    feedthrough: bool = True,
+    stochastic: bool = True,
+    order_criterion: str | None = None,
+    chunk_size: int | None = None,
+    client: Any = None,
+    scheduler: str | None = None,
+    parallel: bool = False,
+    progress: bool = False,
+) -> SubspaceResult:
+    """Identify a state-space model by a subspace method.
+
+    Parameters
+    ----------
+    data : IOData, tuple (y, u), or a chunk source
+        Input/output data; multi-experiment data are combined without false
+        samples across the joins. Chunk sources (:func:`plantwise.data.as_chunk_source`:
+        memmaps, Parquet, HDF5, Zarr) work with ``method="gram"`` and ``"tsqr"``.
+    order : int, optional
+        Model order n (1 <= n < l * horizon); chosen from the singular values if omitted.
+    horizon : int
+        Number i of block rows of the past and of the future.
+    weighting : {"moesp", "n4sid", "cva"}
+        W1 = I, W2 = Pi_perp(U_f) (PO-MOESP); W1 = W2 = I (N4SID);
+        W1 = (Y_f Pi_perp Y_f^T)^-1/2, W2 = Pi_perp (CVA).
+    method : {"gram", "tsqr", "hankel"}
+        How the data are compressed to L (see the module notes).
+    stable : bool
+        Enforce a stable A (Maciejowski 1995: shift equation padded with zeros); off by default,
+        and an unstable estimate raises a warning.
+    feedthrough : bool
+        Estimate D; False fixes D = 0.
+    stochastic : bool
+        Also estimate the Kalman gain K and the innovation covariance.
+    order_criterion : {"svc", "gap"}, optional
+        How to choose the order when it is not given (:func:`select_order`); "svc"
+        (default) uses the canonical correlations whatever the weighting.
+    chunk_size, client, scheduler, parallel, progress
+        Passed to the Gram/TSQR pass (Dask client or scheduler address, a local
+        cluster with ``parallel=True``, a progress bar).
+
+    Returns
+    -------
+    SubspaceResult
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few samples for the horizon.
+    ExcitationError
+        The inputs are not persistently exciting of order 2 * horizon.
+    ModelError
+        The order is not below l * horizon, or an unknown option.
+
+    Notes
+    -----
+    Cost for ``method="gram"``: one pass of O(N (m+l)^2 i) flops and
+    O(((m+l) i)^2) memory, then O(((m+l) i)^3) for everything after.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from plantwise.data import IOData
+    >>> from plantwise.identify import moesp
+    >>> from plantwise.models import StateSpace
+    >>> true = StateSpace([[0.9, 0.2], [0.0, 0.7]], [[0.0], [1.0]], [[1.0, 0.0]])
+    >>> u = np.random.default_rng(0).standard_normal((2000, 1))
+    >>> fit = moesp(IOData(true.simulate(u), u), order=2, horizon=5, method="hankel")
+    >>> np.round(np.sort(fit.model.poles().real), 6)
+    array([0.7, 0.9])
+    """
+    if weighting not in _WEIGHTINGS:
+        raise ModelError(f"weighting must be one of {_WEIGHTINGS}; got {weighting!r}.")
+    if method not in _METHODS:
+        raise ModelError(f"method must be one of {_METHODS}; got {method!r}.")
+    i = check_order(horizon, "horizon", 1)
+    scale = {"chunk_size": chunk_size, "client": client, "scheduler": scheduler,
+             "parallel": parallel, "progress": progress}
+    L, j, m, l = _coefficients(data, i, method, scale)
+    if order is not None:
+        order = check_order(order, "order", 1)
+        if order >= l * i:
+            raise ModelError(
+                f"order {order} must be below l * horizon = {l * i} (outputs x horizon); "
+                f"use a horizon of at least {order // l + 1}."
+            )
+    rows = _Rows(L, m, l, i)
+    Uf, Up, Yp, Yf = rows.take("u", i, 2 * i), rows.take("u", 0, i), rows.take("y", 0, i), rows.take("y", i, 2 * i)
+    Wp = np.vstack([Up, Yp])
+    uf_basis = _orth_rows(Uf, "future input")
+    _orth_rows(np.vstack([Uf, Up]), "input")
+    O, F = _oblique(Yf, Wp, uf_basis)
+    W1_inv = None
+    orthogonal = F @ _perp(Wp, uf_basis)  # O_i Pi_perp(U_f)
+    canonical = None
+    if weighting == "cva" or (order is None and order_criterion != "gap"):
+        Yf_perp = _perp(Yf, uf_basis)
+        try:
+            W1, W1_inv = _inv_sqrt_psd(Yf_perp @ Yf_perp.T)
+            canonical = linalg.svd(W1 @ orthogonal, compute_uv=False)
+        except ExcitationError:
+            if weighting == "cva":
+                raise
+            order_criterion = "gap"  # noise-free data: no canonical correlations below 1
+    weighted = {"n4sid": O, "moesp": orthogonal, "cva": None if W1_inv is None else W1 @ orthogonal}[weighting]
+    if weighting != "cva":
+        W1_inv = None
+    U, s, _ = linalg.svd(weighted, full_matrices=False)
+    max_order = min(l * i - 1, s.size - 1)
+    if order is None:
+        criterion = order_criterion or "svc"
+        n = select_order(s if criterion == "gap" else canonical, j, m, l, max_order, criterion)
+    else:
+        n = order
+    Gamma = U[:, :n] * np.sqrt(s[:n])
+    if W1_inv is not None:
+        Gamma = W1_inv @ Gamma
+    A, C = _shift_invariance(Gamma, l, stable)
+    T = linalg.lstsq(Uf @ Uf.T, Uf @ Yf.T)[0].T  # Y_f U_f^+ = L31 L11^-1
+    B, D = _input_matrices(A, C, Gamma, T, m, l, i, feedthrough)
+    K = noise = None
+    if stochastic and i < 2:
+        raise ModelError("the Kalman gain needs horizon >= 2; use a longer horizon or stochastic=False.")
+    if stochastic:
+        K, noise = _kalman_gain(rows, A, B, C, D, Gamma, uf_basis, i)
+    if not stable and np.max(np.abs(linalg.eigvals(A))) >= 1.0:
+        warnings.warn(
+            f"the estimated A is unstable (spectral radius {np.max(np.abs(linalg.eigvals(A))):.4g}); "
+            "check the order and horizon, or pass stable=True to enforce stability.",
+            PlantwiseWarning,
+            stacklevel=2,
+        )
+    names = _names(data, m, l)
+    provenance = Provenance(
+        method=weighting,
+        options={"order": n, "horizon": i, "method": method, "stable": stable, "feedthrough": feedthrough,
+                 "singular_values": s.tolist()},
+        data_fingerprint=data.fingerprint() if isinstance(data, IOData) else None,
+        n_samples=j,
+    )
+    Ts = data.Ts if isinstance(data, IOData) else 1.0
+    model = StateSpace(A, B, C, D, Ts=Ts, input_names=names[0], output_names=names[1], provenance=provenance)
+    return SubspaceResult(model, K, noise, s, n, i, weighting, method)
+
+
+def _names(data: Any, m: int, l: int) -> tuple[Any, Any]:
+    if isinstance(data, IOData):
+        return data.input_names, data.output_names
+    names = (getattr(data, "input_names", None), getattr(data, "output_names", None))
+    return tuple(None if v is None or len(v) != k else v for v, k in zip(names, (m, l)))
+
+
+def _shift_invariance(Gamma: np.ndarray, l: int, stable: bool) -> tuple[np.ndarray, np.ndarray]:
+    C = Gamma[:l]
+    if stable:
+        # Maciejowski (1995): Gamma A = [Gamma_down; 0] gives |eig(A)| < 1.
+        target = np.vstack([Gamma[l:], np.zeros((l, Gamma.shape[1]))])
+        A = linalg.lstsq(Gamma, target)[0]
+    else:
+        A = linalg.lstsq(Gamma[:-l], Gamma[l:])[0]
+    return A, C
+
+
+def _observability(A: np.ndarray, C: np.ndarray, blocks: int) -> np.ndarray:
+    out = [C]
+    for _ in range(blocks - 1):
+        out.append(out[-1] @ A)
+    return np.vstack(out) if out else np.zeros((0, A.shape[0]))
+
+
+def _input_matrices(A: np.ndarray, C: np.ndarray, Gamma: np.ndarray, T: np.ndarray, m: int, l: int, i: int,
+                    feedthrough: bool) -> tuple[np.ndarray, np.ndarray]:
+    """B, D from U_2^T T = U_2^T H_i, with H_i the block Toeplitz matrix of D, CB, CAB, ...
+
+    Column block c: U_2^T T_c = M_c D + (sum_{r>c} M_r C A^{r-c-1}) B, with M = U_2^T.
+    """
+    n = A.shape[0]
+    U_full = linalg.svd(Gamma, full_matrices=True)[0]
+    M = U_full[:, n:].T
+    obs = _observability(A, C, i)
+    rows, rhs = [], []
+    for c in range(i):
+        Mc = M[:, c * l : (c + 1) * l]
+        Nc = M[:, (c + 1) * l :] @ obs[: (i - c - 1) * l] if c < i - 1 else np.zeros((M.shape[0], n))
+        rows.append(np.hstack([Mc, Nc]) if feedthrough else Nc)
+        rhs.append(M @ T[:, c * m : (c + 1) * m])
+    sol = linalg.lstsq(np.vstack(rows), np.vstack(rhs))[0]
+    if feedthrough:
+        return sol[l:], sol[:l]
+    return sol, np.zeros((l, m))
+
+
+def _kalman_gain(rows: _Rows, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Gamma: np.ndarray,
+                 uf_basis: np.ndarray, i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """K and the innovation covariance from the residuals of the estimated state sequences."""
+    l = C.shape[0]
+    Wp = np.vstack([rows.take("u", 0, i), rows.take("y", 0, i)])
+    O_i = _oblique(rows.take("y", i, 2 * i), Wp, uf_basis)[0]
+    Uf_minus = rows.take("u", i + 1, 2 * i)
+    Wp_plus = np.vstack([rows.take("u", 0, i + 1), rows.take("y", 0, i + 1)])
+    basis_minus = _orth_rows(Uf_minus, "future input") if Uf_minus.size else np.zeros((0, rows.L.shape[1]))
+    O_next = _oblique(rows.take("y", i + 1, 2 * i), Wp_plus, basis_minus)[0]
+    X_i = linalg.lstsq(Gamma, O_i)[0]
+    X_next = linalg.lstsq(Gamma[:-l], O_next)[0]
+    U_i, Y_i = rows.take("u", i, i + 1), rows.take("y", i, i + 1)
+    resid = np.vstack([X_next - A @ X_i - B @ U_i, Y_i - C @ X_i - D @ U_i])
+    cov = resid @ resid.T
+    n = A.shape[0]
+    Q, S, R = cov[:n, :n], cov[:n, n:], cov[n:, n:]
+    try:
+        P = linalg.solve_discrete_are(A.T, C.T, (Q + Q.T) / 2, (R + R.T) / 2, s=S)
+    except (linalg.LinAlgError, ValueError) as exc:
+        warnings.warn(f"no Kalman gain: the Riccati equation has no stabilizing solution ({exc}).",
+                      PlantwiseWarning, stacklevel=3)
+        return None, None
+    innovation = C @ P @ C.T + R
+    K = linalg.solve(innovation.T, (A @ P @ C.T + S).T).T
+    return K, (innovation + innovation.T) / 2
+
+
+def moesp(data: Any, order: int | None = None, horizon: int = 20, **options: Any) -> SubspaceResult:
+    """PO-MOESP (Verhaegen 1994): :func:`subspace_id` with ``weighting="moesp"``."""
+    return subspace_id(data, order, horizon, weighting="moesp", **options)
+
+
+def n4sid(data: Any, order: int | None = None, horizon: int = 20, **options: Any) -> SubspaceResult:
+    """N4SID (Van Overschee & De Moor 1994): :func:`subspace_id` with ``weighting="n4sid"``."""
+    return subspace_id(data, order, horizon, weighting="n4sid", **options)
+
+
+def cva(data: Any, order: int | None = None, horizon: int = 20, **options: Any) -> SubspaceResult:
+    """CVA (Larimore 1990): :func:`subspace_id` with ``weighting="cva"``."""
+    return subspace_id(data, order, horizon, weighting="cva", **options)

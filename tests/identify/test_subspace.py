@@ -1,0 +1,189 @@
+"""Subspace identification: oracles (textbook projections, the true system), paths, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import linalg
+
+from plantwise.data import IOData
+from plantwise.errors import ExcitationError, InsufficientDataError, ModelError, PlantwiseWarning
+from plantwise.identify import cva, moesp, n4sid, subspace_id
+from plantwise.linalg.hankel import block_hankel
+from plantwise.models import StateSpace
+
+WEIGHTINGS = ["moesp", "n4sid", "cva"]
+METHODS = ["hankel", "gram", "tsqr"]
+
+
+def _system(seed: int, n: int = 4, m: int = 2, l: int = 2, poles=None) -> StateSpace:
+    rng = np.random.default_rng(seed)
+    poles = np.linspace(0.3, 0.9, n) if poles is None else np.asarray(poles)
+    V = rng.standard_normal((n, n))
+    A = V @ np.diag(poles) @ np.linalg.inv(V)
+    return StateSpace(A, rng.standard_normal((n, m)), rng.standard_normal((l, n)), 0.3 * rng.standard_normal((l, m)))
+
+
+def _innovations_data(sys: StateSpace, N: int, seed: int, noise: float = 0.3, K=None) -> IOData:
+    rng = np.random.default_rng(seed)
+    l = sys.n_outputs
+    K = 0.2 * rng.standard_normal((sys.n_states, l)) if K is None else K
+    u = rng.standard_normal((N, sys.n_inputs))
+    e = noise * rng.standard_normal((N, l))
+    inn = StateSpace(sys.A, np.hstack([sys.B, K]), sys.C, np.hstack([sys.D, np.eye(l)]))
+    return IOData(inn.simulate(np.hstack([u, e])), u)
+
+
+def _textbook_singular_values(data: IOData, i: int, weighting: str) -> np.ndarray:
+    """Van Overschee & De Moor's weighted oblique projection on explicit Hankel matrices."""
+    m, l = data.n_inputs, data.n_outputs
+    U = block_hankel(data.u, 2 * i)
+    Y = block_hankel(data.y, 2 * i)
+    j = U.shape[1]
+    Up, Uf, Yp, Yf = U[: m * i], U[m * i :], Y[: l * i], Y[l * i :]
+    Wp = np.vstack([Up, Yp])
+    perp = np.eye(j) - Uf.T @ np.linalg.solve(Uf @ Uf.T, Uf)
+    O = Yf @ perp @ Wp.T @ np.linalg.pinv(Wp @ perp @ Wp.T) @ Wp
+    if weighting == "n4sid":
+        weighted = O
+    elif weighting == "moesp":
+        weighted = O @ perp
+    else:
+        w, V = np.linalg.eigh(Yf @ perp @ Yf.T)
+        weighted = (V / np.sqrt(w)) @ V.T @ O @ perp
+    return linalg.svdvals(weighted) / (1.0 if weighting == "cva" else np.sqrt(j))
+
+
+@pytest.mark.parametrize("weighting", WEIGHTINGS)
+def test_singular_values_equal_the_textbook_projection_on_explicit_hankel_matrices(weighting):
+    data = _innovations_data(_system(0), 400, 1)
+    fit = subspace_id(data, order=4, horizon=5, weighting=weighting, method="hankel")
+    expected = _textbook_singular_values(data, 5, weighting)
+    np.testing.assert_allclose(fit.singular_values, expected[: fit.singular_values.size], rtol=1e-8)
+
+
+@pytest.mark.parametrize("weighting", ["moesp", "n4sid"])
+@pytest.mark.parametrize("method", METHODS)
+def test_noise_free_data_recover_the_true_system(weighting, method):
+    sys = _system(2, n=3, m=2, l=2)
+    u = np.random.default_rng(3).standard_normal((600, 2))
+    data = IOData(sys.simulate(u), u)
+    if method == "gram":
+        # Noise-free data make the Gram singular: the Cholesky fails and TSQR takes over.
+        with pytest.warns(PlantwiseWarning, match="falling back to the streaming TSQR"):
+            fit = subspace_id(data, order=3, horizon=4, weighting=weighting, method=method, stochastic=False)
+    else:
+        fit = subspace_id(data, order=3, horizon=4, weighting=weighting, method=method, stochastic=False)
+    np.testing.assert_allclose(np.sort_complex(fit.model.poles()), np.sort_complex(sys.poles()), rtol=1e-8)
+    omega = np.array([0.0, 0.3, 1.0, 3.0])
+    np.testing.assert_allclose(fit.model.freqresp(omega), sys.freqresp(omega), rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("weighting", WEIGHTINGS)
+@pytest.mark.parametrize("method", ["gram", "tsqr"])
+def test_parsimonious_paths_equal_the_reference_hankel_implementation(weighting, method):
+    data = IOData.merge(_innovations_data(_system(4, n=3, m=2, l=3), 500, 5),
+                        _innovations_data(_system(4, n=3, m=2, l=3), 350, 6))
+    ref = subspace_id(data, order=3, horizon=4, weighting=weighting, method="hankel")
+    fit = subspace_id(data, order=3, horizon=4, weighting=weighting, method=method, chunk_size=97)
+    np.testing.assert_allclose(fit.singular_values, ref.singular_values, rtol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(fit.model.poles()), np.sort_complex(ref.model.poles()), rtol=1e-8)
+    omega = np.linspace(0, np.pi, 7)
+    np.testing.assert_allclose(fit.model.freqresp(omega), ref.model.freqresp(omega), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(fit.noise_covariance, ref.noise_covariance, rtol=1e-7)
+
+
+def test_eigenvalues_converge_to_the_true_ones_as_n_grows():
+    true_poles = np.array([0.95, 0.9, 0.8, 0.7, 0.5, 0.3])
+    sys = _system(7, n=6, m=3, l=3, poles=true_poles)
+    errors = {}
+    for N in (10**4, 10**5):
+        fit = moesp(_innovations_data(sys, N, 8), order=6, horizon=10)
+        est = np.sort(np.abs(fit.model.poles()))
+        errors[N] = np.max(np.abs(est - np.sort(true_poles)))
+    assert errors[10**5] < 0.02, errors
+    assert errors[10**5] < errors[10**4] / 2, errors
+
+
+def test_innovation_covariance_and_kalman_predictor_are_consistent():
+    sys = _system(9, n=3, m=1, l=2)
+    # A - K C must be stable for e to be the innovations (minimum-phase noise model).
+    K = 0.3 * np.asarray(linalg.lstsq(np.asarray(sys.C), np.eye(2))[0]) @ np.diag([1.0, 0.5])
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(sys.A) - K @ np.asarray(sys.C)))) < 1
+    data = _innovations_data(sys, 50_000, 10, noise=0.5, K=K)
+    fit = n4sid(data, order=3, horizon=8)
+    np.testing.assert_allclose(fit.noise_covariance, 0.25 * np.eye(2), atol=0.02)
+    residual = data.y - fit.predict(data, horizon=1)
+    np.testing.assert_allclose(np.cov(residual[100:], rowvar=False), 0.25 * np.eye(2), atol=0.02)
+
+
+def test_order_is_chosen_from_the_canonical_correlations_when_not_given():
+    sys = _system(11, n=4, m=2, l=2)
+    data = _innovations_data(sys, 20_000, 12)
+    for f in (moesp, n4sid, cva):
+        assert f(data, horizon=8).order == 4
+
+
+def test_stable_option_gives_a_stable_model_and_unstable_estimates_warn():
+    sys = _system(13, n=2, m=1, l=1, poles=[0.999, 0.5])
+    data = _innovations_data(sys, 300, 14, noise=2.0)
+    fit = moesp(data, order=2, horizon=10, stable=True)
+    assert np.max(np.abs(fit.model.poles())) < 1.0
+    unstable = StateSpace([[1.02]], [[1.0]], [[1.0]])
+    u = np.random.default_rng(15).standard_normal((200, 1))
+    with pytest.warns(PlantwiseWarning, match="unstable"):
+        moesp(IOData(unstable.simulate(u), u), order=1, horizon=3, method="hankel", stochastic=False)
+
+
+def test_model_carries_provenance_with_singular_values():
+    data = _innovations_data(_system(16), 500, 17)
+    fit = cva(data, order=4, horizon=5)
+    prov = fit.model.provenance
+    assert prov.method == "cva" and prov.options["horizon"] == 5 and prov.options["order"] == 4
+    assert prov.data_fingerprint == data.fingerprint()
+    np.testing.assert_allclose(prov.options["singular_values"], fit.singular_values)
+
+
+def test_innovations_form_simulates_the_data_generating_structure():
+    fit = moesp(_innovations_data(_system(18), 2000, 19), order=4, horizon=6)
+    inn = fit.innovations_form()
+    assert inn.n_inputs == 4 and inn.input_names[-1] == "e@y1"
+
+
+def test_cva_on_noise_free_data_explains_that_it_needs_noise():
+    sys = _system(2, n=3, m=2, l=2)
+    u = np.random.default_rng(3).standard_normal((600, 2))
+    with pytest.raises(ExcitationError, match="CVA needs output noise"):
+        cva(IOData(sys.simulate(u), u), order=3, horizon=4, method="hankel")
+
+
+# ---------------------------------------------------------------- bad input
+def test_horizon_too_long_for_the_data_is_reported():
+    data = _innovations_data(_system(20), 60, 21)
+    with pytest.raises(InsufficientDataError, match="shorten the horizon"):
+        moesp(data, order=2, horizon=10, method="hankel")
+
+
+def test_order_above_outputs_times_horizon_is_rejected():
+    data = _innovations_data(_system(22), 500, 23)
+    with pytest.raises(ModelError, match="below l \\* horizon = 6"):
+        moesp(data, order=6, horizon=3, method="hankel")
+
+
+def test_non_persistently_exciting_input_is_reported():
+    sys = _system(24, n=2, m=2, l=1)
+    u = np.random.default_rng(25).standard_normal((400, 1)) @ np.ones((1, 2))  # two identical inputs
+    data = IOData(sys.simulate(u) + 0.01, u)
+    with pytest.raises(ExcitationError, match="persistently exciting"):
+        moesp(data, order=2, horizon=4, method="hankel")
+
+
+@pytest.mark.parametrize(("kwargs", "fragment"), [
+    ({"weighting": "pem"}, "weighting must be one of"),
+    ({"method": "svd"}, "method must be one of"),
+    ({"horizon": 0}, "horizon must be >= 1"),
+])
+def test_unknown_options_are_rejected(kwargs, fragment):
+    data = _innovations_data(_system(26), 300, 27)
+    with pytest.raises(ModelError, match=fragment):
+        subspace_id(data, order=2, **kwargs)
