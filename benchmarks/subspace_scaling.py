@@ -42,8 +42,10 @@ so every method sees identical data. In a child:
   separate validation record (10^4 samples, its own seed, noisy output), all models simulated by
   plantwise.
 
-Each child runs with ``RLIMIT_AS`` = 16 GiB and a 10-minute timeout (``--quick``: 60 s), and a
-failure (out of memory, timeout, exception) is recorded as such. Before each run the time and
+Every child runs with one BLAS thread (``--blas-threads``; the same for every method, so the Dask
+runs with 1 and 2 single-threaded workers compare with the serial path on one core; multi-threaded
+BLAS on a shared 2-core machine slowed an 800 x 800 SVD 17-fold in a test), ``RLIMIT_AS`` = 16 GiB and a 10-minute timeout (``--quick``: 30 s, and runs
+stop once 160 s are spent, so that the whole run stays under 3 minutes), and a failure (out of memory, timeout, exception) is recorded as such. Before each run the time and
 memory are predicted from the smaller sizes (a power law through the last two finished sizes, or
 linear from one, and at least the size of the explicit Hankel or N x N factors a method forms);
 a run predicted above the limits is skipped with the prediction as the reason.
@@ -86,11 +88,15 @@ SEED, VALIDATION_SEED, N_VALIDATION = 0, 1, 10_000
 SPECTRAL_RADIUS, NOISE_STD = 0.9, 0.1
 WRITE_CHUNK = 1 << 18
 READ_CHUNK = 1 << 16
+BLAS_CHUNK = 1 << 12  # a (2^12 x 2iq) operand is 26 MB
 MEMORY_CAP = 16 * 2**30
-TIME_CAP, QUICK_TIME_CAP = 600.0, 60.0
-QUICK_PREDICTED_CAP = 30.0  # keeps --quick under 3 minutes in total
+TIME_CAP = 600.0
+QUICK_BUDGET, QUICK_TIME_CAP = 160.0, 30.0  # --quick: total seconds of runs, and per run
+CHILD_OVERHEAD = 3.0  # interpreter start, imports, data loading and validation of one child
 SIZES, QUICK_SIZES = [10**4, 10**5, 10**6, 10**7], [10**4, 10**5, 10**6]
-METHODS = ["hankel", "nfoursid", "sippy", "gram", "tsqr", "dask1", "dask2", "blas"]
+# Run order at each N: plantwise's streaming paths and the floor first, so that a --quick run
+# spends its budget on the numbers of the summary line.
+METHODS = ["gram", "blas", "dask1", "dask2", "tsqr", "hankel", "sippy", "nfoursid"]
 PEERS = {"nfoursid": "nfoursid", "sippy": "sippy_unipi"}
 STREAMING = ("gram", "tsqr", "dask1", "dask2")
 LABELS = {
@@ -285,9 +291,9 @@ def _run_streaming(method: str, path: str, n: int, source_kind: str) -> dict[str
 
 
 def _run_blas(n: int) -> dict[str, Any]:
-    """(q x N) @ (N x 2iq) in chunks of READ_CHUNK columns; one random chunk pair, reused."""
+    """(q x N) @ (N x 2iq) in chunks of BLAS_CHUNK columns; one random chunk pair, reused."""
     rng = np.random.default_rng(SEED)
-    c = min(READ_CHUNK, n)
+    c = min(BLAS_CHUNK, n)
     Z, W = rng.standard_normal((Q, c)), rng.standard_normal((c, 2 * HORIZON * Q))
     out = np.zeros((Q, 2 * HORIZON * Q))
     base = _rss_mb()
@@ -327,11 +333,14 @@ def _limit_memory() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP, MEMORY_CAP))
 
 
-def run_child(method: str, n: int, data: Path, timeout: float, source: str = "file") -> dict[str, Any]:
-    """One method at one N in a fresh interpreter with RLIMIT_AS and a timeout."""
+def run_child(method: str, n: int, data: Path, timeout: float, source: str = "file",
+              blas_threads: int | None = 1) -> dict[str, Any]:
+    """One method at one N in a fresh interpreter with RLIMIT_AS, a timeout and a BLAS thread count."""
     payload = json.dumps({"method": method, "n": n, "data": str(data), "source": source})
     here = str(Path(__file__).resolve().parent)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")]))}
+    if blas_threads is not None:
+        env.update({k: str(blas_threads) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")})
     start = time.perf_counter()
     try:
         proc = subprocess.run([sys.executable, __file__, "--worker", payload], capture_output=True, text=True,
@@ -352,38 +361,42 @@ def run_child(method: str, n: int, data: Path, timeout: float, source: str = "fi
 
 def predict(method: str, n: int, done: list[tuple[int, dict[str, Any]]]) -> tuple[float, float]:
     """(time s, peak RSS bytes) at n from the finished smaller sizes of the method."""
-    def power_law(key: str, lo: float, hi: float) -> float:
+    def power_law(value: Any, lo: float, hi: float) -> float:
         if not done:
             return 0.0
         n2, r2 = done[-1]
         p = 1.0
         if len(done) >= 2:
             n1, r1 = done[-2]
-            p = math.log(max(r2[key], 1e-9) / max(r1[key], 1e-9)) / math.log(n2 / n1)
-        return r2[key] * (n / n2) ** min(max(p, lo), hi)
+            p = math.log(max(value(r2), 1e-3) / max(value(r1), 1e-3)) / math.log(n2 / n1)
+        return value(r2) * (n / n2) ** min(max(p, lo), hi)
 
-    time_s = power_law("time_s", 1.0, 3.0)
-    growth = power_law("peak_rss_mb", 0.0, 2.0) * 2**20
-    return time_s, max(growth, _explicit_bytes(method, n))
+    time_s = power_law(lambda r: r["time_s"], 1.0, 3.0)
+    # Scale what the method added to the interpreter's memory, not the interpreter itself.
+    base = done[-1][1]["base_rss_mb"] if done else 0.0
+    rss = (base + power_law(lambda r: r["peak_rss_mb"] - r["base_rss_mb"], 0.0, 2.0)) * 2**20
+    return time_s, max(rss, _explicit_bytes(method, n))
 
 
-def skip_reason(method: str, n: int, results: dict[str, dict[int, dict[str, Any]]], quick: bool) -> str | None:
+def skip_reason(method: str, n: int, results: dict[str, dict[int, dict[str, Any]]],
+                budget: float | None) -> str | None:
+    """Why the run of ``method`` at ``n`` is skipped (``budget``: seconds left of a --quick run), or None."""
     if method in PEERS:
         try:
             __import__(PEERS[method])
         except ImportError:
             return f"skipped: {PEERS[method]} not importable (pip install nfoursid==1.0.2 sippy-unipi==1.0.1)"
     smaller = sorted((k, v) for k, v in results[method].items() if k < n)
-    failed = [k for k, v in smaller if v["status"] == "failed"]
+    failed = [(k, v) for k, v in smaller if v["status"] == "failed"]
     if failed:
-        return f"skipped: failed at N = {failed[0]:.0e}"
+        return f"skipped: failed at N = {failed[0][0]:.0e} ({failed[0][1]['reason'][:60]})"
     time_s, rss = predict(method, n, [(k, v) for k, v in smaller if v["status"] == "ok"])
     if rss > MEMORY_CAP:
         return f"skipped: predicted {rss / 2**30:.0f} GiB"
     if time_s > TIME_CAP:
         return f"skipped: predicted {time_s / 60:.0f} min"
-    if quick and time_s > QUICK_PREDICTED_CAP:
-        return f"skipped: predicted {time_s:.0f} s (over the --quick budget)"
+    if budget is not None and time_s + CHILD_OVERHEAD > min(budget, QUICK_TIME_CAP):
+        return f"skipped: predicted {time_s:.0f} s, {budget:.0f} s left of the --quick budget"
     return None
 
 
@@ -433,10 +446,11 @@ def fit_comparison(results: dict[str, dict[int, dict[str, Any]]], sizes: list[in
 
 
 def print_table(results: dict[str, dict[int, dict[str, Any]]], sizes: list[int]) -> None:
+    order = ["hankel", "nfoursid", "sippy", "gram", "tsqr", "dask1", "dask2", "blas"]
     header = f"{'method':30s} {'N':>9s} {'time (s)':>10s} {'peak RSS (MB)':>14s} {'base (MB)':>10s} {'fit':>8s}  note"
     print(header)
     print("-" * len(header))
-    for method in METHODS:
+    for method in order:
         for n in sizes:
             r = results[method].get(n)
             if r is None:
@@ -477,6 +491,7 @@ def save_figure(results: dict[str, dict[int, dict[str, Any]]], folder: Path, nam
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
     ax_t.set_title(f"MOESP, m = l = {N_INPUTS}, n = {ORDER}, i = {HORIZON}")
+    ax_t.legend(fontsize=7, loc="upper left")
     ax_m.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     folder.mkdir(parents=True, exist_ok=True)
@@ -493,6 +508,8 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=METHODS)
     parser.add_argument("--source", choices=["file", "memmap"], default="file",
                         help="how the streaming paths read the data: plain reads (default) or memmaps")
+    parser.add_argument("--blas-threads", type=int, default=1,
+                        help="BLAS threads of every child (default 1; 0 leaves the library default)")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
@@ -503,9 +520,10 @@ def main() -> None:
         print(json.dumps(subspace_scaling.worker(json.loads(args.worker))))
         return
     sizes = QUICK_SIZES if args.quick else SIZES
-    timeout = QUICK_TIME_CAP if args.quick else TIME_CAP
     name = "subspace_scaling" + ("_quick" if args.quick else "") + ("_memmap" if args.source == "memmap" else "")
+    threads = args.blas_threads or None
     results: dict[str, dict[int, dict[str, Any]]] = {m: {} for m in METHODS}
+    load_start = os.getloadavg()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="plantwise-subspace-") as tmp:
         data = Path(tmp)
@@ -515,8 +533,11 @@ def main() -> None:
               f"{time.perf_counter() - t0:.1f} s", flush=True)
         for n in sizes:
             for method in args.methods:
-                reason = skip_reason(method, n, results, args.quick)
-                r = {"status": "skipped", "reason": reason} if reason else run_child(method, n, data, timeout, args.source)
+                budget = QUICK_BUDGET - (time.perf_counter() - t0) if args.quick else None
+                reason = skip_reason(method, n, results, budget)
+                timeout = min(QUICK_TIME_CAP, budget) if budget is not None else TIME_CAP
+                r = {"status": "skipped", "reason": reason} if reason else run_child(method, n, data, timeout,
+                                                                                      args.source, threads)
                 results[method][n] = r
                 shown = f"{r['time_s']:.3f} s, {r['peak_rss_mb']:.0f} MB" if r["status"] == "ok" else r["reason"]
                 print(f"  N = {n:.0e} {method:9s} {shown}", flush=True)
@@ -525,8 +546,11 @@ def main() -> None:
         "system": {"states": N_STATES, "inputs": N_INPUTS, "outputs": N_OUTPUTS, "horizon": HORIZON,
                    "order": ORDER, "seed": SEED, "spectral_radius": SPECTRAL_RADIUS, "noise_std": NOISE_STD},
         "sizes": sizes,
-        "limits": {"memory_bytes": MEMORY_CAP, "timeout_s": timeout},
+        "limits": {"memory_bytes": MEMORY_CAP, "timeout_s": QUICK_TIME_CAP if args.quick else TIME_CAP,
+                   "quick_budget_s": QUICK_BUDGET if args.quick else None},
         "streaming_source": args.source,
+        "blas_threads": threads,
+        "load_average_start_end": [load_start[0], os.getloadavg()[0]],
         "results": {m: {str(n): r for n, r in v.items()} for m, v in results.items()},
         "fit_comparison": fit_comparison(results, sizes),
         "summary": summary(results, sizes),

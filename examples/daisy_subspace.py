@@ -29,22 +29,29 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
-import sys
-import time
-import warnings
-from dataclasses import dataclass
-from pathlib import Path
+import os
 
-import numpy as np
+# Single-threaded BLAS unless the environment says otherwise: the matrices here are small, and on a
+# shared two-core machine threaded OpenBLAS made the calls many times slower.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
 
-from plantwise.data import IOData
-from plantwise.data.daisy import DAISY_SETS, load_daisy
-from plantwise.errors import PlantwiseError, PlantwiseWarning
-from plantwise.identify import subspace_id
-from plantwise.models import nrmse_fit
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from plantwise.data import IOData  # noqa: E402
+from plantwise.data.daisy import DAISY_SETS, load_daisy  # noqa: E402
+from plantwise.errors import PlantwiseError, PlantwiseWarning  # noqa: E402
+from plantwise.identify import subspace_id  # noqa: E402
+from plantwise.models import nrmse_fit  # noqa: E402
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 OUTPUT = REPOSITORY / "examples" / "output" / "daisy_subspace"

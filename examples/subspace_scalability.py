@@ -19,10 +19,14 @@ Time is the best of a few repeats of the whole call (wall clock). Memory is the
 tracemalloc peak of one more call (NumPy's allocations, including the Hankel
 matrix and the factorization's copies; the data themselves exist before the
 call and are not counted), and the growth of the process's peak RSS during that
-call (``VmHWM`` after resetting it via ``/proc/self/clear_refs``) as a check.
+call (``VmHWM`` after resetting it via ``/proc/self/clear_refs``) as a check,
+in the JSON only: it is 0 when the call fits in pages the process already holds.
+BLAS is single-threaded (``OPENBLAS_NUM_THREADS=1`` unless set): the comparison
+is of algorithms, and threaded BLAS timings were erratic on a shared machine.
 Dashed lines are the seed's formulas: FLAMs N P^2 - P^3/3 (orthogonal
-triangularization) and P^3/6 (Cholesky) on the right axis, memory (m + l) j N
-= P N / 2... here P N (the Hankel matrix, 8 bytes an element) and P^2 (the Gram).
+triangularization) and P^3/6 (Cholesky) on the right axis, and memory
+(m + l) j N = P N elements (the Hankel matrix) and P^2 (the Gram), at 8 bytes
+an element.
 The dotted line is the one-pass Gram cost N q^2 2i FLAM that the seed's count
 leaves out.
 
@@ -37,20 +41,27 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import json
-import time
-import tracemalloc
-import warnings
-from collections.abc import Callable
-from pathlib import Path
+import os
 
-import numpy as np
+# Both methods run with single-threaded BLAS unless the environment says otherwise: on a shared
+# two-core machine multi-threaded OpenBLAS made the same call 10-100 times slower, and erratically.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
 
-from plantwise.data import IOData
-from plantwise.errors import PlantwiseWarning
-from plantwise.identify import subspace_id
-from plantwise.models import StateSpace
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+import tracemalloc  # noqa: E402
+import warnings  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from plantwise.data import IOData  # noqa: E402
+from plantwise.errors import PlantwiseWarning  # noqa: E402
+from plantwise.identify import subspace_id  # noqa: E402
+from plantwise.models import StateSpace  # noqa: E402
 
 OUTPUT = Path(__file__).resolve().parents[1] / "examples" / "output" / "subspace_scalability"
 ORDER, HORIZON = 10, 12
@@ -172,10 +183,6 @@ def _plot_panel(ax_t, ax_m, x: list[float], points: list[dict], methods: tuple[s
         ax_t.plot(x, [p[method]["seconds"] for p in points], "o-", color=COLORS[method], label=LABELS[method])
         ax_m.plot(x, [p[method]["peak_bytes"] / 2**20 for p in points], "o-", color=COLORS[method],
                   label=f"{LABELS[method]}, tracemalloc peak")
-        rss = [p[method]["rss_growth_bytes"] for p in points]
-        if all(r is not None for r in rss):
-            ax_m.plot(x, [r / 2**20 for r in rss], "x:", color=COLORS[method], alpha=0.6,
-                      label=f"{method}: peak RSS growth")
     flam = ax_t.twinx()
     flam.plot(x, [p["flam_standard"] for p in points], "--", color=COLORS["hankel"],
               label="seed: N P^2 - P^3/3 (triangularization)")
@@ -224,13 +231,13 @@ def save_figure(points: list[dict], x: list[float], methods: tuple[str, ...], xl
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer points, N up to 3e4, one repeat")
+    parser.add_argument("--quick", action="store_true", help="fewer points, N up to 3e4, best of 2")
     args = parser.parse_args(argv)
     OUTPUT.mkdir(parents=True, exist_ok=True)
     methods = METHODS if gram_available() else ("hankel",)
     sizes = (1, 2, 4, 6, 8, 10) if args.quick else (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
     lengths = (1000, 3000, 10_000, 30_000) if args.quick else (1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000)
-    repeats = 1 if args.quick else 3
+    repeats = 2 if args.quick else 3
     run_point(2, 2, 500, methods, 1)  # warm-up: imports and the simulation kernel's compilation
 
     by_size = [run_point(k, k, 10_000, methods, repeats) for k in sizes]
@@ -249,6 +256,7 @@ def main(argv: list[str] | None = None) -> dict:
         "gram_available": "gram" in methods,
         "order": ORDER,
         "horizon": HORIZON,
+        "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
         "figures": [str(f.relative_to(OUTPUT.parents[2])) for f in figures],
         "by_channels": [_compact(p, methods) for p in by_size],
         "by_samples": [_compact(p, methods) for p in by_length],

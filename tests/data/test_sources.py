@@ -282,6 +282,10 @@ def test_one_shot_stream_refuses_a_second_pass():
     assert len(list(src.chunks())) == 1
     with pytest.raises(DataError, match="already read"):
         list(src.chunks())
+    again = StreamSource(iter([{"a": np.ones(3), "b": np.zeros(3)}]), inputs=["a"], outputs=["b"])
+    list(as_chunk_source(again).experiments[0].chunks())
+    with pytest.raises(DataError, match="already read"):  # the labelled copy used the one pass
+        list(again.chunks())
 
 
 def test_stream_missing_column_is_named():

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import linalg
 
 from plantwise.data import IOData
 from plantwise.errors import ExcitationError, InsufficientDataError, ModelError, PlantwiseWarning
 from plantwise.identify import cva, moesp, n4sid, subspace_id
 from plantwise.linalg.hankel import block_hankel
-from plantwise.models import StateSpace
+from plantwise.models import StateSpace, nrmse_fit
 
 WEIGHTINGS = ["moesp", "n4sid", "cva"]
 METHODS = ["hankel", "gram", "tsqr"]
@@ -91,6 +95,36 @@ def test_parsimonious_paths_equal_the_reference_hankel_implementation(weighting,
     omega = np.linspace(0, np.pi, 7)
     np.testing.assert_allclose(fit.model.freqresp(omega), ref.model.freqresp(omega), rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(fit.noise_covariance, ref.noise_covariance, rtol=1e-7)
+
+
+@settings(max_examples=15, deadline=None)
+@given(chunk=st.integers(3, 400), weighting=st.sampled_from(WEIGHTINGS), method=st.sampled_from(["gram", "tsqr"]))
+def test_any_chunk_size_gives_the_reference_result(chunk, weighting, method):
+    data = _innovations_data(_system(28, n=2, m=1, l=2), 420, 29)
+    ref = subspace_id(data, order=2, horizon=3, weighting=weighting, method="hankel", input_estimate="moesp")
+    fit = subspace_id(data, order=2, horizon=3, weighting=weighting, method=method, chunk_size=chunk,
+                      input_estimate="moesp")
+    np.testing.assert_allclose(fit.singular_values, ref.singular_values, rtol=1e-8)
+    omega = np.linspace(0, np.pi, 5)
+    np.testing.assert_allclose(fit.model.freqresp(omega), ref.model.freqresp(omega), rtol=1e-8, atol=1e-10)
+
+
+def test_input_regression_rescues_the_cd_player_arm_where_small_factors_fail():
+    # Real data (DaISy CD player arm): A, C are fine but the small-factor B, D are not.
+    daisy = pytest.importorskip("plantwise.data.daisy")
+    try:
+        data = daisy.load_daisy("CD_player_arm").detrend("constant")
+    except Exception as exc:  # the shared data folder is not on every machine
+        pytest.skip(f"DaISy data not available: {exc}")
+    est, val = data.split(2 / 3)
+    fits = {}
+    for how in ("moesp", "regression"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PlantwiseWarning)
+            model = moesp(est, order=8, horizon=10, input_estimate=how, stochastic=False).model
+        y = model.simulate(val.u)
+        fits[how] = np.mean([nrmse_fit(val.y[:, k], y[:, k]) for k in range(val.n_outputs)])
+    assert fits["regression"] > 60 and fits["moesp"] < 0, fits
 
 
 def test_eigenvalues_converge_to_the_true_ones_as_n_grows():

@@ -78,8 +78,11 @@ class Chunk(NamedTuple):
 class ExperimentSource(ABC):
     """One experiment, read in order as chunks of consecutive samples.
 
-    Subclasses say how raw rows are read (:meth:`_iter_raw`, and :meth:`_read_raw`
-    where the storage has random access); this class validates every chunk.
+    Subclasses say how raw rows are read and this class validates every chunk: a
+    subclass calls ``super().__init__(n_inputs, n_outputs, n_samples, input_names,
+    output_names, name)`` (``n_samples`` and the names may be ``None``), implements
+    ``_iter_raw(chunk_size)`` yielding raw ``(u, y)`` pairs in order, and, with
+    ``random_access = True``, ``_read_raw(start, stop)``.
 
     Attributes
     ----------
@@ -107,7 +110,11 @@ class ExperimentSource(ABC):
             raise DataError("a source needs at least one input or output channel; it has none.")
         self._inputs = check_names(input_names, n_inputs, "u", "input_names")
         self._outputs = check_names(output_names, n_outputs, "y", "output_names")
-        self._named = input_names is not None or output_names is not None
+        # Default names (u0, y0, ...) say nothing about the channels, as with bare arrays.
+        self._named = (self._inputs, self._outputs) != (
+            check_names(None, n_inputs, "u", ""),
+            check_names(None, n_outputs, "y", ""),
+        )
         self._n = n_samples
         self._name = name
         self._label = "experiment 0" + ("" if name is None else f" ({name!r})")
@@ -651,7 +658,8 @@ class StreamSource(ExperimentSource):
         name: str | None = None,
     ) -> None:
         self._factory = chunks if callable(chunks) else None
-        self._once = None if callable(chunks) else chunks
+        # A list, so that the labelled copies made by ChunkSource share the one pass.
+        self._once: list[Iterable[Any]] = [] if callable(chunks) else [chunks]
         self._in_cols = [inputs] if isinstance(inputs, str) else list(inputs)
         self._out_cols = [outputs] if isinstance(outputs, str) else list(outputs)
         super().__init__(len(self._in_cols), len(self._out_cols), None, self._in_cols, self._out_cols, name)
@@ -659,8 +667,8 @@ class StreamSource(ExperimentSource):
     def _iter_raw(self, chunk_size: int) -> Iterator[tuple[Any, Any]]:
         if self._factory is not None:
             items = self._factory()
-        elif self._once is not None:
-            items, self._once = self._once, None
+        elif self._once:
+            items = self._once.pop()
         else:
             raise DataError(
                 f"the stream of {self._label} was already read; pass a callable that returns a "

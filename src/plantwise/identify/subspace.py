@@ -22,7 +22,7 @@ L. Three ways to get L, one algorithm after it:
 
 After L: the weighted SVD, the order, A and C by shift invariance of the
 extended observability matrix, B and D by least squares on the small factors
-(Verhaegen 1994: U_2^T Y_f U_f^+ = U_2^T H_i), and the Kalman gain from the
+(Verhaegen 1994: U_2^T T = U_2^T H_i, T the U_f part of the regression of Y_f on [U_f; W_p]), and the Kalman gain from the
 residuals of the state sequences X_i, X_{i+1} (Van Overschee & De Moor 1996,
 Sec. 4.3.4, "robust" algorithm), all on matrices of size O((m+l) i).
 
@@ -53,6 +53,7 @@ from plantwise.errors import (
     ModelError,
     NumericalError,
     PlantwiseWarning,
+    StabilityError,
 )
 from plantwise.models import Provenance, StateSpace
 from plantwise.validation import check_order
@@ -62,6 +63,7 @@ __all__ = ["SubspaceResult", "subspace_id", "moesp", "n4sid", "cva", "select_ord
 _WEIGHTINGS = ("moesp", "n4sid", "cva")
 _METHODS = ("gram", "tsqr", "hankel")
 _RANK_TOL = 1e-10
+_REGRESSION_LIMIT = 5e7
 
 
 @dataclass(frozen=True)
@@ -292,6 +294,7 @@ def subspace_id(
     scheduler: str | None = None,
     parallel: bool = False,
     progress: bool = False,
+    input_estimate: str = "auto",
 ) -> SubspaceResult:
     """Identify a state-space model by a subspace method.
 
@@ -319,7 +322,16 @@ def subspace_id(
         Also estimate the Kalman gain K and the innovation covariance.
     order_criterion : {"svc", "gap"}, optional
         How to choose the order when it is not given (:func:`select_order`); "svc"
-        (default) uses the canonical correlations whatever the weighting.
+        (default) uses the canonical correlations whatever the weighting, and falls back to
+        "gap" when none of them drops below 0.99 within the admissible orders.
+    input_estimate : {"auto", "moesp", "regression"}
+        How B and D are found once A and C are known. "moesp": least squares on the small
+        factors, U_2^T T = U_2^T H_i (no further pass over the data); "regression": least
+        squares of the measured outputs on the simulated responses to each entry of B, D
+        and the initial state of every experiment (seed Sec. 2.5.1 step 5; robust to
+        colored inputs and orders below the truth, costs O(N l n (m + 1)) memory).
+        "auto" uses the regression for in-memory data of moderate size (below 5e7
+        regressor entries) when A is stable, the small factors otherwise.
     chunk_size, client, scheduler, parallel, progress
         Passed to the Gram/TSQR pass (Dask client or scheduler address, a local
         cluster with ``parallel=True``, a progress bar).
@@ -394,6 +406,10 @@ def subspace_id(
     max_order = min(l * i - 1, s.size - 1)
     if order is None:
         criterion = order_criterion or "svc"
+        if criterion == "svc" and canonical[min(max_order, canonical.size - 1)] > 0.99:
+            # No canonical correlation falls off within the admissible orders (horizon short for the
+            # dynamics): SVC would be decided by its penalty alone, so take the largest gap instead.
+            criterion = "gap"
         n = select_order(s if criterion == "gap" else canonical, j, m, l, max_order, criterion)
     else:
         n = order
@@ -401,8 +417,23 @@ def subspace_id(
     if W1_inv is not None:
         Gamma = W1_inv @ Gamma
     A, C = _shift_invariance(Gamma, l, stable)
-    T = linalg.lstsq(Uf @ Uf.T, Uf @ Yf.T)[0].T  # Y_f U_f^+ = L31 L11^-1
+    # PO-MOESP (Verhaegen 1994): the U_f part of the regression of Y_f on [U_f; W_p]; with W_p in
+    # the regressors the states X_f (a function of the past) do not leak into T through colored inputs.
+    joint = np.vstack([Uf, Wp])
+    T = linalg.lstsq(joint @ joint.T, joint @ Yf.T)[0].T[:, : Uf.shape[0]]
     B, D = _input_matrices(A, C, Gamma, T, m, l, i, feedthrough)
+    if input_estimate not in ("auto", "moesp", "regression"):
+        raise ModelError(f"input_estimate must be 'auto', 'moesp' or 'regression'; got {input_estimate!r}.")
+    if input_estimate != "moesp" and isinstance(data, IOData):
+        size = data.n_samples * l * (A.shape[0] * (m + data.n_experiments) + l * m)
+        stable_A = np.max(np.abs(linalg.eigvals(A))) < 1.0
+        if input_estimate == "regression" and not stable_A:
+            raise StabilityError(
+                "input_estimate='regression' simulates the responses of A, which is unstable here; "
+                "pass stable=True, another order, or input_estimate='moesp'."
+            )
+        if stable_A and (input_estimate == "regression" or size <= _REGRESSION_LIMIT):
+            B, D = _input_regression(A, C, data, feedthrough)
     K = noise = None
     if stochastic and i < 2:
         raise ModelError("the Kalman gain needs horizon >= 2; use a longer horizon or stochastic=False.")
@@ -473,6 +504,43 @@ def _input_matrices(A: np.ndarray, C: np.ndarray, Gamma: np.ndarray, T: np.ndarr
     if feedthrough:
         return sol[l:], sol[:l]
     return sol, np.zeros((l, m))
+
+
+def _input_regression(A: np.ndarray, C: np.ndarray, data: IOData, feedthrough: bool) -> tuple[np.ndarray, np.ndarray]:
+    """B, D (and per-experiment initial states) by linear least squares on the outputs.
+
+    y(t) = C A^t x0 + sum_{r,j} b_rj (C xi_rj)(t) + D u(t), with xi_rj the state of
+    (A, e_r) driven by u_j: linear in (B, D, x0).
+    """
+    n, l = A.shape[0], C.shape[0]
+    m, E = data.n_inputs, data.n_experiments
+    blocks, targets = [], []
+    for e, exp in enumerate(data.experiments):
+        N = exp.n_samples
+        cols = []
+        for j in range(m):
+            for r in range(n):
+                unit = np.zeros((n, 1))
+                unit[r] = 1.0
+                cols.append(StateSpace(A, unit, C, Ts=1.0).simulate(exp.u[:, j]))
+        if feedthrough:
+            for j in range(m):
+                for k in range(l):
+                    col = np.zeros((N, l))
+                    col[:, k] = exp.u[:, j]
+                    cols.append(col)
+        free = np.zeros((N, l, n * E))
+        x = np.eye(n)
+        for t in range(N):
+            free[t, :, e * n : (e + 1) * n] = C @ x
+            x = A @ x
+        phi = np.concatenate([np.stack(cols, axis=2), free], axis=2) if cols else free
+        blocks.append(phi.reshape(N * l, -1))
+        targets.append(exp.y.reshape(-1))
+    theta = linalg.lstsq(np.vstack(blocks), np.concatenate(targets))[0]
+    B = theta[: n * m].reshape(m, n).T
+    D = theta[n * m : n * m + l * m].reshape(m, l).T if feedthrough else np.zeros((l, m))
+    return B, D
 
 
 def _kalman_gain(rows: _Rows, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Gamma: np.ndarray,

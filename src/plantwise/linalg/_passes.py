@@ -109,7 +109,8 @@ def dask_client(client: Any = None, scheduler: str | None = None, parallel: bool
         if not isinstance(scheduler, str):
             raise ModelError(f"scheduler must be an address such as 'tcp://host:8786'; got {scheduler!r}.")
         try:
-            own = distributed.Client(scheduler, timeout="10s")
+            # The connect timeout is Dask's setting distributed.comm.timeouts.connect.
+            own = distributed.Client(scheduler)
         except (OSError, TimeoutError) as exc:
             raise PlantwiseError(
                 f"cannot reach the Dask scheduler at {scheduler!r} ({exc}); start one with "
@@ -119,8 +120,9 @@ def dask_client(client: Any = None, scheduler: str | None = None, parallel: bool
             yield own
         return
     with (
+        # Loopback only, and a free port for the dashboard (8787 may belong to another cluster).
         distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
         ) as cluster,
         distributed.Client(cluster) as own,
     ):

@@ -34,7 +34,7 @@ from plantwise.validation import as_matrix, as_signal, check_order
 __all__ = ["GramResult", "hankel_gram", "lagged_correlations", "block_toeplitz", "hankel_edge_terms"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class GramResult:
     """The Gram H H^T of the stacked block-Hankel data matrix and what it was made of.
 
@@ -312,6 +312,10 @@ def hankel_gram(
     O(chunk_size q + (q i)^2); O(i^2 q^2) more per experiment for E. On a cluster
     each task reads its own rows (portable sources: files, memmaps) or is sent
     its chunk, and the partial products are summed in a tree on the workers.
+
+    ``parallel=True`` starts worker processes, so a script that uses it needs the usual
+    ``if __name__ == "__main__":`` guard. Chunks should hold well over 2iq samples
+    (the default does): each chunk's share costs O((q i)^2) memory whatever its length.
 
     Summing squares squares the condition number; where the data are poorly
     excited use :func:`plantwise.linalg.tsqr.hankel_r_factor`, which gives the
