@@ -189,20 +189,24 @@ def _serial(
 
 def _tasks(
     source: ChunkSource, overlap: int, kernel: Kernel, args: tuple[Any, ...], edges: list[Edges]
-) -> Iterator[tuple[Callable[..., Any], tuple[Any, ...], int]]:
-    """Yield ``(function, arguments, samples)`` for each chunk task, experiment by experiment."""
+) -> Iterator[tuple[Callable[..., Any], tuple[np.ndarray, ...], tuple[Any, ...], int]]:
+    """Yield ``(function, arrays, arguments, samples)`` per chunk task, experiment by experiment.
+
+    The task is ``function(*arrays, *arguments)``; ``arrays`` are data read here, to be
+    sent to the cluster.
+    """
     size = source.chunk_size
     for exp, exp_edges in zip(source.experiments, edges, strict=True):
         n = exp.n_samples
         if exp.portable and exp.random_access and n is not None:
             for start in range(0, n, size):
                 first, stop = max(0, start - overlap), min(n, start + size)
-                yield _read_and_run, (exp, first, stop, start - first, kernel, args), stop - start
+                yield _read_and_run, (), (exp, first, stop, start - first, kernel, args), stop - start
             head, tail = exp.read(0, min(overlap, n)), exp.read(max(0, n - overlap), n)
             exp_edges.n, exp_edges.head, exp_edges.tail = n, _z(*head), _z(*tail)
         else:
             for prefix, u, y in feed(exp, size, overlap, exp_edges):
-                yield kernel, (prefix, u, y, *args), u.shape[0]
+                yield kernel, (prefix, u, y), args, u.shape[0]
 
 
 def _distributed(
@@ -221,16 +225,18 @@ def _distributed(
     tasks = _tasks(source, overlap, kernel, args, edges)
     pending = distributed.as_completed()
     samples: dict[str, int] = {}
-    live: list[Any] = []
+    live: set[Any] = set()  # futures not yet combined; dropping a reference frees it on the worker
 
     def submit_next() -> bool:
         task = next(tasks, None)
         if task is None:
             return False
-        function, arguments, rows = task
-        future = client.submit(function, *arguments, pure=False)
+        function, arrays, arguments, rows = task
+        # Scattered rather than embedded in the task, as Dask recommends for data.
+        shipped = client.scatter(list(arrays), hash=False) if arrays else []
+        future = client.submit(function, *shipped, *arguments, pure=False)
         samples[future.key] = rows
-        live.append(future)
+        live.add(future)
         pending.add(future)
         return True
 
@@ -249,7 +255,8 @@ def _distributed(
                     held = future
                 else:
                     combined = client.submit(combine, held, future, pure=False)
-                    live.append(combined)
+                    live.add(combined)
+                    live.difference_update((held, future))
                     pending.add(combined)
                     held = None
         return None if held is None else held.result()

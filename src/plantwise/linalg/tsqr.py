@@ -23,8 +23,10 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy import linalg
+from scipy.linalg import lapack
 
 from plantwise.data.sources import as_chunk_source
+from plantwise.errors import NumericalError
 from plantwise.linalg._passes import run_pass
 from plantwise.validation import check_order
 
@@ -32,7 +34,7 @@ __all__ = ["hankel_r_factor"]
 
 
 def _qr_rows(width: int) -> int:
-    """Window rows per QR: a few times the width keeps the re-factored running R a small overhead."""
+    """Window rows folded into the running R at a time: a few times its width, a few MB."""
     return max(1024, 4 * width)
 
 
@@ -42,10 +44,37 @@ def _r(a: np.ndarray) -> np.ndarray:
     return linalg.qr(a, mode="raw", overwrite_a=True, check_finite=False)[1]
 
 
+def _triangle_qr(R: np.ndarray, B: np.ndarray, triangular: bool) -> np.ndarray:
+    """R factor of [R; B] for a square upper-triangular R, by LAPACK's triangular-pentagonal QR.
+
+    dtpqrt never touches the zeros of R (nor, for an upper-triangular B, those of B): for
+    a block of m rows it costs 2 m n^2 flops instead of 2 (m + n) n^2 for the QR of the stack.
+    """
+    n = R.shape[1]
+    out, _, _, info = lapack.dtpqrt(
+        n if triangular else 0, min(64, n), np.asfortranarray(R), np.asfortranarray(B),
+        overwrite_a=1, overwrite_b=1,
+    )
+    if info != 0:
+        raise NumericalError(f"LAPACK dtpqrt failed (info={info}) on the stacked R factors.")
+    return np.triu(out)
+
+
+def _fold(R: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """R factor of [R; rows] for a running R and a block of new rows."""
+    if R.shape[0] < R.shape[1]:  # R not yet square (fewer rows so far than columns)
+        stacked = np.vstack([R, rows])
+        return stacked if stacked.shape[0] == 0 else _r(stacked)
+    return _triangle_qr(R, rows, triangular=False)
+
+
 def _stack_r(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
     """R of [r1; r2]: the TSQR combination step."""
-    stacked = np.vstack([r1, r2])
-    return stacked if stacked.shape[0] == 0 else _r(stacked)
+    if r1.shape[0] < r2.shape[0]:
+        r1, r2 = r2, r1
+    if r1.shape[0] == r2.shape[0] == r1.shape[1]:
+        return _triangle_qr(r1, r2, triangular=True)
+    return _fold(r1, r2)
 
 
 def _chunk_r(prefix: np.ndarray, u: np.ndarray, y: np.ndarray, lags: int) -> np.ndarray:
@@ -54,15 +83,14 @@ def _chunk_r(prefix: np.ndarray, u: np.ndarray, y: np.ndarray, lags: int) -> np.
     q = z.shape[1]
     width = lags * q
     count = z.shape[0] - lags + 1
+    R = np.zeros((0, width))
     if count <= 0:
-        return np.zeros((0, width))
+        return R
     # Row t of the view is z(t..t+lags-1) flattened: consecutive in memory, no copy.
     windows = sliding_window_view(z.ravel(), width)[::q]
     step = _qr_rows(width)
-    R = None
     for start in range(0, count, step):
-        rows = windows[start : start + step]
-        R = _r(np.array(rows)) if R is None else _stack_r(R, rows)
+        R = _fold(R, windows[start : start + step])
     return R
 
 
@@ -105,10 +133,13 @@ def hankel_r_factor(
 
     Notes
     -----
-    Householder QR of window blocks of a few times 2iq rows, each stacked under the
-    running R: O(j (q i)^2) flops, twice as many as H H^T itself and i times those
-    of the Gram pass, but without squaring the condition number. Memory
-    O(chunk_size q + (q i)^2).
+    Blocks of 4 * 2iq window rows are folded into the running R by LAPACK's
+    triangular-pentagonal QR (dtpqrt), which leaves the zeros of R alone:
+    2 j (2iq)^2 flops in all, as many as the QR of H^T in one piece, and about i
+    times those of the Gram pass, but without squaring the condition number.
+    Memory O(chunk_size q + (q i)^2). On a cluster each task factors its chunk
+    the same way and pairs of R factors are combined by the triangular-triangular
+    variant of dtpqrt.
 
     Examples
     --------
