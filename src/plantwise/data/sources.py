@@ -482,10 +482,12 @@ class _DatasetPair(ExperimentSource):
         path: PathLike,
         u_key: str | None,
         y_key: str,
-        input_names: Sequence[str] | None,
-        output_names: Sequence[str] | None,
-        name: str | None,
+        *,
+        input_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+        name: str | None = None,
     ) -> None:
+        path = _file(path)
         self._path = path
         self._keys = (u_key, y_key)
         with self._opened() as group:
@@ -555,18 +557,6 @@ class HDF5Source(_DatasetPair):
 
     _kind = "HDF5 dataset"
 
-    def __init__(
-        self,
-        path: PathLike,
-        u_key: str | None,
-        y_key: str,
-        *,
-        input_names: Sequence[str] | None = None,
-        output_names: Sequence[str] | None = None,
-        name: str | None = None,
-    ) -> None:
-        super().__init__(_file(path), u_key, y_key, input_names, output_names, name)
-
     def _opened(self) -> Any:
         h5py = import_optional("h5py", "scale")
         try:
@@ -580,7 +570,7 @@ class ZarrSource(_DatasetPair):
 
     Parameters
     ----------
-    store : str or path-like
+    path : str or path-like
         The Zarr group (a directory store).
     u_key, y_key : str
         Array paths in the group of the inputs (``None``: no inputs) and the outputs.
@@ -599,18 +589,6 @@ class ZarrSource(_DatasetPair):
     """
 
     _kind = "Zarr array"
-
-    def __init__(
-        self,
-        store: PathLike,
-        u_key: str | None,
-        y_key: str,
-        *,
-        input_names: Sequence[str] | None = None,
-        output_names: Sequence[str] | None = None,
-        name: str | None = None,
-    ) -> None:
-        super().__init__(_file(store), u_key, y_key, input_names, output_names, name)
 
     def _opened(self) -> Any:
         zarr = import_optional("zarr", "scale")
