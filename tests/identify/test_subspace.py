@@ -221,3 +221,19 @@ def test_unknown_options_are_rejected(kwargs, fragment):
     data = _innovations_data(_system(26), 300, 27)
     with pytest.raises(ModelError, match=fragment):
         subspace_id(data, order=2, **kwargs)
+
+
+def test_parquet_source_gives_the_in_memory_result_with_its_channel_names(tmp_path):
+    import pandas as pd
+
+    from plantwise.data import ParquetSource
+
+    data = _innovations_data(_system(32, n=3, m=2, l=2), 3000, 33)
+    frame = pd.DataFrame(np.hstack([data.u, data.y]), columns=["valve", "fuel", "flow", "level"])
+    frame.to_parquet(tmp_path / "plant.parquet")
+    source = ParquetSource(tmp_path / "plant.parquet", inputs=["valve", "fuel"], outputs=["flow", "level"],
+                           batch_size=700)
+    from_file = moesp(source, order=3, horizon=5, input_estimate="moesp")
+    in_memory = moesp(data, order=3, horizon=5, input_estimate="moesp")
+    np.testing.assert_allclose(from_file.singular_values, in_memory.singular_values, rtol=1e-10)
+    assert from_file.model.input_names == ("valve", "fuel") and from_file.model.output_names == ("flow", "level")

@@ -144,8 +144,8 @@ def _experiments(data: Any) -> list[tuple[np.ndarray, np.ndarray]]:
     raise DataError("data must be an IOData or a tuple (y, u); for files use plantwise.data.as_chunk_source.")
 
 
-def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -> tuple[np.ndarray, int, int, int]:
-    """Return (L, j, m, l): L L^T = H H^T / j in time-block row order."""
+def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -> tuple[Any, ...]:
+    """Return (L, j, m, l, input names, output names): L L^T = H H^T / j in time-block row order."""
     if method == "hankel":
         from plantwise.linalg.hankel import hankel_lq_factor
 
@@ -153,15 +153,20 @@ def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -
         m, l = experiments[0][0].shape[1], experiments[0][1].shape[1]
         _check_lengths([u.shape[0] for u, _ in experiments], horizon, m + l)
         L, j = hankel_lq_factor(experiments, horizon)
-        return L / np.sqrt(j), j, m, l
+        names = (data.input_names, data.output_names) if isinstance(data, IOData) else (None, None)
+        return L / np.sqrt(j), j, m, l, *names
+    from plantwise.data.sources import as_chunk_source
     from plantwise.linalg import hankel_gram, hankel_r_factor
 
+    source = as_chunk_source(data)
+    m, l = source.n_inputs, source.n_outputs
+    names = (source.input_names, source.output_names)
     if method == "gram":
-        res = hankel_gram(data, horizon, **scale)
-        m, l, j = res.n_inputs, res.n_outputs, res.n_columns
+        res = hankel_gram(source, horizon, **scale)
+        j = res.n_columns
         _check_columns(j, horizon, m + l)
         try:
-            return linalg.cholesky(res.gram / j, lower=True), j, m, l
+            return linalg.cholesky(res.gram / j, lower=True), j, m, l, *names
         except linalg.LinAlgError:
             warnings.warn(
                 "the Gram of the Hankel data is not numerically positive definite (poorly excited or "
@@ -169,19 +174,9 @@ def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -
                 PlantwiseWarning,
                 stacklevel=3,
             )
-    R, j = hankel_r_factor(data, horizon, **scale)
-    q = R.shape[0] // (2 * horizon)
-    l = _n_outputs(data, q)
-    _check_columns(j, horizon, q)
-    return R.T / np.sqrt(j), j, q - l, l
-
-
-def _n_outputs(data: Any, q: int) -> int:
-    if isinstance(data, IOData):
-        return data.n_outputs
-    from plantwise.data.sources import as_chunk_source
-
-    return as_chunk_source(data).n_outputs
+    R, j = hankel_r_factor(source, horizon, **scale)
+    _check_columns(j, horizon, m + l)
+    return R.T / np.sqrt(j), j, m, l, *names
 
 
 def _check_lengths(lengths: list[int], horizon: int, q: int) -> None:
@@ -373,7 +368,7 @@ def subspace_id(
     i = check_order(horizon, "horizon", 1)
     scale = {"chunk_size": chunk_size, "client": client, "scheduler": scheduler,
              "parallel": parallel, "progress": progress}
-    L, j, m, l = _coefficients(data, i, method, scale)
+    L, j, m, l, input_names, output_names = _coefficients(data, i, method, scale)
     if order is not None:
         order = check_order(order, "order", 1)
         if order >= l * i:
@@ -446,7 +441,6 @@ def subspace_id(
             PlantwiseWarning,
             stacklevel=2,
         )
-    names = _names(data, m, l)
     provenance = Provenance(
         method=weighting,
         options={"order": n, "horizon": i, "method": method, "stable": stable, "feedthrough": feedthrough,
@@ -455,15 +449,9 @@ def subspace_id(
         n_samples=j,
     )
     Ts = data.Ts if isinstance(data, IOData) else 1.0
-    model = StateSpace(A, B, C, D, Ts=Ts, input_names=names[0], output_names=names[1], provenance=provenance)
+    model = StateSpace(A, B, C, D, Ts=Ts, input_names=input_names, output_names=output_names,
+                       provenance=provenance)
     return SubspaceResult(model, K, noise, s, n, i, weighting, method)
-
-
-def _names(data: Any, m: int, l: int) -> tuple[Any, Any]:
-    if isinstance(data, IOData):
-        return data.input_names, data.output_names
-    names = (getattr(data, "input_names", None), getattr(data, "output_names", None))
-    return tuple(None if v is None or len(v) != k else v for v, k in zip(names, (m, l)))
 
 
 def _shift_invariance(Gamma: np.ndarray, l: int, stable: bool) -> tuple[np.ndarray, np.ndarray]:
