@@ -237,3 +237,26 @@ def test_parquet_source_gives_the_in_memory_result_with_its_channel_names(tmp_pa
     in_memory = moesp(data, order=3, horizon=5, input_estimate="moesp")
     np.testing.assert_allclose(from_file.singular_values, in_memory.singular_values, rtol=1e-10)
     assert from_file.model.input_names == ("valve", "fuel") and from_file.model.output_names == ("flow", "level")
+
+
+def test_input_covariance_given_a_c_k_has_the_monte_carlo_coverage():
+    from scipy import stats
+
+    from plantwise.identify import input_regression
+
+    sys = _system(34, n=2, m=2, l=2, poles=[0.8, 0.5])
+    K = 0.3 * np.asarray(linalg.lstsq(np.asarray(sys.C), np.eye(2))[0])
+    truth = np.concatenate([np.asarray(sys.B).T.ravel(), np.asarray(sys.D).T.ravel()])
+    runs, inside, estimates, covariances = 200, 0, [], []
+    for run in range(runs):
+        data = _innovations_data(sys, 400, 1000 + run, noise=0.5, K=K)
+        est = input_regression(data, sys.A, sys.C, K)
+        theta = np.concatenate([est.B.T.ravel(), est.D.T.ravel()])
+        err = theta - truth
+        inside += err @ np.linalg.solve(est.covariance, err) <= stats.chi2.ppf(0.99, truth.size)
+        estimates.append(theta)
+        covariances.append(est.covariance)
+    lo, hi = stats.binom.ppf(0.0005, runs, 0.99), stats.binom.isf(0.0005, runs, 0.99)
+    assert lo <= inside <= hi, (inside, lo, hi)
+    ratio = np.trace(np.linalg.solve(np.mean(covariances, axis=0), np.cov(np.array(estimates), rowvar=False)))
+    assert abs(ratio / truth.size - 1) < 0.15, ratio / truth.size

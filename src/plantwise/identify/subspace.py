@@ -58,7 +58,7 @@ from plantwise.errors import (
 from plantwise.models import Provenance, StateSpace
 from plantwise.validation import check_order
 
-__all__ = ["SubspaceResult", "subspace_id", "moesp", "n4sid", "cva", "select_order"]
+__all__ = ["SubspaceResult", "InputEstimate", "subspace_id", "moesp", "n4sid", "cva", "select_order", "input_regression"]
 
 _WEIGHTINGS = ("moesp", "n4sid", "cva")
 _METHODS = ("gram", "tsqr", "hankel")
@@ -80,6 +80,11 @@ class SubspaceResult:
         Covariance of the innovations e.
     singular_values : ndarray
         Singular values of the weighted projection (order evidence).
+    input_covariance : ndarray or None
+        Covariance of [vec(B); vec(D)] conditional on A, C, K, when B and D come from the
+        predictor-form regression (:func:`input_regression`); None otherwise. The uncertainty
+        of A and C is not included: the asymptotic covariance of subspace estimates of A, C
+        is not computed here.
     """
 
     model: StateSpace
@@ -90,6 +95,7 @@ class SubspaceResult:
     horizon: int
     weighting: str
     method: str
+    input_covariance: np.ndarray | None = None
 
     def innovations_form(self) -> StateSpace:
         """The model with the innovations as extra inputs ``e@<output>`` (B_e = K, D_e = I)."""
@@ -326,7 +332,9 @@ def subspace_id(
         and the initial state of every experiment (seed Sec. 2.5.1 step 5; robust to
         colored inputs and orders below the truth, costs O(N l n (m + 1)) memory).
         "auto" uses the regression for in-memory data of moderate size (below 5e7
-        regressor entries) when A is stable, the small factors otherwise.
+        regressor entries) when it is well posed, the small factors otherwise. With the
+        Kalman gain (``stochastic=True``) the regression is on the predictor form and gives
+        ``input_covariance``.
     chunk_size, client, scheduler, parallel, progress
         Passed to the Gram/TSQR pass (Dask client or scheduler address, a local
         cluster with ``parallel=True``, a progress bar).
@@ -419,21 +427,21 @@ def subspace_id(
     B, D = _input_matrices(A, C, Gamma, T, m, l, i, feedthrough)
     if input_estimate not in ("auto", "moesp", "regression"):
         raise ModelError(f"input_estimate must be 'auto', 'moesp' or 'regression'; got {input_estimate!r}.")
-    if input_estimate != "moesp" and isinstance(data, IOData):
-        size = data.n_samples * l * (A.shape[0] * (m + data.n_experiments) + l * m)
-        stable_A = np.max(np.abs(linalg.eigvals(A))) < 1.0
-        if input_estimate == "regression" and not stable_A:
-            raise StabilityError(
-                "input_estimate='regression' simulates the responses of A, which is unstable here; "
-                "pass stable=True, another order, or input_estimate='moesp'."
-            )
-        if stable_A and (input_estimate == "regression" or size <= _REGRESSION_LIMIT):
-            B, D = _input_regression(A, C, data, feedthrough)
     K = noise = None
     if stochastic and i < 2:
         raise ModelError("the Kalman gain needs horizon >= 2; use a longer horizon or stochastic=False.")
     if stochastic:
         K, noise = _kalman_gain(rows, A, B, C, D, Gamma, uf_basis, i)
+    input_cov = None
+    if input_estimate != "moesp" and isinstance(data, IOData):
+        size = data.n_samples * l * (A.shape[0] * (m + l + data.n_experiments) + l * m)
+        if input_estimate == "regression" or size <= _REGRESSION_LIMIT:
+            try:
+                est = input_regression(data, A, C, K, feedthrough)
+                B, D, input_cov = est.B, est.D, est.covariance
+            except StabilityError:
+                if input_estimate == "regression":
+                    raise
     if not stable and np.max(np.abs(linalg.eigvals(A))) >= 1.0:
         warnings.warn(
             f"the estimated A is unstable (spectral radius {np.max(np.abs(linalg.eigvals(A))):.4g}); "
@@ -451,7 +459,7 @@ def subspace_id(
     Ts = data.Ts if isinstance(data, IOData) else 1.0
     model = StateSpace(A, B, C, D, Ts=Ts, input_names=input_names, output_names=output_names,
                        provenance=provenance)
-    return SubspaceResult(model, K, noise, s, n, i, weighting, method)
+    return SubspaceResult(model, K, noise, s, n, i, weighting, method, input_cov)
 
 
 def _shift_invariance(Gamma: np.ndarray, l: int, stable: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -494,41 +502,88 @@ def _input_matrices(A: np.ndarray, C: np.ndarray, Gamma: np.ndarray, T: np.ndarr
     return sol, np.zeros((l, m))
 
 
-def _input_regression(A: np.ndarray, C: np.ndarray, data: IOData, feedthrough: bool) -> tuple[np.ndarray, np.ndarray]:
-    """B, D (and per-experiment initial states) by linear least squares on the outputs.
+@dataclass(frozen=True)
+class InputEstimate:
+    """B, D and the initial states found by :func:`input_regression`.
 
-    y(t) = C A^t x0 + sum_{r,j} b_rj (C xi_rj)(t) + D u(t), with xi_rj the state of
-    (A, e_r) driven by u_j: linear in (B, D, x0).
+    ``covariance`` is the covariance of [vec(B); vec(D)] (columns stacked: B[:, 0], B[:, 1], ...,
+    D[:, 0], ...) conditional on A, C and K, or None without a Kalman gain (output-error residuals
+    are colored, so least squares would misstate it).
     """
+
+    B: np.ndarray
+    D: np.ndarray
+    x0: np.ndarray
+    covariance: np.ndarray | None
+
+
+def input_regression(
+    data: IOData, A: Any, C: Any, K: Any = None, feedthrough: bool = True, Ts: float | None = None
+) -> InputEstimate:
+    """Estimate B, D and each experiment's initial state by linear least squares, given A, C (and K).
+
+    Without K: the output-error form y(t) = C A^t x0 + sum_{r,j} b_rj (C xi_rj)(t) + D u(t), with
+    xi_rj the state of (A, e_r) driven by u_j. With K: the Kalman predictor
+    x(t+1) = (A - K C) x + (B - K D) u + K y, y = C x + D u + e, whose residuals are the white
+    innovations e, so the two-step generalized least squares (innovation covariance from the first
+    step's residuals) gives the covariance of B and D conditional on A, C, K (Ljung 1999, Sec. 9.2).
+    All regressors are simulations of n-state systems: O(N l n (m + l + 1)) memory.
+
+    Raises
+    ------
+    StabilityError
+        If A (without K) or A - K C (with K) is not stable: the regressors would grow without bound.
+    """
+    A, C = np.asarray(A, dtype=float), np.asarray(C, dtype=float)
     n, l = A.shape[0], C.shape[0]
     m, E = data.n_inputs, data.n_experiments
+    A_bar = A if K is None else A - np.asarray(K) @ C
+    if np.max(np.abs(linalg.eigvals(A_bar)), initial=0.0) >= 1.0:
+        what = "A" if K is None else "A - K C"
+        raise StabilityError(
+            f"{what} is unstable, so the regression on its simulated responses is ill-posed; "
+            "pass stable=True, another order, or input_estimate='moesp'."
+        )
+
+    def response(B_col: np.ndarray, signal_: np.ndarray) -> np.ndarray:
+        return StateSpace(A_bar, B_col, C, Ts=1.0).simulate(signal_)
+
     blocks, targets = [], []
     for e, exp in enumerate(data.experiments):
         N = exp.n_samples
-        cols = []
-        for j in range(m):
-            for r in range(n):
-                unit = np.zeros((n, 1))
-                unit[r] = 1.0
-                cols.append(StateSpace(A, unit, C, Ts=1.0).simulate(exp.u[:, j]))
+        cols = [response(np.eye(n)[:, [r]], exp.u[:, j]) for j in range(m) for r in range(n)]
         if feedthrough:
             for j in range(m):
                 for k in range(l):
                     col = np.zeros((N, l))
                     col[:, k] = exp.u[:, j]
+                    if K is not None:
+                        col -= response(np.asarray(K)[:, [k]], exp.u[:, j])
                     cols.append(col)
-        free = np.zeros((N, l, n * E))
-        x = np.eye(n)
-        for t in range(N):
-            free[t, :, e * n : (e + 1) * n] = C @ x
-            x = A @ x
-        phi = np.concatenate([np.stack(cols, axis=2), free], axis=2) if cols else free
-        blocks.append(phi.reshape(N * l, -1))
-        targets.append(exp.y.reshape(-1))
-    theta = linalg.lstsq(np.vstack(blocks), np.concatenate(targets))[0]
+        for r in range(n * E):
+            col = np.zeros((N, l))
+            if r // n == e:
+                col = StateSpace(A_bar, np.zeros((n, 1)), C, Ts=1.0).simulate(np.zeros((N, 1)), x0=np.eye(n)[r % n])
+            cols.append(col)
+        blocks.append(np.stack(cols, axis=2))
+        known = np.zeros((N, l)) if K is None else StateSpace(A_bar, K, C, Ts=1.0).simulate(exp.y)
+        targets.append(exp.y - known)
+    phi = np.concatenate(blocks)  # (N, l, p)
+    target = np.concatenate(targets)
+    theta = linalg.lstsq(phi.reshape(-1, phi.shape[2]), target.reshape(-1))[0]
+    covariance = None
+    if K is not None:
+        residual = target - phi @ theta
+        W = np.linalg.cholesky(np.linalg.inv(np.cov(residual, rowvar=False).reshape(l, l))).T
+        phi_w = np.einsum("kl,nlp->nkp", W, phi).reshape(-1, phi.shape[2])
+        theta = linalg.lstsq(phi_w, np.einsum("kl,nl->nk", W, target).reshape(-1))[0]
+        n_bd = n * m + (l * m if feedthrough else 0)
+        covariance = np.linalg.inv(phi_w.T @ phi_w)[:n_bd, :n_bd]
     B = theta[: n * m].reshape(m, n).T
-    D = theta[n * m : n * m + l * m].reshape(m, l).T if feedthrough else np.zeros((l, m))
-    return B, D
+    offset = n * m
+    D = theta[offset : offset + l * m].reshape(m, l).T if feedthrough else np.zeros((l, m))
+    offset += l * m if feedthrough else 0
+    return InputEstimate(B, D, theta[offset:].reshape(E, n), covariance)
 
 
 def _kalman_gain(rows: _Rows, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Gamma: np.ndarray,
