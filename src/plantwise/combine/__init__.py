@@ -1,0 +1,16 @@
+"""Combining models: merging models of one unit (seed Sec. 2.2)."""
+
+from plantwise.combine.merging import (
+    Consistency,
+    EquivalentData,
+    MergeResult,
+    equivalent_data,
+    merge,
+    merge_frequency,
+    merge_parameters,
+)
+
+__all__ = [
+    "equivalent_data", "EquivalentData", "merge", "MergeResult", "Consistency",
+    "merge_parameters", "merge_frequency",
+]

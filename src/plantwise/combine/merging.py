@@ -1,0 +1,333 @@
+"""Merging models of one unit by equivalent data (seed Sec. 2.2, [HPL2]).
+
+A model theta ~ N(theta_hat, s^2 P) of ARX/FIR structure is described by
+"equivalent data": a regressor Z with the model's own lag structure and a right
+hand side b with Z^T Z = P^-1 and Z theta_hat = b. Such data can be re-ordered
+into the regressor of any target structure, stacked over models with weights
+1 / s_i^2 and solved by weighted least squares, which for one common structure
+is exactly the inverse-covariance weighted mean of the parameters.
+
+Construction used here: Z = Q R with P^-1 = R^T R and Q (length x d) with
+orthonormal columns, so Z^T Z = P^-1 holds to rounding. Each row of Z becomes one
+short noise-free data segment: its lagged outputs and inputs are the row's
+entries, the unlisted lags are zero, and the last output is the model's own
+prediction phi^T theta_hat. The segments are valid data for any structure whose
+lags fit in the segment; their spectral content is arbitrary, which is why a merge
+into a structure far from the sources' is only a baseline (see the issue's study).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import linalg, stats
+
+from plantwise.errors import InsufficientDataError, ModelError, NumericalError, PlantwiseWarning
+from plantwise.models import ARX, FIR, FrequencyResponse, PolynomialModel, Provenance
+from plantwise.validation import check_order, check_orders_per_input, check_rng
+
+__all__ = [
+    "EquivalentData",
+    "equivalent_data",
+    "Consistency",
+    "MergeResult",
+    "merge",
+    "merge_parameters",
+    "merge_frequency",
+]
+
+_GRAM_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class EquivalentData:
+    """Equivalent data of one model: one segment per regressor row.
+
+    Attributes
+    ----------
+    y : ndarray (rows, span + 1)
+        Output samples of each segment, oldest first; the last one is the model's prediction.
+    u : ndarray (rows, span + 1, m)
+        Input samples of each segment.
+    Z, b : ndarray
+        The regressor in the model's own structure and the right-hand side.
+    gram_error : float
+        ||Z^T Z - P^-1|| / ||P^-1|| (Frobenius).
+    consistency_error : float
+        max |Z theta_hat - b| relative to max |b|.
+    """
+
+    y: np.ndarray
+    u: np.ndarray
+    Z: np.ndarray
+    b: np.ndarray
+    gram_error: float
+    consistency_error: float
+
+    @property
+    def span(self) -> int:
+        return self.y.shape[1] - 1
+
+
+def _lags(na: int, nb: Sequence[int], nk: Sequence[int]) -> int:
+    return max([na] + [k + b - 1 for k, b in zip(nk, nb) if b > 0] + [0])
+
+
+def _check_model(model: Any) -> ARX:
+    if not isinstance(model, ARX):
+        raise ModelError(
+            f"merging works on ARX and FIR models; got {type(model).__name__}. Convert other models to an "
+            "ARX/FIR description with covariance first."
+        )
+    if not model.has_covariance:
+        raise ModelError("a model to merge needs its parameter covariance (theta ~ N(theta, s^2 P)).")
+    return model
+
+
+def _regressor_rows(y: np.ndarray, u: np.ndarray, na: int, nb: Sequence[int], nk: Sequence[int]) -> np.ndarray:
+    """The regressor row at the last sample of every segment: [-y(t-1)..-y(t-na), u_j(t-nk_j-i)..]."""
+    t = y.shape[1] - 1
+    cols = [-y[:, t - i] for i in range(1, na + 1)]
+    for j, (k, b) in enumerate(zip(nk, nb)):
+        cols += [u[:, t - k - i, j] for i in range(b)]
+    return np.column_stack(cols) if cols else np.zeros((y.shape[0], 0))
+
+
+def equivalent_data(
+    model: ARX, length: int = 50, span: int | None = None, rng: np.random.Generator | int = 0
+) -> EquivalentData:
+    """Equivalent data of an ARX/FIR model: Z^T Z = P^-1, Z theta_hat = b (seed Sec. 2.2).
+
+    Parameters
+    ----------
+    model : ARX or FIR
+        A MISO model with a normalized covariance P.
+    length : int
+        Number of regressor rows (segments); at least the number of parameters.
+    span : int, optional
+        Number of past samples in each segment (default: the model's largest lag); a
+        longer span lets the data be re-ordered into structures with longer lags.
+    rng : Generator or int
+        Source of the orthonormal factor Q.
+
+    Raises
+    ------
+    InsufficientDataError
+        ``length`` below the number of parameters.
+    NumericalError
+        P is singular, or the construction misses Z^T Z = P^-1 by more than 1e-8.
+    """
+    model = _check_model(model)
+    d = model.n_params
+    length = check_order(length, "length", 1)
+    if length < d:
+        raise InsufficientDataError(
+            f"length {length} is below the {d} parameters of the model: equivalent data need at least "
+            f"{d} rows for Z^T Z = P^-1 to hold; pass length >= {d}."
+        )
+    lag = _lags(model.na, model.nb, model.nk)
+    span = lag if span is None else check_order(span, "span", lag)
+    P = model.normalized_covariance
+    try:
+        R = linalg.cholesky(linalg.inv(P), lower=False)
+    except (linalg.LinAlgError, ValueError):
+        raise NumericalError(
+            "the model's normalized covariance P is singular or not positive definite; equivalent data need "
+            "P^-1 (a model with an unidentifiable parameter cannot be merged)."
+        ) from None
+    Q = linalg.qr(check_rng(rng).standard_normal((length, d)), mode="economic")[0]
+    Z = Q @ R
+    m = model.n_inputs
+    y = np.zeros((length, span + 1))
+    u = np.zeros((length, span + 1, m))
+    t = span
+    for i in range(1, model.na + 1):
+        y[:, t - i] = -Z[:, i - 1]
+    col = model.na
+    for j, (k, nb) in enumerate(zip(model.nk, model.nb)):
+        for i in range(nb):
+            u[:, t - k - i, j] = Z[:, col]
+            col += 1
+    b = Z @ model.parameters
+    y[:, t] = b
+    check = _regressor_rows(y, u, model.na, model.nb, model.nk)
+    P_inv = linalg.inv(P)
+    gram_error = float(np.linalg.norm(check.T @ check - P_inv) / np.linalg.norm(P_inv))
+    consistency = float(np.max(np.abs(check @ model.parameters - b)) / max(np.max(np.abs(b)), 1e-300))
+    if gram_error > _GRAM_TOL:
+        raise NumericalError(
+            f"equivalent data miss Z^T Z = P^-1 by {gram_error:.2e} (relative); P is too ill-conditioned "
+            "for an exact construction."
+        )
+    return EquivalentData(y, u, check, b, gram_error, consistency)
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """Chi-square test that the merged models agree within their uncertainty (as MATLAB's merge).
+
+    ``statistic`` is the weighted residual sum of the stacked equivalent data at the merged
+    estimate, ~ chi^2(dof) if the sources describe one system; ``scale`` = max(1, statistic/dof)
+    inflates the merged covariance when they do not.
+    """
+
+    statistic: float
+    dof: int
+    p_value: float
+    level: float
+
+    @property
+    def consistent(self) -> bool:
+        return self.dof <= 0 or self.p_value >= self.level
+
+    @property
+    def scale(self) -> float:
+        return max(1.0, self.statistic / self.dof) if self.dof > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class MergeResult:
+    """The merged model (covariance s^2 P with s^2 = 1) and the consistency test."""
+
+    model: ARX
+    consistency: Consistency
+
+    def scaled_model(self) -> ARX:
+        """The merged model with its covariance scaled by the consistency factor."""
+        m = self.model
+        return m.with_parameters(m.parameters, covariance=self.consistency.scale * m.normalized_covariance,
+                                 noise_variance=1.0, provenance=m.provenance)
+
+
+def _common(models: Sequence[Any]) -> list[ARX]:
+    models = [_check_model(m) for m in models]
+    if len(models) < 2:
+        raise ModelError("merge needs at least two models.")
+    ts = {m.Ts for m in models}
+    if len(ts) > 1:
+        raise ModelError(f"the models have different sample times {sorted(ts)}; resample them to one Ts first.")
+    if len({m.n_inputs for m in models}) > 1:
+        raise ModelError("the models have different numbers of inputs; merge models of the same unit only.")
+    return models
+
+
+def merge(
+    models: Sequence[ARX],
+    structure: tuple[int, Any, Any] | None = None,
+    length: int = 50,
+    level: float = 0.01,
+    strict: bool = False,
+    rng: np.random.Generator | int = 0,
+) -> MergeResult:
+    """Merge ARX/FIR models of one unit by equivalent data and weighted least squares.
+
+    Parameters
+    ----------
+    models : sequence of ARX or FIR
+        Models with covariance, same sample time and inputs; orders and delays may differ.
+    structure : (na, nb, nk), optional
+        Target structure; default: the first model's.
+    length : int
+        Equivalent-data rows per model.
+    level : float
+        Significance level of the consistency test.
+    strict : bool
+        Raise ModelError when the test rejects; otherwise warn.
+
+    Returns
+    -------
+    MergeResult
+        ``model``: ARX (FIR when na = 0) with covariance (s^2 = 1) and provenance listing the
+        sources and their weights 1/s_i^2.
+    """
+    models = _common(models)
+    first = models[0]
+    m = first.n_inputs
+    if structure is None:
+        na, nb, nk = first.na, first.nb, first.nk
+    else:
+        na = check_order(structure[0], "na", 0)
+        nb = check_orders_per_input(structure[1], m, "nb", 0)
+        nk = check_orders_per_input(structure[2], m, "nk", 0)
+    target_lag = _lags(na, nb, nk)
+    gen = check_rng(rng)
+    rows, rhs, sources = [], [], []
+    for model in models:
+        span = max(target_lag, _lags(model.na, model.nb, model.nk))
+        eq = equivalent_data(model, max(length, model.n_params), span, rng=gen)
+        weight = 1.0 / model.noise_variance
+        rows.append(np.sqrt(weight) * _regressor_rows(eq.y, eq.u, na, nb, nk))
+        rhs.append(np.sqrt(weight) * eq.b)
+        sources.append({"structure": model.structure, "na": model.na, "nb": list(model.nb), "nk": list(model.nk),
+                        "weight": weight, "gram_error": eq.gram_error,
+                        "data_fingerprint": None if model.provenance is None else model.provenance.data_fingerprint})
+    Z = np.vstack(rows)
+    b = np.concatenate(rhs)
+    d = na + sum(nb)
+    gram = Z.T @ Z
+    if np.linalg.matrix_rank(gram) < d:
+        raise NumericalError(
+            "the equivalent data do not determine the target structure (rank-deficient regressor); "
+            "choose a target closer to the sources or fewer parameters."
+        )
+    theta = linalg.solve(gram, Z.T @ b, assume_a="pos")
+    residual = Z @ theta - b
+    statistic = float(residual @ residual)
+    dof = sum(mdl.n_params for mdl in models) - d
+    p_value = float(stats.chi2.sf(statistic, dof)) if dof > 0 else 1.0
+    consistency = Consistency(statistic, dof, p_value, level)
+    if not consistency.consistent:
+        message = (f"the models disagree beyond their uncertainty (chi-square {statistic:.3g} on {dof} degrees of "
+                   f"freedom, p = {p_value:.2g}); the merged covariance understates the error: use "
+                   "MergeResult.scaled_model() or check the sources.")
+        if strict:
+            raise ModelError(message)
+        warnings.warn(message, PlantwiseWarning, stacklevel=2)
+    cov = linalg.inv(gram)
+    provenance = Provenance(method="merge", options={"structure": [na, list(nb), list(nk)], "length": length},
+                            sources=tuple(sources))
+    a = np.r_[1.0, theta[:na]]
+    splits = np.cumsum([na, *nb])
+    b_polys = [theta[splits[j]: splits[j + 1]] for j in range(m)]
+    kwargs = dict(nk=nk, Ts=first.Ts, noise_variance=1.0, covariance=(cov + cov.T) / 2,
+                  input_names=first.input_names, output_name=first.output_name, provenance=provenance)
+    merged = FIR(b=b_polys, **kwargs) if na == 0 else ARX(a=a, b=b_polys, **kwargs)
+    return MergeResult(merged, consistency)
+
+
+def merge_parameters(models: Sequence[ARX]) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse-covariance weighted mean of identical-structure models (as MATLAB's ``merge``).
+
+    Returns (theta, covariance) with covariance = (sum Sigma_i^-1)^-1.
+    """
+    models = _common(models)
+    ref = models[0]
+    if any((mdl.na, mdl.nb, mdl.nk) != (ref.na, ref.nb, ref.nk) for mdl in models):
+        raise ModelError("parameter-domain merging needs identical structures; use merge() for different ones.")
+    info = [linalg.inv(mdl.covariance) for mdl in models]
+    total = np.sum(info, axis=0)
+    cov = linalg.inv(total)
+    theta = cov @ np.sum([I @ mdl.parameters for I, mdl in zip(info, models)], axis=0)
+    return theta, (cov + cov.T) / 2
+
+
+def merge_frequency(models: Sequence[PolynomialModel], omega: Any) -> FrequencyResponse:
+    """Frequency-domain merge: inverse-variance weighting of the frequency responses.
+
+    The variance of each response is the trace of its (Re, Im) covariance; the merged
+    covariance is diagonal with the merged variance split equally between Re and Im.
+    """
+    models = _common(models)
+    responses = [mdl.freqresp(omega) for mdl in models]
+    variances = [np.trace(r.covariance, axis1=-2, axis2=-1) for r in responses]
+    weights = [1.0 / np.maximum(v, 1e-300) for v in variances]
+    total = np.sum(weights, axis=0)
+    merged = np.sum([w * r.response for w, r in zip(weights, responses)], axis=0) / total
+    var = 1.0 / total
+    cov = np.zeros(merged.shape + (2, 2))
+    cov[..., 0, 0] = cov[..., 1, 1] = var / 2
+    return FrequencyResponse(responses[0].omega, merged, cov)

@@ -1,0 +1,126 @@
+"""Merging by equivalent data: exactness, the weighted-mean oracle, consistency, bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from plantwise.combine import equivalent_data, merge, merge_frequency, merge_parameters
+from plantwise.data import IOData
+from plantwise.errors import InsufficientDataError, ModelError, NumericalError, PlantwiseWarning
+from plantwise.identify import arx, fir
+from plantwise.models import ARX, FIR
+
+TRUE = ARX(a=[1.0, -1.2, 0.5], b=[[0.8, 0.3]], nk=1)
+
+
+def _estimate(seed: int, n: int = 400, na: int = 2, nb: int = 2, system: ARX = TRUE, noise: float = 0.2) -> ARX:
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(n)
+    y = system.simulate(u[:, None], e=noise * rng.standard_normal(n))
+    return arx(IOData(y, u), na=na, nb=nb, nk=1)
+
+
+@pytest.mark.parametrize("length", [4, 5, 50])
+def test_equivalent_data_reproduce_the_information_matrix_and_the_model(length):
+    model = _estimate(0)
+    eq = equivalent_data(model, length=length, rng=1)
+    np.testing.assert_allclose(eq.Z.T @ eq.Z, np.linalg.inv(model.normalized_covariance), rtol=1e-10)
+    np.testing.assert_allclose(eq.Z @ model.parameters, eq.b, rtol=1e-12, atol=1e-12)
+    assert eq.gram_error < 1e-12 and eq.consistency_error < 1e-12
+    # Each segment is data of the model: re-estimating from them returns the model exactly.
+    theta = np.linalg.lstsq(eq.Z, eq.b, rcond=None)[0]
+    np.testing.assert_allclose(theta, model.parameters, rtol=1e-10)
+
+
+def test_merge_of_same_structures_equals_the_inverse_covariance_weighted_mean():
+    models = [_estimate(seed, n) for seed, n in ((1, 300), (2, 800), (3, 500))]
+    merged = merge(models, length=20)
+    theta, cov = merge_parameters(models)
+    np.testing.assert_allclose(merged.model.parameters, theta, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(merged.model.covariance, cov, rtol=1e-8, atol=1e-14)
+    assert [s["weight"] for s in merged.model.provenance.sources] == [1 / m.noise_variance for m in models]
+
+
+def test_consistency_statistic_is_the_weighted_parameter_distance_for_same_structures():
+    models = [_estimate(4), _estimate(5)]
+    result = merge(models)
+    theta = result.model.parameters
+    expected = sum((theta - m.parameters) @ np.linalg.solve(m.covariance, theta - m.parameters) for m in models)
+    assert result.consistency.statistic == pytest.approx(expected, rel=1e-8)
+    assert result.consistency.dof == models[0].n_params
+
+
+def test_models_of_one_system_pass_the_consistency_test_at_the_expected_rate():
+    passed = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlantwiseWarning)
+        for k in range(100):
+            passed += merge([_estimate(10 + 2 * k), _estimate(11 + 2 * k)]).consistency.consistent
+    assert passed >= 95  # level 0.01: P(at most 94 of 100 pass) < 4e-4 for a valid test
+
+
+def test_disagreeing_models_fire_the_chi_square_test():
+    other = ARX(a=[1.0, -0.5], b=[[2.0, 0.0]], nk=1)
+    models = [_estimate(20), _estimate(21, system=other)]
+    with pytest.warns(PlantwiseWarning, match="disagree beyond their uncertainty"):
+        result = merge(models)
+    assert result.consistency.scale > 10
+    np.testing.assert_allclose(result.scaled_model().covariance, result.consistency.scale * result.model.covariance)
+    with pytest.raises(ModelError, match="disagree"):
+        merge(models, strict=True)
+
+
+def test_short_fir_model_informs_only_its_own_coefficients_in_a_longer_target():
+    true = FIR(b=[[1.0, 0.5, 0.25, 0.125]], nk=1)
+    rng = np.random.default_rng(30)
+    u = rng.standard_normal(2000)
+    data = IOData(true.simulate(u[:, None], e=0.1 * rng.standard_normal(2000)), u)
+    long = fir(data.samples(0, 600), nb=4, nk=1)
+    short = fir(data.samples(600, 2000), nb=2, nk=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlantwiseWarning)  # the short model is under-modelled
+        result = merge([long, short], structure=(0, 4, 1))
+    var = np.diag(result.model.covariance)
+    assert isinstance(result.model, FIR)
+    assert np.all(var[:2] < np.diag(long.covariance)[:2])
+
+
+def test_frequency_domain_merge_weights_by_inverse_variance():
+    a, b = _estimate(40, 300), _estimate(41, 3000)
+    omega = np.array([0.1, 1.0])
+    merged = merge_frequency([a, b], omega)
+    ra, rb = a.freqresp(omega), b.freqresp(omega)
+    va = np.trace(ra.covariance, axis1=-2, axis2=-1)
+    vb = np.trace(rb.covariance, axis1=-2, axis2=-1)
+    np.testing.assert_allclose(merged.response, (ra.response / va + rb.response / vb) / (1 / va + 1 / vb))
+
+
+# ---------------------------------------------------------------- bad input
+def test_models_of_different_sample_times_are_refused():
+    a = _estimate(50)
+    b = a.with_parameters(a.parameters, covariance=a.normalized_covariance)
+    b = ARX(a=b.a, b=b.b, nk=b.nk, Ts=0.5, covariance=a.normalized_covariance)
+    with pytest.raises(ModelError, match="different sample times"):
+        merge([a, b])
+
+
+def test_singular_covariance_is_refused():
+    a = _estimate(51)
+    singular = a.with_parameters(a.parameters, covariance=np.diag([1.0, 1.0, 1.0, 0.0]))
+    with pytest.raises(NumericalError, match="singular"):
+        equivalent_data(singular)
+
+
+def test_equivalent_data_shorter_than_the_parameters_are_refused():
+    with pytest.raises(InsufficientDataError, match="at least 4 rows"):
+        equivalent_data(_estimate(52), length=3)
+
+
+def test_models_without_covariance_or_of_other_types_are_refused():
+    with pytest.raises(ModelError, match="covariance"):
+        merge([TRUE, _estimate(53)])
+    with pytest.raises(ModelError, match="ARX and FIR"):
+        merge([_estimate(54).to_statespace(), _estimate(55)])
