@@ -7,13 +7,15 @@ into the regressor of any target structure, stacked over models with weights
 1 / s_i^2 and solved by weighted least squares, which for one common structure
 is exactly the inverse-covariance weighted mean of the parameters.
 
-Construction used here: Z = Q R with P^-1 = R^T R and Q (length x d) with
-orthonormal columns, so Z^T Z = P^-1 holds to rounding. Each row of Z becomes one
-short noise-free data segment: its lagged outputs and inputs are the row's
-entries, the unlisted lags are zero, and the last output is the model's own
-prediction phi^T theta_hat. The segments are valid data for any structure whose
-lags fit in the segment; their spectral content is arbitrary, which is why a merge
-into a structure far from the sources' is only a baseline (see the issue's study).
+Two constructions (:func:`equivalent_data`). "segments": Z = Q R with
+P^-1 = R^T R and Q with orthonormal columns; each row of Z becomes one short
+noise-free segment (its lagged outputs and inputs are the row's entries, the last
+output the model's prediction phi^T theta_hat), exact but with arbitrary spectral
+content, so it merges poorly into other structures. "spectral" (default): a
+multisine record through the model whose input powers on a frequency grid are
+fitted to P^-1 by non-negative least squares, i.e. the excitation spectrum the
+information in P came from, and segments for the positive semidefinite rest, so
+Z^T Z = P^-1 still holds to rounding.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import linalg, stats
+from scipy import linalg, optimize, stats
 
 from plantwise.errors import InsufficientDataError, ModelError, NumericalError, PlantwiseWarning
 from plantwise.models import ARX, FIR, FrequencyResponse, PolynomialModel, Provenance
@@ -59,6 +61,11 @@ class EquivalentData:
         ||Z^T Z - P^-1|| / ||P^-1|| (Frobenius).
     consistency_error : float
         max |Z theta_hat - b| relative to max |b|.
+    record_y, record_u : ndarray or None
+        With ``method="spectral"``: one continuous record (multisine input, the model's exact
+        output) carrying the part of P^-1 that band-limited excitation explains.
+    record_share : float
+        Fraction of trace(P^-1) carried by the record (the rest by the segments).
     """
 
     y: np.ndarray
@@ -67,10 +74,26 @@ class EquivalentData:
     b: np.ndarray
     gram_error: float
     consistency_error: float
+    record_y: np.ndarray | None = None
+    record_u: np.ndarray | None = None
+    record_share: float = 0.0
 
     @property
     def span(self) -> int:
         return self.y.shape[1] - 1
+
+    def rows(self, na: int, nb: Sequence[int], nk: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Regressor and right-hand side of these data in another ARX/FIR structure."""
+        Z = _regressor_rows(self.y, self.u, na, nb, nk)
+        b = self.y[:, -1]
+        if self.record_y is None:
+            return Z, b
+        from plantwise.identify.arx import arx_regressor
+
+        phi, target = arx_regressor(self.record_y, self.record_u, na, nb, nk)
+        start = self.record_y.size - target.size
+        skip = max(0, self.span - start)  # rows whose lags reach before the record's own start
+        return np.vstack([phi[skip:], Z]), np.concatenate([target[skip:], b])
 
 
 def _lags(na: int, nb: Sequence[int], nk: Sequence[int]) -> int:
@@ -97,8 +120,82 @@ def _regressor_rows(y: np.ndarray, u: np.ndarray, na: int, nb: Sequence[int], nk
     return np.column_stack(cols) if cols else np.zeros((y.shape[0], 0))
 
 
+def _psd_sqrt(M: np.ndarray) -> np.ndarray:
+    w, V = linalg.eigh((M + M.T) / 2)
+    return (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+
+
+def _sinusoid_information(model: ARX, theta: np.ndarray) -> np.ndarray:
+    """Per-sample regressor covariances of unit-amplitude sinusoids at ``theta`` (rad/sample), per input.
+
+    Returns (m, K, d, d): E[phi phi^T] = Re(v v^H) / 2 with v the phasor of the regressor.
+    """
+    d, m = model.n_params, model.n_inputs
+    out = np.zeros((m, theta.size, d, d))
+    x = np.exp(-1j * theta)
+    a_val = np.polynomial.polynomial.polyval(x, model.a)
+    for j in range(m):
+        num, _ = model.transfer_function(j)
+        g = np.polynomial.polynomial.polyval(x, num) / a_val
+        v = np.zeros((theta.size, d), dtype=complex)
+        for i in range(1, model.na + 1):
+            v[:, i - 1] = -g * x**i
+        col = model.na + sum(model.nb[:j])
+        for i in range(model.nb[j]):
+            v[:, col + i] = x ** (model.nk[j] + i)
+        out[j] = np.real(np.einsum("ki,kj->kij", v, v.conj())) / 2
+    return out
+
+
+def _spectral_record(model: ARX, P_inv: np.ndarray, length: int, span: int, gen: np.random.Generator,
+                     n_frequencies: int, exact: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A multisine record whose regressor Gram explains as much of P^-1 as band-limited inputs can.
+
+    The input power at each grid frequency and input is found by non-negative least squares on
+    the realized Grams of single-sinusoid records through the model (so finite length and start-up
+    transients are accounted for). With ``exact`` the record is then scaled so that P^-1 minus its
+    Gram stays positive semidefinite, for segments to carry the rest exactly.
+    """
+    from plantwise.identify.arx import arx_regressor
+
+    theta = np.pi * (np.arange(n_frequencies) + 0.5) / n_frequencies
+    d, m = P_inv.shape[0], model.n_inputs
+    iu = np.triu_indices(d)
+    t = np.arange(length + span)
+    skip = span - _lags(model.na, model.nb, model.nk)
+    phases = gen.uniform(0, 2 * np.pi, (m, n_frequencies))
+
+    def gram_of(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        y = model.simulate(u)
+        phi = arx_regressor(y, u, model.na, model.nb, model.nk)[0][skip:]
+        return phi.T @ phi, y
+
+    design = np.zeros((iu[0].size, m * n_frequencies))
+    for j in range(m):
+        for k in range(n_frequencies):
+            u = np.zeros((t.size, m))
+            u[:, j] = np.cos(theta[k] * t + phases[j, k])
+            design[:, j * n_frequencies + k] = gram_of(u)[0][iu]
+    power = optimize.nnls(design, P_inv[iu])[0].reshape(m, n_frequencies)
+    u = np.stack([(np.sqrt(power[j]) * np.cos(np.outer(t, theta) + phases[j])).sum(axis=1) for j in range(m)], axis=1)
+    gram, y = gram_of(u)
+    if exact:
+        root_inv = linalg.inv(_psd_sqrt(P_inv))
+        peak = float(np.max(linalg.eigvalsh(root_inv @ gram @ root_inv))) if np.any(gram) else 0.0
+        scale2 = 1.0 if peak == 0 else min(1.0, 0.98 / peak)
+    else:
+        scale2 = float(np.sum(P_inv * gram) / max(np.sum(gram * gram), 1e-300))
+    return np.sqrt(scale2) * y, np.sqrt(scale2) * u, scale2 * gram
+
+
 def equivalent_data(
-    model: ARX, length: int = 50, span: int | None = None, rng: np.random.Generator | int = 0
+    model: ARX,
+    length: int = 50,
+    span: int | None = None,
+    rng: np.random.Generator | int = 0,
+    method: str = "spectral",
+    n_frequencies: int = 32,
+    exact: bool = True,
 ) -> EquivalentData:
     """Equivalent data of an ARX/FIR model: Z^T Z = P^-1, Z theta_hat = b (seed Sec. 2.2).
 
@@ -107,12 +204,25 @@ def equivalent_data(
     model : ARX or FIR
         A MISO model with a normalized covariance P.
     length : int
-        Number of regressor rows (segments); at least the number of parameters.
+        ``method="segments"``: number of regressor rows (at least the number of parameters);
+        ``"spectral"``: length of the multisine record.
     span : int, optional
-        Number of past samples in each segment (default: the model's largest lag); a
-        longer span lets the data be re-ordered into structures with longer lags.
+        Number of past samples in each segment (default: the model's largest lag); a longer
+        span lets the data be re-ordered into structures with longer lags.
     rng : Generator or int
-        Source of the orthonormal factor Q.
+        Source of the orthonormal factor and the multisine phases.
+    method : {"spectral", "segments"}
+        ``"segments"``: one short noise-free segment per row of Z = Q R (P^-1 = R^T R), exact but
+        with arbitrary spectral content. ``"spectral"`` (default): first a multisine record
+        through the model, its input powers on a frequency grid fitted by non-negative least
+        squares to P^-1 (so the record's spectrum is the one the information in P came from),
+        then segments for the positive semidefinite rest, so the match stays exact.
+    n_frequencies : int
+        Size of the frequency grid of the spectral record.
+    exact : bool
+        With ``method="spectral"``: add the segments so that Z^T Z = P^-1 to rounding (default);
+        False keeps only the record, scaled to match P^-1 in least squares, and reports the
+        mismatch in ``gram_error`` (its spectrum stays realistic all through).
 
     Raises
     ------
@@ -122,6 +232,10 @@ def equivalent_data(
         P is singular, or the construction misses Z^T Z = P^-1 by more than 1e-8.
     """
     model = _check_model(model)
+    if method not in ("spectral", "segments"):
+        raise ModelError(f"method must be 'spectral' or 'segments'; got {method!r}.")
+    if method == "segments" and not exact:
+        raise ModelError("segments are exact by construction; exact=False applies to method='spectral'.")
     d = model.n_params
     length = check_order(length, "length", 1)
     if length < d:
@@ -133,37 +247,47 @@ def equivalent_data(
     span = lag if span is None else check_order(span, "span", lag)
     P = model.normalized_covariance
     try:
-        R = linalg.cholesky(linalg.inv(P), lower=False)
+        P_inv = linalg.inv(P)
+        linalg.cholesky(P_inv)
     except (linalg.LinAlgError, ValueError):
         raise NumericalError(
             "the model's normalized covariance P is singular or not positive definite; equivalent data need "
             "P^-1 (a model with an unidentifiable parameter cannot be merged)."
         ) from None
-    Q = linalg.qr(check_rng(rng).standard_normal((length, d)), mode="economic")[0]
-    Z = Q @ R
+    gen = check_rng(rng)
+    record_y = record_u = None
+    rest = P_inv
+    if method == "spectral":
+        record_y, record_u, record_gram = _spectral_record(model, P_inv, length, span, gen, n_frequencies, exact)
+        rest = P_inv - record_gram if exact else np.zeros_like(P_inv)
+    rows = length if method == "segments" else (d if exact else 0)
+    if rows:
+        Z_seg = linalg.qr(gen.standard_normal((rows, d)), mode="economic")[0] @ _psd_sqrt(rest)
+    else:
+        Z_seg = np.zeros((0, d))
     m = model.n_inputs
-    y = np.zeros((length, span + 1))
-    u = np.zeros((length, span + 1, m))
+    y = np.zeros((rows, span + 1))
+    u = np.zeros((rows, span + 1, m))
     t = span
     for i in range(1, model.na + 1):
-        y[:, t - i] = -Z[:, i - 1]
+        y[:, t - i] = -Z_seg[:, i - 1]
     col = model.na
     for j, (k, nb) in enumerate(zip(model.nk, model.nb)):
         for i in range(nb):
-            u[:, t - k - i, j] = Z[:, col]
+            u[:, t - k - i, j] = Z_seg[:, col]
             col += 1
-    b = Z @ model.parameters
-    y[:, t] = b
-    check = _regressor_rows(y, u, model.na, model.nb, model.nk)
-    P_inv = linalg.inv(P)
-    gram_error = float(np.linalg.norm(check.T @ check - P_inv) / np.linalg.norm(P_inv))
-    consistency = float(np.max(np.abs(check @ model.parameters - b)) / max(np.max(np.abs(b)), 1e-300))
-    if gram_error > _GRAM_TOL:
+    y[:, t] = Z_seg @ model.parameters
+    eq = EquivalentData(y, u, Z_seg, y[:, t], 0.0, 0.0, record_y, record_u,
+                        0.0 if record_y is None else float(np.trace(P_inv - rest) / np.trace(P_inv)))
+    Z, b = eq.rows(model.na, model.nb, model.nk)
+    gram_error = float(np.linalg.norm(Z.T @ Z - P_inv) / np.linalg.norm(P_inv))
+    consistency = float(np.max(np.abs(Z @ model.parameters - b), initial=0.0) / max(np.max(np.abs(b), initial=0.0), 1e-300))
+    if gram_error > _GRAM_TOL and (exact or method == "segments"):
         raise NumericalError(
             f"equivalent data miss Z^T Z = P^-1 by {gram_error:.2e} (relative); P is too ill-conditioned "
             "for an exact construction."
         )
-    return EquivalentData(y, u, check, b, gram_error, consistency)
+    return EquivalentData(y, u, Z, b, gram_error, consistency, record_y, record_u, eq.record_share)
 
 
 @dataclass(frozen=True)
@@ -222,6 +346,7 @@ def merge(
     level: float = 0.01,
     strict: bool = False,
     rng: np.random.Generator | int = 0,
+    method: str = "auto",
 ) -> MergeResult:
     """Merge ARX/FIR models of one unit by equivalent data and weighted least squares.
 
@@ -237,6 +362,12 @@ def merge(
         Significance level of the consistency test.
     strict : bool
         Raise ModelError when the test rejects; otherwise warn.
+    method : {"auto", "spectral", "spectral-approximate", "segments"}
+        Construction of the equivalent data (:func:`equivalent_data`). "auto" (default): exact
+        spectral data for a source whose structure is the target's (so the merge of identical
+        structures is the inverse-covariance weighted mean), the approximate spectral record
+        (``exact=False``) for the others, whose realistic spectrum re-orders well into a new
+        structure.
 
     Returns
     -------
@@ -245,6 +376,8 @@ def merge(
         sources and their weights 1/s_i^2.
     """
     models = _common(models)
+    if method not in ("auto", "spectral", "spectral-approximate", "segments"):
+        raise ModelError(f"method must be 'auto', 'spectral', 'spectral-approximate' or 'segments'; got {method!r}.")
     first = models[0]
     m = first.n_inputs
     if structure is None:
@@ -258,10 +391,14 @@ def merge(
     rows, rhs, sources = [], [], []
     for model in models:
         span = max(target_lag, _lags(model.na, model.nb, model.nk))
-        eq = equivalent_data(model, max(length, model.n_params), span, rng=gen)
+        same = (model.na, model.nb, model.nk) == (na, nb, nk)
+        kind = "spectral" if method in ("auto", "spectral-approximate") else method
+        exact = method in ("spectral", "segments") or (method == "auto" and same)
+        eq = equivalent_data(model, max(length, model.n_params), span, rng=gen, method=kind, exact=exact)
         weight = 1.0 / model.noise_variance
-        rows.append(np.sqrt(weight) * _regressor_rows(eq.y, eq.u, na, nb, nk))
-        rhs.append(np.sqrt(weight) * eq.b)
+        Z_t, b_t = eq.rows(na, nb, nk)
+        rows.append(np.sqrt(weight) * Z_t)
+        rhs.append(np.sqrt(weight) * b_t)
         sources.append({"structure": model.structure, "na": model.na, "nb": list(model.nb), "nk": list(model.nk),
                         "weight": weight, "gram_error": eq.gram_error,
                         "data_fingerprint": None if model.provenance is None else model.provenance.data_fingerprint})
