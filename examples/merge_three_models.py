@@ -32,6 +32,7 @@ TS = 0.2
 W1, W2, XI1, XI2 = 2.0, 5.0, 0.3, 0.1
 BANDS = {"narrow": [(1.9, 2.1), (4.9, 5.1), (0.0, 0.15)], "wide": [(1.5, 2.5), (4.0, 6.0), (0.0, 0.5)]}
 ORDERS = (2, 3, 1)
+LENGTH = 50  # equivalent-data length of the seed's example
 
 
 def true_system() -> ARX:
@@ -66,7 +67,7 @@ def fr_error(model: ARX, true: ARX, omega: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.abs(g - g0) ** 2)) / np.sqrt(np.mean(np.abs(g0) ** 2)))
 
 
-def one_run(seed: int, bands: list, noise: str, omega: np.ndarray) -> dict:
+def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int = LENGTH) -> dict:
     rng = np.random.default_rng(seed)
     true = true_system()
     data = [experiment(true, band, rng, noise) for band in bands]
@@ -74,7 +75,7 @@ def one_run(seed: int, bands: list, noise: str, omega: np.ndarray) -> dict:
     pooled = arx(IOData.merge(*data), na=4, nb=4, nk=1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)
-        result = merge(models, structure=(4, 4, 1), length=50, rng=seed)
+        result = merge(models, structure=(4, 4, 1), length=length, rng=seed)
     merged = result.model
     fd = merge_frequency([m for m in models], omega)
     g0 = true.freqresp(omega).response[:, 0, 0]
@@ -153,14 +154,16 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="20 runs instead of 100")
     parser.add_argument("--runs", type=int, default=None)
+    parser.add_argument("--length", type=int, default=LENGTH, help="equivalent-data length (seed: 50)")
     parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "output" / "merge_three_models")
     args = parser.parse_args(argv)
     runs = args.runs or (20 if args.quick else 100)
+
     omega = np.linspace(0.01, np.pi / TS, 400)
     table = {}
     for bands in ("narrow", "wide"):
         for noise in ("equation", "output"):
-            results = [one_run(seed, BANDS[bands], noise, omega) for seed in range(runs)]
+            results = [one_run(seed, BANDS[bands], noise, omega, args.length) for seed in range(runs)]
             table[f"{bands}/{noise}"] = summarize(results)
     print(f"{'case':<18}{'better than each':>18}{'merged/pooled':>15}{'fd/pooled':>11}{'coverage':>10}")
     for case, row in table.items():

@@ -124,3 +124,28 @@ def test_models_without_covariance_or_of_other_types_are_refused():
         merge([TRUE, _estimate(53)])
     with pytest.raises(ModelError, match="ARX and FIR"):
         merge([_estimate(54).to_statespace(), _estimate(55)])
+
+
+def test_spectral_record_carries_information_and_stays_consistent_with_the_model():
+    model = _estimate(60)
+    exact = equivalent_data(model, length=200, rng=2)
+    approx = equivalent_data(model, length=200, rng=2, exact=False)
+    assert exact.record_share > 0.1 and exact.gram_error < 1e-10
+    assert approx.record_share == 1.0 and approx.Z.shape[0] == 200 and approx.gram_error < 1.0
+    np.testing.assert_allclose(approx.Z @ model.parameters, approx.b, atol=1e-10)
+
+
+def test_merging_under_modelled_sources_into_a_new_structure_beats_them_in_most_runs():
+    # Seed Sec. 2.2 example (examples/merge_three_models.py), 10 repetitions.
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "merge_three_models.py"
+    spec = importlib.util.spec_from_file_location("merge_example", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    omega = np.linspace(0.01, np.pi / example.TS, 200)
+    runs = [example.one_run(seed, example.BANDS["wide"], "equation", omega, length=300) for seed in range(10)]
+    better = [r["merged"] < min(r["sources"]) for r in runs]
+    assert sum(better) >= 8, better
+    assert np.median([r["merged"] / r["pooled"] for r in runs]) < 8
