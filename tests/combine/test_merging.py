@@ -149,3 +149,46 @@ def test_merging_under_modelled_sources_into_a_new_structure_beats_them_in_most_
     better = [r["merged"] < min(r["sources"]) for r in runs]
     assert sum(better) >= 8, better
     assert np.median([r["merged"] / r["pooled"] for r in runs]) < 8
+
+
+def test_mimo_units_are_merged_output_by_output():
+    from plantwise.combine import merge_outputs
+
+    m1 = ARX(a=[1.0, -0.5], b=[[1.0], [0.3]], nk=1)
+    m2 = ARX(a=[1.0, 0.2], b=[[0.4], [-1.0]], nk=1)
+    experiments = []
+    for seed in (70, 71):
+        rng = np.random.default_rng(seed)
+        u = rng.standard_normal((500, 2))
+        y = np.column_stack([m.simulate(u, e=0.1 * rng.standard_normal(500)) for m in (m1, m2)])
+        experiments.append(arx(IOData(y, u, output_names=["flow", "level"]), na=1, nb=1, nk=1))
+    results = merge_outputs(experiments)
+    assert [r.model.output_name for r in results] == ["flow", "level"]
+    for k, result in enumerate(results):
+        theta, _ = merge_parameters([experiments[0][k], experiments[1][k]])
+        np.testing.assert_allclose(result.model.parameters, theta, rtol=1e-8)
+
+
+def test_statespace_estimate_converts_to_fir_with_the_mapped_covariance():
+    from plantwise.combine import fir_from_statespace
+    from plantwise.models import StateSpace
+
+    rng = np.random.default_rng(80)
+    sys = StateSpace([[0.7, 0.2], [0.0, 0.4]], rng.standard_normal((2, 2)), rng.standard_normal((2, 2)),
+                     rng.standard_normal((2, 2)))
+    n, m, l = 2, 2, 2
+    root = rng.standard_normal((n * m + l * m,) * 2)
+    cov = root @ root.T * 1e-3
+    out, nb = 1, 3
+    model = fir_from_statespace(sys, cov, nb, output=out)
+    pulse = sys.impulse(nb).y[:, out, :]  # (nb, m): h_0 = D, h_k = C A^(k-1) B
+    np.testing.assert_allclose(model.parameters, pulse.T.ravel(), atol=1e-12)
+    # Oracle: the Jacobian from the impulse responses of unit perturbations of vec(B), vec(D).
+    J = np.zeros((m * nb, n * m + l * m))
+    for p in range(n * m + l * m):
+        dB = np.zeros(n * m)
+        dD = np.zeros(l * m)
+        (dB if p < n * m else dD)[p if p < n * m else p - n * m] = 1.0
+        pert = StateSpace(sys.A, dB.reshape(m, n).T, sys.C, dD.reshape(m, l).T)
+        J[:, p] = pert.impulse(nb).y[:, out, :].T.ravel()
+    np.testing.assert_allclose(model.covariance, J @ cov @ J.T, rtol=1e-10, atol=1e-15)

@@ -40,6 +40,8 @@ __all__ = [
     "merge",
     "merge_parameters",
     "merge_frequency",
+    "merge_outputs",
+    "fir_from_statespace",
 ]
 
 _GRAM_TOL = 1e-8
@@ -468,3 +470,59 @@ def merge_frequency(models: Sequence[PolynomialModel], omega: Any) -> FrequencyR
     cov = np.zeros(merged.shape + (2, 2))
     cov[..., 0, 0] = cov[..., 1, 1] = var / 2
     return FrequencyResponse(responses[0].omega, merged, cov)
+
+
+def merge_outputs(models: Sequence[Sequence[ARX]], **options: Any) -> tuple[MergeResult, ...]:
+    """Merge MIMO units output by output.
+
+    ``models[k]`` holds the MISO models of experiment k, one per output (as :func:`plantwise.identify.arx`
+    returns them for multi-output data); models are matched by output name. ``options`` go to :func:`merge`.
+    """
+    if not models:
+        raise ModelError("merge_outputs needs the per-output models of at least two experiments.")
+    names = [m.output_name for m in models[0]]
+    results = []
+    for name in names:
+        group = []
+        for k, per_output in enumerate(models):
+            match = [m for m in per_output if m.output_name == name]
+            if not match:
+                raise ModelError(f"experiment {k} has no model of output {name!r}; outputs must match.")
+            group.append(match[0])
+        results.append(merge(group, **options))
+    return tuple(results)
+
+
+def fir_from_statespace(model: Any, input_covariance: Any, n_coefficients: int, output: int = 0) -> FIR:
+    """FIR description (Markov parameters) of one output of a state-space estimate, with covariance.
+
+    h_0 = D and h_k = C A^(k-1) B are linear in (B, D) for fixed A and C, so the covariance of
+    [vec(B); vec(D)] (e.g. :attr:`plantwise.identify.SubspaceResult.input_covariance`, conditional
+    on A and C) maps exactly to the FIR coefficients. The uncertainty of A and C is not included.
+    The FIR covariance has rank at most n m + l m: ``n_coefficients`` beyond that make it singular
+    and such a model cannot give equivalent data.
+    """
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (model.A, model.B, model.C, model.D))
+    n, m, l = A.shape[0], B.shape[1], C.shape[0]
+    nb = check_order(n_coefficients, "n_coefficients", 1)
+    cov = np.asarray(input_covariance, dtype=float)
+    if cov.shape != (n * m + l * m,) * 2:
+        raise ModelError(f"input_covariance must be ({n * m + l * m}, {n * m + l * m}) for vec(B), vec(D).")
+    # J maps [vec(B); vec(D)] (column-major) to the coefficients [h_0..h_nb-1] of each input.
+    J = np.zeros((m * nb, n * m + l * m))
+    c_row = C[output]
+    power = np.eye(n)
+    for k in range(nb):
+        for j in range(m):
+            if k == 0:
+                J[j * nb, n * m + j * l + output] = 1.0
+            else:
+                J[j * nb + k, j * n : (j + 1) * n] = c_row @ power
+        if k > 0:
+            power = power @ A
+    coeffs = [[D[output, j]] + [float(C[output] @ np.linalg.matrix_power(A, k - 1) @ B[:, j]) for k in range(1, nb)]
+              for j in range(m)]
+    fir_cov = J @ cov @ J.T
+    return FIR(b=coeffs, nk=0, Ts=model.Ts or 1.0, noise_variance=1.0, covariance=(fir_cov + fir_cov.T) / 2,
+               input_names=model.input_names, output_name=model.output_names[output],
+               provenance=Provenance(method="fir_from_statespace", options={"n_coefficients": nb}))
