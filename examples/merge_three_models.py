@@ -62,9 +62,13 @@ def experiment(true: ARX, band: tuple[float, float], rng: np.random.Generator, n
     return IOData(y, u, Ts=TS, allow_constant=True)
 
 
-def fr_error(model: ARX, true: ARX, omega: np.ndarray) -> float:
-    g, g0 = model.freqresp(omega).response[:, 0, 0], true.freqresp(omega).response[:, 0, 0]
+def relative_error(g: np.ndarray, g0: np.ndarray) -> float:
+    """RMS over frequency of g - g0 relative to the RMS of g0."""
     return float(np.sqrt(np.mean(np.abs(g - g0) ** 2)) / np.sqrt(np.mean(np.abs(g0) ** 2)))
+
+
+def fr_error(model: ARX, true: ARX, omega: np.ndarray) -> float:
+    return relative_error(model.freqresp(omega).response[:, 0, 0], true.freqresp(omega).response[:, 0, 0])
 
 
 def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int = LENGTH) -> dict:
@@ -77,9 +81,8 @@ def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int =
         warnings.simplefilter("ignore", PlantwiseWarning)
         result = merge(models, structure=(4, 4, 1), length=length, rng=seed)
     merged = result.model
-    fd = merge_frequency([m for m in models], omega)
     g0 = true.freqresp(omega).response[:, 0, 0]
-    fd_err = float(np.sqrt(np.mean(np.abs(fd.response[:, 0, 0] - g0) ** 2)) / np.sqrt(np.mean(np.abs(g0) ** 2)))
+    fd_err = relative_error(merge_frequency(models, omega).response[:, 0, 0], g0)
     scaled = result.scaled_model().freqresp(omega)
     lo, hi = scaled.magnitude_band(0.95)
     mag0 = np.abs(g0)

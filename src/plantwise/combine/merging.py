@@ -29,7 +29,7 @@ import numpy as np
 from scipy import linalg, optimize, stats
 
 from plantwise.errors import InsufficientDataError, ModelError, NumericalError, PlantwiseWarning
-from plantwise.models import ARX, FIR, FrequencyResponse, PolynomialModel, Provenance
+from plantwise.models import ARX, FIR, FrequencyResponse, Provenance
 from plantwise.validation import check_order, check_orders_per_input, check_rng
 
 __all__ = [
@@ -454,7 +454,7 @@ def merge_parameters(models: Sequence[ARX]) -> tuple[np.ndarray, np.ndarray]:
     return theta, (cov + cov.T) / 2
 
 
-def merge_frequency(models: Sequence[PolynomialModel], omega: Any) -> FrequencyResponse:
+def merge_frequency(models: Sequence[ARX], omega: Any) -> FrequencyResponse:
     """Frequency-domain merge: inverse-variance weighting of the frequency responses.
 
     The variance of each response is the trace of its (Re, Im) covariance; the merged

@@ -1,7 +1,7 @@
 """Input/output data: the :class:`IOData` container, its readers and writers, chunk sources, excitation signals."""
 
 from plantwise.data.daisy import load_daisy
-from plantwise.data.iodata import IOData, Trend, merge_experiments
+from plantwise.data.iodata import IOData, Trend, as_iodata, merge_experiments
 from plantwise.data.signals import idinput
 from plantwise.data.sources import (
     ArraySource,
@@ -16,7 +16,7 @@ from plantwise.data.sources import (
 )
 
 __all__ = [
-    "IOData", "Trend", "merge_experiments", "idinput", "load_daisy",
+    "IOData", "Trend", "merge_experiments", "as_iodata", "idinput", "load_daisy",
     "as_chunk_source", "ChunkSource", "ExperimentSource", "Chunk",
     "ArraySource", "ParquetSource", "HDF5Source", "ZarrSource", "StreamSource",
 ]

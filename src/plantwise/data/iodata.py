@@ -31,7 +31,7 @@ import pyarrow.parquet as pq
 from plantwise.errors import DataError, FileFormatError, InsufficientDataError
 from plantwise.validation import as_matrix, as_signal, check_names, check_sample_time
 
-__all__ = ["IOData", "Trend", "merge_experiments"]
+__all__ = ["IOData", "Trend", "merge_experiments", "as_iodata"]
 
 PathLike = str | os.PathLike[str]
 Names = str | Sequence[str]
@@ -1019,6 +1019,18 @@ class IOData:
             raise
         except DataError as exc:
             raise FileFormatError(f"{path}: {exc}") from None
+
+
+def as_iodata(data: Any) -> IOData:
+    """Accept an ``IOData`` or a tuple ``(y, u)`` of arrays (constant channels allowed)."""
+    if isinstance(data, IOData):
+        return data
+    if isinstance(data, tuple) and len(data) == 2:
+        return IOData(data[0], data[1], allow_constant=True)
+    raise DataError(
+        "data must be an IOData or a tuple (y, u) of arrays; build an IOData from "
+        "pandas/CSV/Parquet with IOData.from_pandas / from_csv / from_parquet."
+    )
 
 
 def merge_experiments(*datasets: IOData, name: str | None = None) -> IOData:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy import linalg
 
-from plantwise.data import IOData
+from plantwise.data import IOData, as_iodata
 from plantwise.errors import DataError, ExcitationError, InsufficientDataError
 from plantwise.models.polynomial import ARX, FIR, nrmse_fit
 from plantwise.models.provenance import Provenance
@@ -23,17 +23,6 @@ from plantwise.validation import check_order, check_orders_per_input
 __all__ = ["arx", "fir", "arx_regressor", "information_criteria"]
 
 _RCOND = 1e-10
-
-
-def _as_iodata(data: Any) -> IOData:
-    if isinstance(data, IOData):
-        return data
-    if isinstance(data, tuple) and len(data) == 2:
-        return IOData(data[0], data[1], allow_constant=True)
-    raise DataError(
-        "data must be an IOData or a tuple (y, u) of arrays; build an IOData from "
-        "pandas/CSV/Parquet with IOData.from_pandas / from_csv / from_parquet."
-    )
 
 
 def arx_regressor(
@@ -133,7 +122,7 @@ def arx(
     Examples
     --------
     >>> import numpy as np
-    >>> from plantwise.data import IOData
+    >>> from plantwise.data import IOData, as_iodata
     >>> from plantwise.identify import arx
     >>> from plantwise.models import ARX
     >>> rng = np.random.default_rng(0)
@@ -144,7 +133,7 @@ def arx(
     >>> np.round(model.parameters, 2)
     array([-0.8,  0.5])
     """
-    data = _as_iodata(data)
+    data = as_iodata(data)
     m = data.n_inputs
     na = check_order(na, "na", 0)
     nb_t = check_orders_per_input(nb, m, "nb", 0)

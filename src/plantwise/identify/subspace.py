@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 from scipy import linalg
 
-from plantwise.data import IOData
+from plantwise.data import IOData, as_iodata
 from plantwise.errors import (
     DataError,
     ExcitationError,
@@ -141,13 +141,11 @@ class SubspaceResult:
 
 # ----------------------------------------------------------------- data -> L
 def _experiments(data: Any) -> list[tuple[np.ndarray, np.ndarray]]:
-    if isinstance(data, IOData):
-        if data.n_inputs == 0:
-            raise DataError("subspace identification here needs inputs; the data are a time series.")
-        return [(exp.u, exp.y) for exp in data.experiments]
-    if isinstance(data, tuple) and len(data) == 2:
-        return _experiments(IOData(data[0], data[1], allow_constant=True))
-    raise DataError("data must be an IOData or a tuple (y, u); for files use plantwise.data.as_chunk_source.")
+    if not isinstance(data, IOData):
+        raise DataError("method='hankel' needs in-memory data (IOData or (y, u)); use 'gram' or 'tsqr' for sources.")
+    if data.n_inputs == 0:
+        raise DataError("subspace identification here needs inputs; the data are a time series.")
+    return [(exp.u, exp.y) for exp in data.experiments]
 
 
 def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -> tuple[Any, ...]:
@@ -159,8 +157,7 @@ def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -
         m, l = experiments[0][0].shape[1], experiments[0][1].shape[1]
         _check_lengths([u.shape[0] for u, _ in experiments], horizon, m + l)
         L, j = hankel_lq_factor(experiments, horizon)
-        names = (data.input_names, data.output_names) if isinstance(data, IOData) else (None, None)
-        return L / np.sqrt(j), j, m, l, *names
+        return L / np.sqrt(j), j, m, l, data.input_names, data.output_names
     from plantwise.data.sources import as_chunk_source
     from plantwise.linalg import hankel_gram, hankel_r_factor
 
@@ -360,7 +357,7 @@ def subspace_id(
     Examples
     --------
     >>> import numpy as np
-    >>> from plantwise.data import IOData
+    >>> from plantwise.data import IOData, as_iodata
     >>> from plantwise.identify import moesp
     >>> from plantwise.models import StateSpace
     >>> true = StateSpace([[0.9, 0.2], [0.0, 0.7]], [[0.0], [1.0]], [[1.0, 0.0]])
@@ -374,6 +371,8 @@ def subspace_id(
     if method not in _METHODS:
         raise ModelError(f"method must be one of {_METHODS}; got {method!r}.")
     i = check_order(horizon, "horizon", 1)
+    if isinstance(data, tuple):
+        data = as_iodata(data)
     scale = {"chunk_size": chunk_size, "client": client, "scheduler": scheduler,
              "parallel": parallel, "progress": progress}
     L, j, m, l, input_names, output_names = _coefficients(data, i, method, scale)
@@ -431,7 +430,7 @@ def subspace_id(
     if stochastic and i < 2:
         raise ModelError("the Kalman gain needs horizon >= 2; use a longer horizon or stochastic=False.")
     if stochastic:
-        K, noise = _kalman_gain(rows, A, B, C, D, Gamma, uf_basis, i)
+        K, noise = _kalman_gain(rows, A, B, C, D, Gamma, O, i)
     input_cov = None
     if input_estimate != "moesp" and isinstance(data, IOData):
         size = data.n_samples * l * (A.shape[0] * (m + l + data.n_experiments) + l * m)
@@ -442,9 +441,10 @@ def subspace_id(
             except StabilityError:
                 if input_estimate == "regression":
                     raise
-    if not stable and np.max(np.abs(linalg.eigvals(A))) >= 1.0:
+    radius = float(np.max(np.abs(linalg.eigvals(A))))
+    if not stable and radius >= 1.0:
         warnings.warn(
-            f"the estimated A is unstable (spectral radius {np.max(np.abs(linalg.eigvals(A))):.4g}); "
+            f"the estimated A is unstable (spectral radius {radius:.4g}); "
             "check the order and horizon, or pass stable=True to enforce stability.",
             PlantwiseWarning,
             stacklevel=2,
@@ -587,11 +587,9 @@ def input_regression(
 
 
 def _kalman_gain(rows: _Rows, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Gamma: np.ndarray,
-                 uf_basis: np.ndarray, i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """K and the innovation covariance from the residuals of the estimated state sequences."""
+                 O_i: np.ndarray, i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """K and the innovation covariance from the residuals of the state sequences X_i = Gamma^+ O_i, X_{i+1}."""
     l = C.shape[0]
-    Wp = np.vstack([rows.take("u", 0, i), rows.take("y", 0, i)])
-    O_i = _oblique(rows.take("y", i, 2 * i), Wp, uf_basis)[0]
     Uf_minus = rows.take("u", i + 1, 2 * i)
     Wp_plus = np.vstack([rows.take("u", 0, i + 1), rows.take("y", 0, i + 1)])
     basis_minus = _orth_rows(Uf_minus, "future input") if Uf_minus.size else np.zeros((0, rows.L.shape[1]))

@@ -653,7 +653,7 @@ class PolynomialModel:
             blocks.append((den, [j for j, _ in members], [num for _, num in members]))
         m_total = self.n_inputs + int(noise)
         if noise:
-            noise_home = next((blk for blk in blocks if blk[0].size == self._a.size and self.nd == 0 and np.array_equal(blk[0], self._a)), None)
+            noise_home = None if self.nd else next((blk for blk in blocks if np.array_equal(blk[0], self._a)), None)
             if noise_home is None:
                 blocks.append((np.convolve(self._a, self._d), [None], [self._c]))
             else:

@@ -107,7 +107,7 @@ class Plant:
         self._inputs: tuple[str, ...] = ()
         self._outputs: dict[str, tuple[Term, ...]] = {}
         self._connections: dict[str, tuple[Term, ...]] = {}
-        self._cache: tuple[frozenset[str], frozenset[str]] | None = None
+        self._cache: tuple[tuple[str, ...], frozenset[str], frozenset[str]] | None = None
 
     # ---------------------------------------------------------------- queries
     @property
@@ -168,12 +168,12 @@ class Plant:
     # Each change checks what it touches before it mutates anything, so a
     # failed change leaves the plant as it was; checks cost O(change), not
     # O(plant), so building a plant of 10,000 units stays linear.
-    def _signal_sets(self) -> tuple[frozenset[str], frozenset[str]]:
-        """(sources, submodel inputs) as sets, cached until the units or inputs change."""
+    def _signal_sets(self) -> tuple[tuple[str, ...], frozenset[str], frozenset[str]]:
+        """(sources in order, sources as a set, submodel inputs), cached until the units or inputs change."""
         if self._cache is None:
-            sources = frozenset(self.sources())
+            listed = self.sources()
             unit_inputs = frozenset(u.signal(i) for u in self._units.values() for i in u.inputs)
-            self._cache = (sources, unit_inputs)
+            self._cache = (listed, frozenset(listed), unit_inputs)
         return self._cache
 
     def _set_units(self, units: dict[str, Submodel]) -> None:
@@ -316,7 +316,7 @@ class Plant:
         Examples: ``connect("header.inflow", "boiler1.steam_flow")``,
         ``connect("header.net", "sum(boiler*.steam_flow) - demand")``.
         """
-        sources, unit_inputs = self._signal_sets()
+        listed, sources, unit_inputs = self._signal_sets()
         if target not in unit_inputs:
             raise StructureError(
                 f"{target!r} is not an input of any submodel; inputs are {_short(sorted(unit_inputs))}."
@@ -324,10 +324,9 @@ class Plant:
         terms = self._parse_for(target, expression)
         old = self._connections.get(target, ())
         if old:
-            listed = tuple(sources)
             repeated = sorted(
                 ({t.source for t in terms} & {t.source for t in old})
-                | (set(resolve(terms, listed)) & set(resolve(old, listed)))
+                | (set(resolve(terms, listed, sources)) & set(resolve(old, listed, sources)))
             )
             if repeated:
                 raise StructureError(f"{target!r} already reads {repeated}; disconnect first to change the gain.")
@@ -351,10 +350,10 @@ class Plant:
     def _parse_for(self, target: str, expression: str | Mapping[str, float] | Iterable[Term]) -> tuple[Term, ...]:
         """Parse a connection and check that every name exists and every pattern matches."""
         terms = parse_terms(expression)
-        sources, _ = self._signal_sets()
+        listed, sources, _ = self._signal_sets()
         for term in terms:
             if term.is_pattern:
-                if not resolve([term], self.sources()):
+                if not resolve([term], listed, sources):
                     raise StructureError(
                         f"the pattern {term.source!r} in the connection of {target!r} matches no signal; "
                         f"known sources: {_short(sorted(sources))}."
