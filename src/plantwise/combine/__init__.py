@@ -1,4 +1,5 @@
-"""Combining models: merging models of one unit (seed Sec. 2.2)."""
+"""Combining models: merging models of one unit (seed Sec. 2.2) and uncertainty through
+interconnections (seed Sec. 2.3)."""
 
 from plantwise.combine.merging import (
     Consistency,
@@ -11,8 +12,24 @@ from plantwise.combine.merging import (
     merge_outputs,
     merge_parameters,
 )
+from plantwise.combine.moments import (
+    collapse_convolution,
+    convolution_moments,
+    convolve_pair,
+    gaussian_moment,
+    product_cross_covariance,
+)
+from plantwise.combine.propagation import (
+    MonteCarloResult,
+    Propagation,
+    UncertainTransferFunction,
+    monte_carlo,
+    propagate,
+)
 
 __all__ = [
     "equivalent_data", "EquivalentData", "merge", "MergeResult", "Consistency",
     "merge_parameters", "merge_frequency", "merge_outputs", "fir_from_statespace",
+    "gaussian_moment", "collapse_convolution", "convolve_pair", "product_cross_covariance", "convolution_moments",
+    "propagate", "monte_carlo", "Propagation", "UncertainTransferFunction", "MonteCarloResult",
 ]

@@ -31,13 +31,18 @@ _DENSE_LIMIT = 400
 
 @dataclass(frozen=True)
 class Submodel:
-    """One unit of a plant: its model (None until identified), signal names and on/off state."""
+    """One unit of a plant: its model (None until identified), signal names and on/off state.
+
+    ``polynomial`` keeps the polynomial model (with its parameter covariance) a unit was
+    given as, for uncertainty propagation (:func:`plantwise.combine.propagate`).
+    """
 
     name: str
     model: StateSpace | None
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     active: bool = True
+    polynomial: PolynomialModel | None = None
 
     @property
     def identified(self) -> bool:
@@ -244,8 +249,9 @@ class Plant:
         """Add a unit; its signals are ``name.<input>`` and ``name.<output>`` from the model's names."""
         _check_unit_name(name)
         self._check_new_name(name)
+        polynomial = model if isinstance(model, PolynomialModel) else None
         model = self._adopt(name, model)
-        self._units[name] = Submodel(name, model, model.input_names, model.output_names, bool(active))
+        self._units[name] = Submodel(name, model, model.input_names, model.output_names, bool(active), polynomial)
         self._cache = None
 
     def declare_submodel(self, name: str, inputs: Sequence[str], outputs: Sequence[str], active: bool = True) -> None:
@@ -262,6 +268,7 @@ class Plant:
     def replace_submodel(self, name: str, model: StateSpace | PolynomialModel) -> None:
         """Replace a unit's model (e.g. re-identified); input and output names must stay the same."""
         old = self[name]
+        polynomial = model if isinstance(model, PolynomialModel) else None
         model = self._adopt(name, model)
         if model.input_names != old.inputs or model.output_names != old.outputs:
             raise StructureError(
@@ -269,7 +276,7 @@ class Plant:
                 f"{list(model.output_names)}; the plant connects {list(old.inputs)} and {list(old.outputs)}. "
                 "Rename the model's signals (model.with_names) to match."
             )
-        self._units[name] = replace(old, model=model)
+        self._units[name] = replace(old, model=model, polynomial=polynomial)
 
     def remove_submodel(self, name: str) -> None:
         """Remove a unit and every connection term that reads or feeds it by name."""
@@ -525,6 +532,7 @@ class Plant:
                 n: {
                     "active": u.active,
                     "model": None if u.model is None else u.model.to_dict(),
+                    **({} if u.polynomial is None else {"polynomial": u.polynomial.to_dict()}),
                     "inputs": list(u.inputs),
                     "outputs": list(u.outputs),
                 }
@@ -542,7 +550,9 @@ class Plant:
                 plant.add_input(*values["inputs"])
             for name, spec in values["submodels"].items():
                 active = bool(spec.get("active", True))
-                if spec.get("model") is None:
+                if spec.get("polynomial") is not None:
+                    plant.add_submodel(name, PolynomialModel.from_dict(spec["polynomial"]), active)
+                elif spec.get("model") is None:
                     plant.declare_submodel(name, spec["inputs"], spec["outputs"], active)
                 else:
                     plant.add_submodel(name, StateSpace.from_dict(spec["model"]), active)
