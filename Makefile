@@ -27,6 +27,7 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/simulate.py --quick
 	$(BIN)/python benchmarks/plant_assembly.py --quick
+	$(BIN)/python benchmarks/propagate.py --quick
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache

@@ -233,3 +233,22 @@ def test_monte_carlo_on_dask_equals_the_serial_run():
     scale = np.max(np.abs(serial.covariance[("w", "z")]))
     np.testing.assert_allclose(on_dask.covariance[("w", "z")], serial.covariance[("w", "z")], rtol=1e-10,
                                atol=1e-12 * scale)
+
+
+def test_monte_carlo_moments_stay_accurate_for_tiny_uncertainty():
+    plant, cross = _five()
+    tiny = plant.copy()
+    for name in tiny.active_submodels:
+        model = tiny[name].polynomial
+        tiny.replace_submodel(name, model.with_parameters(model.parameters, covariance=1e-10 * model.normalized_covariance,
+                                                          noise_variance=model.noise_variance))
+    cross = {k: 1e-10 * v for k, v in cross.items()}
+    tf = propagate(tiny, cross).proper[("w", "z")]
+    mc = monte_carlo(tiny, 200_000, rng=4, cross_covariances=cross, batch_size=50_000)
+    key = ("w", "z")
+    random = mc.se_mean[key] > 0
+    assert np.all(mc.se_std[key][random] > 0)
+    z_std = (np.sqrt(np.diag(tf.covariance)) - mc.std(key))[random] / mc.se_std[key][random]
+    z_mean = (np.r_[tf.num, tf.den] - mc.mean[key])[random] / mc.se_mean[key][random]
+    assert np.max(np.abs(z_std)) < Z_LIMIT
+    assert np.max(np.abs(z_mean)) < Z_LIMIT

@@ -25,6 +25,7 @@ connected parts they form) cancel exactly from numerator and denominator.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -33,7 +34,7 @@ import numpy as np
 from scipy import signal
 
 from plantwise.combine.moments import collapse_convolution, gaussian_moment
-from plantwise.errors import ModelError, StructureError
+from plantwise.errors import ModelError, PlantwiseWarning, StructureError
 from plantwise.models import FrequencyResponse, PolynomialModel
 from plantwise.validation import check_covariance, check_rng
 
@@ -351,6 +352,11 @@ class UncertainTransferFunction:
         var_n, var_d, cov_nd = j @ self.covariance @ j, k @ self.covariance @ k, j @ self.covariance @ k
         if md == 0:
             raise ModelError("the mean denominator vanishes at z = 1: the DC gain is infinite (integrator).")
+        if abs(md) < 1e-8 * np.sum(np.abs(self.den)):
+            warnings.warn(
+                f"D(1) = {md:.3g} is the sum of coefficients up to {np.max(np.abs(self.den)):.3g}: the DC gain from "
+                "the coefficients has lost most of its digits (high-order channel); use the plant's state-space "
+                "model for the mean-model gain.", PlantwiseWarning, stacklevel=2)
         mean = mn / md - cov_nd / md**2 + mn * var_d / md**3
         grad = np.array([1 / md, -mn / md**2])
         var = grad @ np.array([[var_n, cov_nd], [cov_nd, var_d]]) @ grad
@@ -600,8 +606,35 @@ def _mc_batch(spec: _Spec, seed: Any, n: int, keep: int) -> list[tuple[np.ndarra
     for ch in spec.channels:
         x = [x_all[u.name] for u in ch.units]
         c = np.hstack([_evaluate(ch.num, x, n), _evaluate(ch.den, x, n)]) / ch.scale
-        out.append((c.sum(axis=0), c.T @ c, (c**3).sum(axis=0), (c**4).sum(axis=0), c[:keep]))
+        mean = c.mean(axis=0)
+        d = c - mean  # central sums within the batch (two passes): no cancellation for tiny spreads
+        out.append(_Moments(n, mean, d.T @ d, (d**3).sum(axis=0), (d**4).sum(axis=0), c[:keep]))
     return out
+
+
+@dataclass(frozen=True)
+class _Moments:
+    """Count, mean and central sums M2 (matrix), M3, M4 (per entry) of a batch, and kept draws."""
+
+    n: int
+    mean: np.ndarray
+    M2: np.ndarray
+    M3: np.ndarray
+    M4: np.ndarray
+    kept: np.ndarray
+
+    def merge(self, other: _Moments) -> _Moments:
+        """Pairwise update of central sums (Chan et al. 1979; Pebay 2008), exact in real arithmetic."""
+        na, nb = self.n, other.n
+        n = na + nb
+        delta = other.mean - self.mean
+        v_a, v_b = np.diag(self.M2), np.diag(other.M2)
+        M2 = self.M2 + other.M2 + np.outer(delta, delta) * na * nb / n
+        M3 = (self.M3 + other.M3 + delta**3 * na * nb * (na - nb) / n**2
+              + 3 * delta * (na * v_b - nb * v_a) / n)
+        M4 = (self.M4 + other.M4 + delta**4 * na * nb * (na**2 - na * nb + nb**2) / n**3
+              + 6 * delta**2 * (na**2 * v_b + nb**2 * v_a) / n**2 + 4 * delta * (na * other.M3 - nb * self.M3) / n)
+        return _Moments(n, self.mean + delta * nb / n, M2, M3, M4, np.vstack([self.kept, other.kept]))
 
 
 def _batches(n: int, batch_size: int, rng: np.random.Generator) -> Iterator[tuple[Any, int]]:
@@ -650,31 +683,21 @@ def monte_carlo(plant: Any, n: int, rng: np.random.Generator | int | None = 0,
         from tqdm.auto import tqdm
 
         iterator = tqdm(iterator, total=len(jobs), desc="monte carlo", unit="batch")
-    totals: list[list[Any]] | None = None
+    totals: list[_Moments] | None = None
     for result in iterator:
-        if totals is None:
-            totals = [[s1, s2, s3, s4, [kp]] for s1, s2, s3, s4, kp in result]
-        else:
-            for acc, (s1, s2, s3, s4, kp) in zip(totals, result):
-                acc[0] = acc[0] + s1
-                acc[1] = acc[1] + s2
-                acc[2] = acc[2] + s3
-                acc[3] = acc[3] + s4
-                acc[4].append(kp)
+        totals = result if totals is None else [acc.merge(batch) for acc, batch in zip(totals, result)]
     assert totals is not None
     means, covs, se_m, se_s, samples, sizes = {}, {}, {}, {}, {}, {}
-    for ch, (s1, s2, s3, s4, kept) in zip(spec.channels, totals):
+    for ch, mom in zip(spec.channels, totals):
         key = (ch.input, ch.output)
-        mu = s1 / n
-        raw2 = s2 / n
-        cov = (raw2 - np.outer(mu, mu)) * n / (n - 1)
-        var = np.diag(raw2) - mu**2
-        m4 = s4 / n - 4 * mu * s3 / n + 6 * mu**2 * np.diag(raw2) - 3 * mu**4
-        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        means[key], covs[key] = mu, cov
-        se_m[key] = np.sqrt(np.maximum(var, 0.0) / n)
+        var = np.diag(mom.M2) / n
+        m4 = mom.M4 / n
+        cov = mom.M2 / (n - 1)
+        std = np.sqrt(np.diag(cov))
+        means[key], covs[key] = mom.mean, cov
+        se_m[key] = np.sqrt(var / n)
         with np.errstate(divide="ignore", invalid="ignore"):
             se_s[key] = np.where(std > 0, np.sqrt(np.maximum(m4 - var**2, 0.0) / n) / (2 * std), 0.0)
-        samples[key] = np.vstack(kept)
+        samples[key] = mom.kept
         sizes[key] = (ch.num.length, ch.den.length)
     return MonteCarloResult(n, means, covs, se_m, se_s, samples, sizes)
