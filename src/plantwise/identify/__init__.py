@@ -1,6 +1,8 @@
-"""Estimators: least squares (ARX, FIR) and subspace methods (MOESP, N4SID, CVA)."""
+"""Estimators: least squares (ARX, FIR), subspace methods (MOESP, N4SID, CVA) and P4SID with prior information."""
 
+from plantwise.identify import priors
 from plantwise.identify.arx import arx, arx_regressor, fir, information_criteria
+from plantwise.identify.p4sid import MarkovPosterior, P4sidResult, markov_posterior, p4sid
 from plantwise.identify.subspace import (
     InputEstimate,
     SubspaceResult,
@@ -14,5 +16,6 @@ from plantwise.identify.subspace import (
 
 __all__ = [
     "arx", "fir", "arx_regressor", "information_criteria",
+    "p4sid", "markov_posterior", "P4sidResult", "MarkovPosterior", "priors",
     "subspace_id", "moesp", "n4sid", "cva", "select_order", "SubspaceResult", "input_regression", "InputEstimate",
 ]
