@@ -1,0 +1,123 @@
+"""Balanced truncation and SPA against an independent balancing (Laub's algorithm) and the error bound."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import linalg
+
+from plantwise.errors import ModelError, StabilityError
+from plantwise.models import StateSpace
+from plantwise.reduce import balanced_truncation, gramians, hankel_singular_values, stable_part
+
+
+def _random_stable(seed, n=9, m=2, p=3, discrete=False):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    if discrete:
+        A *= rng.uniform(0.5, 0.95) / np.max(np.abs(np.linalg.eigvals(A)))
+    else:
+        A -= (np.max(np.linalg.eigvals(A).real) + rng.uniform(0.1, 1.0)) * np.eye(n)
+    return StateSpace(A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m)),
+                      Ts=1.0 if discrete else None)
+
+
+def _grid(g):
+    return np.linspace(0, np.pi, 400) if g.is_discrete else np.logspace(-3, 3, 400)
+
+
+def _hinf_on_grid(g, h):
+    w = _grid(g)
+    return float(np.max(np.linalg.svd(g.freqresp(w) - h.freqresp(w), compute_uv=False)))
+
+
+def _laub_balanced(g):
+    """Balanced realization by Laub et al. (1987): P = R R^T, R^T Q R = U S^2 U^T, T = R U S^-1/2."""
+    A, B, C = (np.asarray(M) for M in (g.A, g.B, g.C))
+    if g.is_discrete:
+        P = linalg.solve_discrete_lyapunov(A, B @ B.T)
+        Q = linalg.solve_discrete_lyapunov(A.T, C.T @ C)
+    else:
+        P = linalg.solve_continuous_lyapunov(A, -B @ B.T)
+        Q = linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
+    R = linalg.cholesky((P + P.T) / 2, lower=True)
+    w, U = linalg.eigh(R.T @ Q @ R)
+    order = np.argsort(w)[::-1]
+    s = np.sqrt(w[order])
+    T = R @ U[:, order] / np.sqrt(s)
+    Ti = linalg.inv(T)
+    return Ti @ A @ T, Ti @ B, C @ T, s
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("seed", range(4))
+def test_hankel_singular_values_match_the_eigenvalues_of_pq(seed, discrete):
+    g = _random_stable(seed, discrete=discrete)
+    P, Q = gramians(g)
+    reference = np.sort(np.sqrt(np.abs(np.linalg.eigvals(P @ Q).real)))[::-1]
+    # sqrt(eig(PQ)) is accurate relative to the largest value only (the product squares the conditioning)
+    np.testing.assert_allclose(hankel_singular_values(g), reference, rtol=1e-8, atol=1e-8 * reference[0])
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("seed", range(4))
+def test_truncation_equals_truncating_an_independently_balanced_realization(seed, discrete):
+    g = _random_stable(seed, discrete=discrete)
+    Ab, Bb, Cb, _ = _laub_balanced(g)
+    r = 4
+    ref = StateSpace(Ab[:r, :r], Bb[:r], Cb[:, :r], np.asarray(g.D), Ts=g.Ts)
+    ours = balanced_truncation(g, r).model
+    w = _grid(g)
+    G_ref = ref.freqresp(w)
+    np.testing.assert_allclose(ours.freqresp(w), G_ref, rtol=1e-6, atol=1e-6 * np.max(np.abs(G_ref)))
+
+
+@pytest.mark.parametrize("method", ["truncate", "spa"])
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("seed", range(6))
+def test_error_bound_holds_and_reduced_models_are_stable(seed, discrete, method):
+    g = _random_stable(seed + 10, n=10, discrete=discrete)
+    for r in (1, 3, 6):
+        result = balanced_truncation(g, r, method=method)
+        assert result.model.n_states == r
+        assert result.model.is_stable()
+        assert _hinf_on_grid(g, result.model) <= result.error_bound * (1 + 1e-9)
+
+
+def test_singular_perturbation_keeps_the_dc_gain():
+    g = _random_stable(3)
+    reduced = balanced_truncation(g, 2, method="spa").model
+    np.testing.assert_allclose(reduced.dcgain(), g.dcgain(), rtol=1e-9, atol=1e-12)
+
+
+def test_tolerance_picks_the_smallest_order_within_the_bound():
+    g = _random_stable(5)
+    result = balanced_truncation(g, tol=0.5)
+    assert result.error_bound <= 0.5
+    smaller = balanced_truncation(g, result.model.n_states - 1) if result.model.n_states else None
+    assert smaller is None or smaller.error_bound > 0.5
+
+
+def test_integrating_model_is_refused_and_its_stable_part_can_be_reduced():
+    g = _random_stable(1, n=6, m=1, p=1)
+    integrator = StateSpace([[0.0]], [[1.0]], [[2.0]], Ts=None)
+    plant = g.parallel(integrator)
+    with pytest.raises(StabilityError, match="stable_only"):
+        balanced_truncation(plant, 3)
+    result = balanced_truncation(plant, 3, stable_only=True)
+    poles = result.model.poles()
+    assert result.model.n_states == 3 and np.min(np.abs(poles)) < 1e-9  # the integrator is kept exactly
+    s, rest = stable_part(plant)
+    assert rest.n_states == 1 and s.is_stable()
+    w = np.logspace(-2, 2, 50)
+    np.testing.assert_allclose(s.freqresp(w) + rest.freqresp(w), plant.freqresp(w), rtol=1e-9)
+
+
+def test_bad_orders_and_methods_raise_model_errors():
+    g = _random_stable(0)
+    with pytest.raises(ModelError, match="exceeds"):
+        balanced_truncation(g, 20)
+    with pytest.raises(ModelError, match="exactly one"):
+        balanced_truncation(g)
+    with pytest.raises(ModelError, match="method"):
+        balanced_truncation(g, 2, method="modal")
