@@ -11,7 +11,21 @@ from plantwise.reduce.balanced import (
     stable_part,
 )
 
+from plantwise.reduce.structured import (
+    StructuredReduction,
+    global_reduction,
+    h2_norm,
+    hinf_norm,
+    naive_reduction,
+    reduce_configurations,
+    stable_gramians,
+    structured_gramians,
+    structured_reduction,
+)
+
 __all__ = [
+    "structured_reduction", "naive_reduction", "global_reduction", "reduce_configurations", "StructuredReduction",
+    "stable_gramians", "structured_gramians", "hinf_norm", "h2_norm",
     "gramians", "hankel_singular_values", "balanced_truncation", "ReductionResult", "error_bound",
     "require_stable", "stable_part",
 ]

@@ -33,6 +33,7 @@ __all__ = [
     "require_stable",
     "psd_factor",
     "balancing_projections",
+    "balance_factors",
     "project",
     "residualize",
 ]
@@ -89,7 +90,11 @@ def psd_factor(M: np.ndarray) -> np.ndarray:
 
 def balancing_projections(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hankel singular values and the full balancing pair (T, W) with W^T T = I, from P and Q."""
-    Lc, Lo = psd_factor(P), psd_factor(Q)
+    return balance_factors(psd_factor(P), psd_factor(Q))
+
+
+def balance_factors(Lc: np.ndarray, Lo: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """As :func:`balancing_projections` from factors P = Lc Lc^T, Q = Lo Lo^T (e.g. low-rank ones)."""
     U, s, Vt = linalg.svd(Lo.T @ Lc, full_matrices=False)
     keep = s > s.max(initial=0.0) * 1e-14 if s.size else np.zeros(0, dtype=bool)
     U, s, Vt = U[:, keep], s[keep], Vt[keep]

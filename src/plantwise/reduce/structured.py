@@ -1,0 +1,432 @@
+"""Reduction of groups of submodels with respect to the plant-wide model (seed Sec. 2.7).
+
+Sandberg & Murray, "Model reduction of interconnected linear systems", Optim. Control Appl.
+Meth. 30(3), 2009; the seed's simplified algorithm for one group:
+
+1. the Gramians P, Q of the global model (the plant's LFT);
+2. their diagonal blocks P_G, Q_G on the states of the group G (e.g. the parallel boilers);
+3. balancing and truncation (or singular perturbation) of G's own realization with P_G, Q_G;
+4. re-insertion of the reduced G into the interconnection.
+
+Every submodel outside the groups keeps its states, names and meaning. Several groups are
+reduced at once, each with its own blocks. Plain structured truncation does not guarantee a
+stable result (the block Lyapunov equations have an indefinite right-hand side);
+``gramians="lmi"`` uses structured generalized Gramians instead: block-diagonal P, Q (one block
+per group, one for the rest) satisfying the Lyapunov inequalities of the global model, found
+by semidefinite programming, with which truncation is stable and
+||G - G_r||_inf <= 2 sum of the discarded generalized singular values (Beck, Doyle & Glover,
+IEEE TAC 41(10), 1996).
+
+For a global model with an integrating mode (the seed's boiler house as printed),
+``stable_only=True`` takes the Gramians of the stable part, expressed in the original state
+coordinates, and singular perturbation then keeps each group's DC gains, so the inventory mode
+stays exactly at s = 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from scipy import linalg
+
+from plantwise.errors import ModelError, StructureError
+from plantwise.models import StateSpace
+from plantwise.plant.assembly import Interconnection, block_diagonal, lft_matrices
+from plantwise.reduce.balanced import (
+    _dense,
+    balance_factors,
+    balanced_truncation,
+    error_bound,
+    gramians as lyapunov_gramians,
+    project,
+    psd_factor,
+    require_stable,
+    residualize,
+)
+
+_DENSE_LIMIT = 400  # as Plant.global_model: sparse matrices above this many states
+
+__all__ = [
+    "StructuredReduction",
+    "structured_reduction",
+    "naive_reduction",
+    "global_reduction",
+    "reduce_configurations",
+    "stable_gramians",
+    "marginal_modes",
+    "structured_gramians",
+    "hinf_norm",
+    "h2_norm",
+]
+
+
+@dataclass(frozen=True)
+class StructuredReduction:
+    """The reduced plant-wide model and the reduced groups.
+
+    Attributes
+    ----------
+    model : StateSpace
+        Reduced global model; states outside the groups keep their names ``unit.state``, the
+        reduced group states are named ``group.x1``, ...
+    groups : dict
+        Group name -> reduced group model (inputs ``unit.signal`` of its units, outputs likewise).
+    hsv : dict
+        Group name -> the (generalized) singular values from its Gramian blocks.
+    error_bound : float
+        2 * sum of the discarded values over all groups (a guaranteed bound only with
+        ``gramians="lmi"``; NaN for naive reduction, where no bound applies).
+    """
+
+    model: StateSpace
+    groups: dict[str, StateSpace]
+    hsv: dict[str, np.ndarray]
+    error_bound: float
+
+
+def _groups(plant: Any, groups: Sequence[str] | Mapping[str, Sequence[str]],
+            orders: int | Mapping[str, int]) -> tuple[dict[str, tuple[str, ...]], dict[str, int]]:
+    if isinstance(groups, Mapping):
+        named = {str(k): tuple(v) for k, v in groups.items()}
+    else:
+        named = {"group": tuple(groups)}
+    active = set(plant.active_submodels)
+    seen: set[str] = set()
+    for name, units in named.items():
+        if not units:
+            raise StructureError(f"group {name!r} is empty.")
+        for u in units:
+            if u not in plant:
+                raise StructureError(f"group {name!r} names {u!r}, which is not a submodel of the plant; "
+                                     f"submodels are {sorted(plant.submodels)}.")
+            if u not in active:
+                raise StructureError(f"submodel {u!r} of group {name!r} is switched off.")
+            if u in seen:
+                raise StructureError(f"submodel {u!r} is in two groups.")
+            seen.add(u)
+    order_map = dict(orders) if isinstance(orders, Mapping) else {name: int(orders) for name in named}
+    for name, units in named.items():
+        n = sum(plant[u].model.n_states for u in units)
+        r = order_map.get(name)
+        if r is None or not 0 <= r <= n:
+            raise ModelError(f"order {r!r} for group {name!r} must be between 0 and its {n} states.")
+    return named, order_map
+
+
+def _group_model(plant: Any, units: Sequence[str], name: str) -> StateSpace:
+    models = [plant[u].model for u in units]
+    n_x = sum(m.n_states for m in models)
+    n_u = sum(m.n_inputs for m in models)
+    n_y = sum(m.n_outputs for m in models)
+    A = block_diagonal([m.A for m in models], (n_x, n_x)).toarray()
+    B = block_diagonal([m.B for m in models], (n_x, n_u)).toarray()
+    C = block_diagonal([m.C for m in models], (n_y, n_x)).toarray()
+    D = block_diagonal([m.D for m in models], (n_y, n_u)).toarray()
+    ins = [f"{u}.{s}" for u in units for s in plant[u].inputs]
+    outs = [f"{u}.{s}" for u in units for s in plant[u].outputs]
+    return StateSpace(A, B, C, D, Ts=plant.Ts, input_names=ins, output_names=outs, name=name)
+
+
+def _group_states(plant: Any, units: Sequence[str]) -> np.ndarray:
+    offsets, pos = {}, 0
+    for u in plant.active_submodels:
+        offsets[u] = pos
+        pos += plant[u].model.n_states
+    return np.concatenate([offsets[u] + np.arange(plant[u].model.n_states) for u in units]).astype(int)
+
+
+def _assemble(plant: Any, replaced: Mapping[str, tuple[tuple[str, ...], StateSpace]]) -> StateSpace:
+    """The global model with each group's units replaced by one (reduced) block."""
+    conn = plant.interconnection()
+    u_index = {n: k for k, n in enumerate(conn.u)}
+    y_index = {n: k for k, n in enumerate(conn.y)}
+    in_group = {u: g for g, (units, _) in replaced.items() for u in units}
+    blocks: list[tuple[StateSpace, list[str], list[str], list[str], str]] = []
+    done: set[str] = set()
+    for unit in plant.active_submodels:
+        if unit in in_group:
+            g = in_group[unit]
+            if g in done:
+                continue
+            done.add(g)
+            units, model = replaced[g]
+            states = [f"{g}.x{k + 1}" for k in range(model.n_states)]
+            blocks.append((model, list(model.input_names), list(model.output_names), states, g))
+        else:
+            sub = plant[unit]
+            blocks.append((sub.model, [sub.signal(i) for i in sub.inputs], [sub.signal(o) for o in sub.outputs],
+                           [f"{unit}.{s}" for s in sub.model.state_names], unit))
+    u_perm = [u_index[s] for _, ins, _, _, _ in blocks for s in ins]
+    y_perm = [y_index[s] for _, _, outs, _, _ in blocks for s in outs]
+    models = [b[0] for b in blocks]
+    n_x = sum(m.n_states for m in models)
+    n_u, n_y = len(u_perm), len(y_perm)
+    A_M = block_diagonal([m.A for m in models], (n_x, n_x))
+    B_M = block_diagonal([m.B for m in models], (n_x, n_u))
+    C_M = block_diagonal([m.C for m in models], (n_y, n_x))
+    D_M = block_diagonal([m.D for m in models], (n_y, n_u))
+    permuted = Interconnection(
+        conn.L_zw, sp.csr_array(conn.L_zy[:, y_perm]), sp.csr_array(conn.L_uw[u_perm]),
+        sp.csr_array(conn.L_uy[u_perm][:, y_perm]), conn.w, conn.z,
+        tuple(conn.u[k] for k in u_perm), tuple(conn.y[k] for k in y_perm),
+    )
+    owners = [name for m, ins, _, _, name in blocks for _ in ins]
+    A, B, C, D = lft_matrices(A_M, B_M, C_M, D_M, permuted, owners)
+    states = [s for b in blocks for s in b[3]]
+    if n_x <= _DENSE_LIMIT:
+        A, B, C = A.toarray(), B.toarray(), C.toarray()
+    return StateSpace(A, B, C, D.toarray(), Ts=plant.Ts, input_names=conn.w, output_names=conn.z,
+                      state_names=states, name=plant.name)
+
+
+def _stable_split(model: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Ordered real Schur form (stable poles first) and the decoupling X: (T, Z1, Z2, X)."""
+    A = _dense(model.A)
+    if model.is_discrete:
+        T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: np.hypot(re, im) < 1 - 1e-9)
+    else:
+        T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: re < -1e-9 * max(1.0, np.max(np.abs(A))))
+    X = linalg.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:]) if k < A.shape[0] else np.zeros((k, 0))
+    return T, Z[:, :k], Z[:, k:], X
+
+
+def stable_gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
+    """Gramians of the stable part of ``model``, in its own state coordinates.
+
+    With Z^T A Z = [[A11, A12], [0, A22]] (stable poles first) and A11 X - X A22 + A12 = 0, the
+    stable part has x_s = L_s x, L_s = Z_1^T - X Z_2^T, and x = Z_1 x_s on its subspace, so
+    P = Z_1 P_s Z_1^T and Q = L_s^T Q_s L_s (equal to the ordinary Gramians when all is stable).
+    """
+    T, Z1, Z2, X = _stable_split(model)
+    k = Z1.shape[1]
+    L = Z1.T - X @ Z2.T
+    part = StateSpace(T[:k, :k], L @ _dense(model.B), _dense(model.C) @ Z1, Ts=model.Ts)
+    Ps, Qs = lyapunov_gramians(part)
+    return Z1 @ Ps @ Z1.T, L.T @ Qs @ L
+
+
+def marginal_modes(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
+    """Right and left bases (V_u, W_u), W_u^T V_u = I, of the invariant subspace of the poles that are
+    not strictly stable: x = Z_1 X x_u + Z_2 x_u on it and x_u = Z_2^T x."""
+    _, Z1, Z2, X = _stable_split(model)
+    return Z1 @ X + Z2, Z2
+
+
+def structured_gramians(model: StateSpace, blocks: Sequence[np.ndarray], solver: str | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Block-diagonal generalized Gramians by semidefinite programming (Beck, Doyle & Glover 1996).
+
+    Minimizes trace(P) subject to P = diag(P_1, ..., P_k) > 0 on the state ``blocks`` and
+    A P + P A^T + B B^T <= 0 (discrete: A P A^T - P + B B^T <= 0), and likewise Q with (A^T, C^T).
+    Needs cvxpy (``pip install plantwise[convex]``).
+    """
+    from plantwise._optional import import_optional
+
+    cp = import_optional("cvxpy", "convex")
+    require_stable(model, "structured generalized Gramians")
+    A, B, C = (_dense(M) for M in (model.A, model.B, model.C))
+    n = A.shape[0]
+
+    def solve(M: np.ndarray, N: np.ndarray) -> np.ndarray:
+        scale = max(float(np.max(np.abs(N @ N.T))), 1e-300)
+        parts = [cp.Variable((len(b), len(b)), symmetric=True) for b in blocks]
+        Pm = 0
+        for b, V in zip(blocks, parts):
+            S = np.zeros((n, len(b)))
+            S[b, np.arange(len(b))] = 1.0
+            Pm = Pm + S @ V @ S.T
+        G = N @ N.T / scale
+        eps = 1e-9
+        if model.is_discrete:
+            lmi = cp.bmat([[Pm - G, M @ Pm], [Pm @ M.T, Pm]])
+            constraints = [(lmi + lmi.T) / 2 >> eps * np.eye(2 * n)]
+        else:
+            lyap = M @ Pm + Pm @ M.T + G
+            constraints = [-(lyap + lyap.T) / 2 >> eps * np.eye(n)]
+        constraints += [(V + V.T) / 2 >> eps * np.eye(V.shape[0]) for V in parts]
+        problem = cp.Problem(cp.Minimize(cp.trace(Pm)), constraints)
+        problem.solve(solver=solver or ("CLARABEL" if "CLARABEL" in cp.installed_solvers() else "SCS"))
+        if problem.status not in ("optimal", "optimal_inaccurate"):
+            raise ModelError(f"no structured generalized Gramian found (solver status {problem.status}).")
+        out = np.zeros((n, n))
+        for b, V in zip(blocks, parts):
+            out[np.ix_(b, b)] = (V.value + V.value.T) / 2
+        return out * scale
+
+    return solve(A, B), solve(A.T, C.T)
+
+
+def structured_reduction(
+    plant: Any,
+    groups: Sequence[str] | Mapping[str, Sequence[str]],
+    orders: int | Mapping[str, int],
+    *,
+    method: str = "truncate",
+    gramians: str = "global",
+    stable_only: bool = False,
+) -> StructuredReduction:
+    """Reduce groups of submodels with respect to the plant-wide model (seed Sec. 2.7).
+
+    Parameters
+    ----------
+    plant : Plant
+    groups : sequence of submodel names, or mapping group name -> names
+        One group (e.g. the parallel boilers), or several reduced at once (Sandberg & Murray).
+    orders : int or mapping group name -> int
+        Reduced state dimension of each group.
+    method : {"truncate", "spa"}
+        Truncation or singular perturbation of each balanced group (SPA keeps its DC gains).
+    gramians : {"global", "lowrank", "lmi"}
+        "global": diagonal blocks of the global Gramians, dense (the seed's algorithm);
+        "lowrank": the same from low-rank factors P ~ Z_P Z_P^T, Q ~ Z_Q Z_Q^T of the sparse global
+        model (:func:`plantwise.reduce.lyapunov.lyapunov_factor`; plants of thousands of states);
+        "lmi": structured generalized Gramians (stability-preserving, a-priori error bound).
+    stable_only : bool
+        For a global model with marginal or unstable poles (an integrating plant): balance with
+        the Gramians of its stable part, and add to each group's projection bases the group's
+        rows of those poles' right and left eigenvector bases, so the poles and their residues
+        stay exact in the reduced plant (the integrating boiler house keeps its pole at s = 0 and
+        its ramp rate). Truncation only; the order then counts these kept modes.
+
+    Raises
+    ------
+    StructureError
+        A group names a submodel that does not exist, is off, or is in two groups.
+    ModelError
+        An order outside 0..(the group's states).
+    StabilityError
+        The global model is not strictly stable and ``stable_only`` is False.
+    """
+    if method not in ("truncate", "spa"):
+        raise ModelError(f"method must be 'truncate' or 'spa'; got {method!r}.")
+    if gramians not in ("global", "lowrank", "lmi"):
+        raise ModelError(f"gramians must be 'global', 'lowrank' or 'lmi'; got {gramians!r}.")
+    named, order_map = _groups(plant, groups, orders)
+    full = plant.global_model(sparse=None if gramians == "lowrank" else False)
+    idx = {g: _group_states(plant, units) for g, units in named.items()}
+    if gramians == "lowrank":
+        if stable_only:
+            raise ModelError("stable_only needs the dense Gramians (gramians='global').")
+        from plantwise.reduce.lyapunov import lyapunov_factor
+
+        Zp = lyapunov_factor(full.A, full.B, full.is_discrete).Z
+        Zq = lyapunov_factor(full.A.T, full.C.T, full.is_discrete).Z
+        factors = {g: (Zp[i], Zq[i]) for g, i in idx.items()}
+    else:
+        if gramians == "lmi":
+            rest = np.setdiff1d(np.arange(full.n_states), np.concatenate(list(idx.values())))
+            P, Q = structured_gramians(full, list(idx.values()) + ([rest] if rest.size else []))
+        elif stable_only:
+            if method != "truncate":
+                raise ModelError("stable_only keeps the marginal modes by projection: use method='truncate'.")
+            P, Q = stable_gramians(full)
+            V_u, W_u = marginal_modes(full)
+        else:
+            require_stable(full, "structured reduction")
+            P, Q = lyapunov_gramians(full)
+        factors = {g: (psd_factor(P[np.ix_(i, i)]), psd_factor(Q[np.ix_(i, i)])) for g, i in idx.items()}
+    replaced, hsvs, bound = {}, {}, 0.0
+    for g, units in named.items():
+        G = _group_model(plant, units, g)
+        s, T, W = balance_factors(*factors[g])
+        if stable_only:
+            T, W, r = _with_modes(T, W, V_u[idx[g]], W_u[idx[g]], order_map[g])
+        else:
+            r = min(order_map[g], s.size)
+        reduced = project(G, T[:, :r], W[:, :r]) if method == "truncate" else residualize(project(G, T, W), r)
+        replaced[g] = (units, reduced)
+        hsvs[g] = s
+        bound += error_bound(s, r)
+    return StructuredReduction(_assemble(plant, replaced), {g: m for g, (_, m) in replaced.items()}, hsvs, bound)
+
+
+def _with_modes(T: np.ndarray, W: np.ndarray, V_g: np.ndarray, W_g: np.ndarray, order: int
+                ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Bases [modes, leading balanced directions] of ``order`` columns, re-biorthogonalized (W^T T = I)."""
+    keep = np.linalg.norm(V_g, axis=0) > 1e-12 * max(1.0, np.linalg.norm(V_g))
+    V_g, W_g = V_g[:, keep], W_g[:, keep]
+    k = V_g.shape[1]
+    if order < k:
+        raise ModelError(f"order {order} is below the {k} marginal modes the group carries, which are kept exactly.")
+    Tr = np.hstack([V_g, T[:, : order - k]])
+    Wr = np.hstack([W_g, W[:, : order - k]])
+    M = Wr.T @ Tr
+    if np.linalg.cond(M) > 1e12:
+        raise ModelError("the marginal modes and the balanced directions are nearly dependent; lower the order.")
+    return Tr, Wr @ np.linalg.inv(M).T, order
+
+
+def naive_reduction(plant: Any, groups: Sequence[str] | Mapping[str, Sequence[str]],
+                    orders: int | Mapping[str, int], *, method: str = "truncate") -> StructuredReduction:
+    """Each group balanced and reduced on its own (its own Gramians, blind to the plant), then inserted."""
+    named, order_map = _groups(plant, groups, orders)
+    replaced, hsvs = {}, {}
+    for g, units in named.items():
+        result = balanced_truncation(_group_model(plant, units, g), order_map[g], method=method)
+        replaced[g] = (units, result.model)
+        hsvs[g] = result.hsv
+    return StructuredReduction(_assemble(plant, replaced), {g: m for g, (_, m) in replaced.items()}, hsvs,
+                               float("nan"))
+
+
+def global_reduction(plant: Any, order: int, *, method: str = "truncate") -> StructuredReduction:
+    """Balanced reduction of the whole global model, blind to the structure (states lose their meaning)."""
+    result = balanced_truncation(plant.global_model(sparse=False), order, method=method)
+    return StructuredReduction(result.model, {}, {"global": result.hsv}, result.error_bound)
+
+
+def reduce_configurations(plant: Any, group: Sequence[str], order: int, **options: Any
+                          ) -> dict[tuple[str, ...], StructuredReduction]:
+    """Structured reduction of every on/off configuration of ``group`` (the units on form the group).
+
+    The order is capped by the states of the units that are on.
+    """
+    out = {}
+    for on, _ in plant.configurations(group):
+        variant = plant.copy()
+        variant.switch_on(*on)
+        off = [u for u in group if u not in on]
+        if off:
+            variant.switch_off(*off)
+        n = sum(variant[u].model.n_states for u in on)
+        out[tuple(on)] = structured_reduction(variant, list(on), min(order, n), **options)
+    return out
+
+
+def hinf_norm(model: StateSpace, n_points: int = 2000) -> float:
+    """H-infinity norm by a dense log-spaced frequency grid refined around the peak.
+
+    A grid estimate (a lower bound up to the grid's resolution); poles on the imaginary axis or the
+    unit circle make it infinite and are reported as inf.
+    """
+    if not model.n_states:
+        return float(np.linalg.norm(_dense(model.D), 2))
+    poles = model.poles()
+    if (model.is_discrete and np.any(np.abs(np.abs(poles) - 1) < 1e-9)) or (
+            not model.is_discrete and np.any(np.abs(poles.real) < 1e-12 * max(1.0, np.max(np.abs(poles))))):
+        return float("inf")
+    if model.is_discrete:
+        w = np.linspace(0, np.pi / model.Ts, n_points)
+    else:
+        scale = np.abs(poles)
+        w = np.r_[0.0, np.logspace(np.log10(max(scale.min(), 1e-6)) - 2, np.log10(scale.max()) + 2, n_points)]
+    gains = np.linalg.svd(model.freqresp(w), compute_uv=False)[:, 0]
+    k = int(np.argmax(gains))
+    lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+    fine = np.linspace(lo, hi, 200)
+    return float(max(gains.max(), np.linalg.svd(model.freqresp(fine), compute_uv=False)[:, 0].max()))
+
+
+def h2_norm(model: StateSpace) -> float:
+    """H2 norm from the controllability Gramian (inf for continuous time with a D term)."""
+    D = _dense(model.D)
+    if not model.is_discrete and np.any(D):
+        return float("inf")
+    P, _ = lyapunov_gramians(model)
+    C = _dense(model.C)
+    value = np.trace(C @ P @ C.T) + (np.trace(D @ D.T) if model.is_discrete else 0.0)
+    return float(np.sqrt(max(value, 0.0)))
