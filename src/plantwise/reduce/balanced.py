@@ -29,6 +29,7 @@ __all__ = [
     "balanced_truncation",
     "ReductionResult",
     "stable_part",
+    "stable_split",
     "error_bound",
     "require_stable",
     "psd_factor",
@@ -167,29 +168,36 @@ def error_bound(hsv: np.ndarray, r: int, rtol: float = 1e-9) -> float:
     return 2.0 * float(np.sum(distinct))
 
 
-def stable_part(model: StateSpace) -> tuple[StateSpace, StateSpace | None]:
-    """Additive split G = G_s + G_u into a strictly stable part and the rest (marginal and unstable poles).
+def stable_split(model: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Ordered real Schur form Z^T A Z = [[A11, A12], [0, A22]] (strictly stable poles in A11) and
+    the X with A11 X - X A22 + A12 = 0 that decouples the blocks: returns (T, Z1, Z2, X).
 
-    Ordered real Schur form puts the stable poles first; a Sylvester equation decouples the two
-    blocks (Golub & Van Loan, Sec. 7.6). Returns (G_s, G_u); G_u is None when every pole is stable,
-    and it carries D.
+    Golub & Van Loan, Matrix Computations, Sec. 7.6: x = Z1 x_s + (Z1 X + Z2) x_u with
+    x_s = (Z1^T - X Z2^T) x and x_u = Z2^T x.
     """
-    A, B, C, D = (_dense(M) for M in (model.A, model.B, model.C, model.D))
+    A = _dense(model.A)
     if model.is_discrete:
         T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: np.hypot(re, im) < 1 - 1e-9)
     else:
         T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: re < -1e-9 * max(1.0, np.max(np.abs(A))))
-    n = A.shape[0]
-    if k == n:
+    X = linalg.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:]) if k < A.shape[0] else np.zeros((k, 0))
+    return T, Z[:, :k], Z[:, k:], X
+
+
+def stable_part(model: StateSpace) -> tuple[StateSpace, StateSpace | None]:
+    """Additive split G = G_s + G_u into a strictly stable part and the rest (marginal and unstable poles).
+
+    Returns (G_s, G_u) from :func:`stable_split`; G_u is None when every pole is stable, and it
+    carries D.
+    """
+    T, Z1, Z2, X = stable_split(model)
+    k = Z1.shape[1]
+    if k == model.n_states:
         return model, None
-    A11, A12, A22 = T[:k, :k], T[:k, k:], T[k:, k:]
-    X = linalg.solve_sylvester(A11, -A22, -A12)  # A11 X - X A22 + A12 = 0
-    Bz, Cz = Z.T @ B, C @ Z
-    B1 = Bz[:k] - X @ Bz[k:]
-    C2 = Cz[:, k:] + Cz[:, :k] @ X
-    kwargs = dict(Ts=model.Ts, input_names=model.input_names, output_names=model.output_names)
-    stable = StateSpace(A11, B1, Cz[:, :k], np.zeros_like(D), name=model.name, **kwargs)
-    rest = StateSpace(A22, Bz[k:], C2, D, name=model.name, **kwargs)
+    B, C, D = (_dense(M) for M in (model.B, model.C, model.D))
+    kwargs = dict(Ts=model.Ts, input_names=model.input_names, output_names=model.output_names, name=model.name)
+    stable = StateSpace(T[:k, :k], (Z1.T - X @ Z2.T) @ B, C @ Z1, np.zeros_like(D), **kwargs)
+    rest = StateSpace(T[k:, k:], Z2.T @ B, C @ (Z1 @ X + Z2), D, **kwargs)
     return stable, rest
 
 

@@ -255,7 +255,7 @@ def lyapunov_factor(
     |z| < 1 maps to Re s < 0. A_c is never formed: ``(A_c + p I)^{-1} W =
     (A + I) ((1 + p) A + (p - 1) I)^{-1} W`` needs one sparse LU per shift,
     and the residual reported and tested is that of the discrete equation,
-    ``(A + I) W (A + I)^T W^T / 2``'s norm ``||(A + I) W||_2^2 / 2``.
+    ``R = (A + I) W W^T (A + I)^T / 2`` with ``||R||_2 = ||(A + I) W||_2^2 / 2``.
 
     Cost of ADI: per distinct shift one sparse LU; per step two triangular
     solves with m right-hand sides; O(n k^2) for the compression. The
@@ -448,20 +448,24 @@ def _unstable_message(where: str) -> str:
 
 
 def _shifted_solver(
-    pencil: Callable[[complex], sp.csc_array], after: Callable[[np.ndarray], np.ndarray], where: str
+    pencil: Callable[[complex | float], sp.csc_array],
+    after: Callable[[np.ndarray], np.ndarray],
+    pole: Callable[[complex], str],
 ) -> Callable[[complex, np.ndarray], np.ndarray]:
-    """Return (p, W) -> after(pencil(p)^{-1} W), one cached sparse LU per shift."""
+    """Return (p, W) -> after(pencil(p)^{-1} W), one cached sparse LU per shift.
+
+    ``pole(p)`` names the pole of A that makes ``pencil(p)`` singular.
+    """
     factors: dict[complex, Any] = {}
 
     def solve(p: complex, W: np.ndarray) -> np.ndarray:
         if p not in factors:
-            M = pencil(p)
-            factors[p] = _splu(M if p.imag else M.real, _unstable_message(where.format(p=_format_pole(-p))))
+            factors[p] = _splu(pencil(p if p.imag else p.real), _unstable_message(pole(p)))
         V = after(factors[p].solve(W.astype(complex) if p.imag else W))
         if not np.all(np.isfinite(V)):
             raise NumericalError(
-                f"the ADI solve with shift {_format_pole(p)} returned NaN or inf: A + p I is "
-                "numerically singular; pass other shifts."
+                f"the ADI solve with shift {_format_pole(p)} returned NaN or inf: the shifted "
+                "matrix is numerically singular; pass other shifts."
             )
         return V
 
@@ -475,7 +479,9 @@ def _continuous_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
     return _ContinuousForm(
         matvec=lambda x: A @ x,
         inverse=lu_A.solve,
-        shifted_solve=_shifted_solver(lambda p: sp.csc_array(A + p * I), lambda V: V, "s = {p}"),
+        shifted_solve=_shifted_solver(
+            lambda p: sp.csc_array(A + p * I), lambda V: V, lambda p: f"s = {_format_pole(-p)}"
+        ),
         rhs=B,
         residual_factor=lambda W: W,
     )
@@ -487,13 +493,15 @@ def _cayley_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
     A_plus, A_minus = sp.csc_array(A + I), sp.csc_array(A - I)
     lu_plus = _splu(A_plus, _unstable_message("z = -1 (A + I is singular)"))
     lu_minus = _splu(A_minus, _unstable_message("z = 1 (A - I is singular)"))
-    # (A_c + p I) = ((1 + p) A + (p - 1) I)(A + I)^{-1}; its singularity means A has
-    # the pole z = (1 - p) / (1 + p), the Cayley image of s = -p.
+    # A_c + p I = ((1 + p) A + (p - 1) I)(A + I)^{-1} is singular exactly when A has
+    # the pole z = (1 - p) / (1 + p), the Cayley preimage of s = -p.
     return _ContinuousForm(
         matvec=lambda x: A_minus @ lu_plus.solve(x),
         inverse=lambda x: A_plus @ lu_minus.solve(x),
         shifted_solve=_shifted_solver(
-            lambda p: sp.csc_array((1 + p) * A + (p - 1) * I), lambda V: A_plus @ V, "the Cayley image of s = {p}"
+            lambda p: sp.csc_array((1 + p) * A + (p - 1) * I),
+            lambda V: A_plus @ V,
+            lambda p: f"z = {_format_pole((1 - p) / (1 + p))}",
         ),
         rhs=np.sqrt(2.0) * lu_plus.solve(B),
         residual_factor=lambda W: (A_plus @ W) / np.sqrt(2.0),

@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from scipy import linalg
 
 from plantwise.errors import ModelError, StructureError
 from plantwise.models import StateSpace
@@ -46,6 +45,7 @@ from plantwise.reduce.balanced import (
     psd_factor,
     require_stable,
     residualize,
+    stable_split,
 )
 
 _DENSE_LIMIT = 400  # as Plant.global_model: sparse matrices above this many states
@@ -183,17 +183,6 @@ def _assemble(plant: Any, replaced: Mapping[str, tuple[tuple[str, ...], StateSpa
                       state_names=states, name=plant.name)
 
 
-def _stable_split(model: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Ordered real Schur form (stable poles first) and the decoupling X: (T, Z1, Z2, X)."""
-    A = _dense(model.A)
-    if model.is_discrete:
-        T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: np.hypot(re, im) < 1 - 1e-9)
-    else:
-        T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: re < -1e-9 * max(1.0, np.max(np.abs(A))))
-    X = linalg.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:]) if k < A.shape[0] else np.zeros((k, 0))
-    return T, Z[:, :k], Z[:, k:], X
-
-
 def stable_gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     """Gramians of the stable part of ``model``, in its own state coordinates.
 
@@ -201,7 +190,7 @@ def stable_gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     stable part has x_s = L_s x, L_s = Z_1^T - X Z_2^T, and x = Z_1 x_s on its subspace, so
     P = Z_1 P_s Z_1^T and Q = L_s^T Q_s L_s (equal to the ordinary Gramians when all is stable).
     """
-    T, Z1, Z2, X = _stable_split(model)
+    T, Z1, Z2, X = stable_split(model)
     k = Z1.shape[1]
     L = Z1.T - X @ Z2.T
     part = StateSpace(T[:k, :k], L @ _dense(model.B), _dense(model.C) @ Z1, Ts=model.Ts)
@@ -212,7 +201,7 @@ def stable_gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
 def marginal_modes(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     """Right and left bases (V_u, W_u), W_u^T V_u = I, of the invariant subspace of the poles that are
     not strictly stable: x = Z_1 X x_u + Z_2 x_u on it and x_u = Z_2^T x."""
-    _, Z1, Z2, X = _stable_split(model)
+    _, Z1, Z2, X = stable_split(model)
     return Z1 @ X + Z2, Z2
 
 
