@@ -235,7 +235,7 @@ def balanced_truncation(
     >>> import numpy as np
     >>> g = StateSpace(np.diag([-1.0, -10.0]), [[1.0], [1.0]], [[1.0, 1.0]], Ts=None)
     >>> round(balanced_truncation(g, 1).error_bound, 6)
-    0.090909
+    0.064657
     """
     if method not in ("truncate", "spa"):
         raise ModelError(f"method must be 'truncate' or 'spa'; got {method!r}.")
