@@ -6,6 +6,9 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test test-all bench clean
 
+# Small dense kernels run faster single-threaded on a shared machine; override with OPENBLAS_NUM_THREADS=...
+export OPENBLAS_NUM_THREADS ?= 1
+
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "make: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=/path/to/python3.11'"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/simulate.py --quick
 	$(BIN)/python benchmarks/plant_assembly.py --quick
 	$(BIN)/python benchmarks/propagate.py --quick
+	$(BIN)/python benchmarks/greybox.py --quick
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache
