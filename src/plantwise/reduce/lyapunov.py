@@ -70,8 +70,9 @@ class LyapunovFactor:
         ``R = A Z Z^T + Z Z^T A^T + B B^T`` (continuous) or
         ``A Z Z^T A^T - Z Z^T + B B^T`` (discrete). For ``method="dense"`` it
         is computed from Z; for ``"adi"`` it is the residual of the ADI iterate
-        before the final column compression, which adds at most
-        ``2 ||A|| tol ||P||`` to ``||R||``.
+        before the final column compression, which changes R by at most
+        ``2 ||A||_2 tol ||P||_2`` (continuous) or ``(||A||_2^2 + 1) tol ||P||_2``
+        (discrete).
     iterations : int
         ADI steps (a complex-conjugate shift pair counts as two); 0 for dense.
     method : str
@@ -190,7 +191,8 @@ def lyapunov_factor(
     shifts : array_like of complex, optional
         ADI shifts with negative real parts, complex ones with their
         conjugates, used cyclically. Default: Penzl's heuristic (Notes). For
-        discrete time they are shifts of the Cayley-transformed equation.
+        discrete time they are shifts of the Cayley-transformed equation. Used
+        only when ADI runs.
 
     Returns
     -------
@@ -200,8 +202,8 @@ def lyapunov_factor(
     Raises
     ------
     ModelError
-        Wrong shapes, NaN or inf, or an invalid ``method``, ``tol``,
-        ``max_iter`` or ``shifts``.
+        Wrong shapes, NaN or inf, an invalid ``method``, ``tol``,
+        ``max_iter`` or ``shifts``, or shifts with ``method="dense"``.
     StabilityError
         A is not strictly stable. The dense path checks all eigenvalues. The
         ADI path checks the eigenvalues the shift computation finds (those of
@@ -292,9 +294,12 @@ def lyapunov_factor(
     if not (isinstance(tol, numbers.Real) and 0 < tol < 1):
         raise ModelError(f"tol must be a number in (0, 1); got {tol!r}.")
     max_iter = check_order(max_iter, "max_iter", 1)
+    if shifts is not None and method == "dense":
+        raise ModelError("shifts are ADI parameters; pass method='adi' or 'auto', or drop shifts.")
     user_shifts = None if shifts is None else _check_shifts(shifts)
     n = A.shape[0]
-    if method == "dense" or (method == "auto" and (not sp.issparse(A) or n <= _DENSE_MAX_STATES)):
+    small_or_dense = not sp.issparse(A) or n <= _DENSE_MAX_STATES
+    if method == "dense" or (method == "auto" and small_or_dense) or n == 0:
         return _dense_factor(_dense(A), B, discrete, float(tol))
     return _adi_factor(sp.csc_array(A), B, discrete, float(tol), max_iter, user_shifts)
 
@@ -347,6 +352,21 @@ def _format_pole(value: complex) -> str:
     return f"{value.real:.6g}" if value.imag == 0 else f"{value.real:.6g}{value.imag:+.6g}j"
 
 
+def _pole_text(value: complex, discrete: bool) -> str:
+    """Name a pole: ``z = ... (|z| = ...)`` or ``s = ...``."""
+    if discrete:
+        return f"z = {_format_pole(value)} (|z| = {abs(value):.6g})"
+    return f"s = {_format_pole(value)}"
+
+
+def _unstable_message(where: str) -> str:
+    return (
+        f"A has a pole at {where}, on or outside the stability boundary, so the Gramian "
+        "does not exist; balanced reduction needs a strictly stable model (stabilize it, "
+        "e.g. close the level/pressure loops, or reduce its stable part)."
+    )
+
+
 def _check_stable_dense(A: np.ndarray, discrete: bool) -> None:
     if A.shape[0] == 0:
         return
@@ -354,22 +374,12 @@ def _check_stable_dense(A: np.ndarray, discrete: bool) -> None:
     scale = float(np.linalg.norm(A, 1))
     if discrete:
         worst = poles[np.argmax(np.abs(poles))]
-        if abs(worst) >= 1 - _STABILITY_TOL * max(1.0, scale):
-            raise StabilityError(
-                f"A has a pole at z = {_format_pole(worst)} with |z| = {abs(worst):.6g} >= 1, "
-                "so the discrete-time Gramian does not exist; balanced reduction needs a "
-                "strictly stable model (stabilize it, e.g. close the level/pressure loops, "
-                "or reduce its stable part)."
-            )
+        unstable = abs(worst) >= 1 - _STABILITY_TOL * max(1.0, scale)
     else:
         worst = poles[np.argmax(poles.real)]
-        if worst.real >= -_STABILITY_TOL * scale:
-            raise StabilityError(
-                f"A has a pole at s = {_format_pole(worst)} with Re(s) >= 0, so the "
-                "continuous-time Gramian does not exist; balanced reduction needs a "
-                "strictly stable model (stabilize it, e.g. close the level/pressure loops, "
-                "or reduce its stable part)."
-            )
+        unstable = worst.real >= -_STABILITY_TOL * scale
+    if unstable:
+        raise StabilityError(_unstable_message(_pole_text(complex(worst), discrete)))
 
 
 def _solve_dense(A: np.ndarray, B: np.ndarray, discrete: bool) -> np.ndarray:
@@ -405,7 +415,7 @@ def _dense_factor(A: np.ndarray, B: np.ndarray, discrete: bool, tol: float) -> L
     P = _solve_dense(A, B, discrete)
     lam, U = la.eigh(P)
     lam, U = lam[::-1], U[:, ::-1]
-    keep = lam > tol * lam[0] if lam.size and lam[0] > 0 else np.zeros(lam.size, dtype=bool)
+    keep = lam > tol * np.max(lam, initial=0.0)
     Z = U[:, keep] * np.sqrt(lam[keep])
     return LyapunovFactor(
         Z=Z,
@@ -435,16 +445,9 @@ class _ContinuousForm:
 
 def _splu(M: sp.csc_array, singular: str) -> Any:
     try:
-        return spla.splu(sp.csc_array(M))
+        return spla.splu(M)
     except RuntimeError:
         raise StabilityError(singular) from None
-
-
-def _unstable_message(where: str) -> str:
-    return (
-        f"A has a pole at {where}, so the Gramian does not exist; balanced reduction "
-        "needs a strictly stable model (stabilize it or reduce its stable part)."
-    )
 
 
 def _shifted_solver(
@@ -480,7 +483,7 @@ def _continuous_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
         matvec=lambda x: A @ x,
         inverse=lu_A.solve,
         shifted_solve=_shifted_solver(
-            lambda p: sp.csc_array(A + p * I), lambda V: V, lambda p: f"s = {_format_pole(-p)}"
+            lambda p: sp.csc_array(A + p * I), lambda V: V, lambda p: _pole_text(-p, False)
         ),
         rhs=B,
         residual_factor=lambda W: W,
@@ -501,7 +504,7 @@ def _cayley_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
         shifted_solve=_shifted_solver(
             lambda p: sp.csc_array((1 + p) * A + (p - 1) * I),
             lambda V: A_plus @ V,
-            lambda p: f"z = {_format_pole((1 - p) / (1 + p))}",
+            lambda p: _pole_text((1 - p) / (1 + p), True),
         ),
         rhs=np.sqrt(2.0) * lu_plus.solve(B),
         residual_factor=lambda W: (A_plus @ W) / np.sqrt(2.0),
@@ -509,7 +512,9 @@ def _cayley_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
 
 
 # ---------------------------------------------------------------------- ADI: shifts
-def _ritz_values(apply: Callable[[np.ndarray], np.ndarray], n: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
+def _ritz_values(
+    apply: Callable[[np.ndarray], np.ndarray], n: int, steps: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Ritz values of ``steps`` Arnoldi steps and their residual norms.
 
     The residual of Ritz pair (theta, V y) is ``|h_{k+1,k}| |e_k^T y|``.
@@ -553,8 +558,8 @@ def _stable_ritz_values(form: _ContinuousForm, n: int, discrete: bool) -> np.nda
     unstable = values.real >= -_STABILITY_TOL * scale
     if np.any(unstable & verified):
         s = values[unstable & verified][0]
-        where = f"z = {_format_pole((1 + s) / (1 - s))}" if discrete else f"s = {_format_pole(s)}"
-        raise StabilityError(_unstable_message(where))
+        pole = (1 + s) / (1 - s) if discrete else s  # undo the Cayley transform
+        raise StabilityError(_unstable_message(_pole_text(pole, discrete)))
     if not np.any(~unstable):
         raise NumericalError(
             "no stable Ritz value of A was found to compute ADI shifts from; pass shifts=... "
