@@ -11,6 +11,7 @@ from plantwise.reduce.balanced import (
     stable_part,
 )
 
+from plantwise.reduce.lyapunov import LyapunovFactor, lyapunov_dense, lyapunov_factor
 from plantwise.reduce.structured import (
     StructuredReduction,
     global_reduction,
@@ -24,6 +25,7 @@ from plantwise.reduce.structured import (
 )
 
 __all__ = [
+    "lyapunov_dense", "lyapunov_factor", "LyapunovFactor",
     "structured_reduction", "naive_reduction", "global_reduction", "reduce_configurations", "StructuredReduction",
     "stable_gramians", "structured_gramians", "hinf_norm", "h2_norm",
     "gramians", "hankel_singular_values", "balanced_truncation", "ReductionResult", "error_bound",
