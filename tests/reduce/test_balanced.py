@@ -121,3 +121,22 @@ def test_bad_orders_and_methods_raise_model_errors():
         balanced_truncation(g)
     with pytest.raises(ModelError, match="method"):
         balanced_truncation(g, 2, method="modal")
+
+
+def test_balanced_truncation_matches_pymor_where_it_is_installed():
+    """python-control's balred needs slycot (no wheel here, no Fortran compiler); pyMOR's BTReductor is the
+    independent peer implementation (not a dependency: ``pip install pymor`` to run this)."""
+    pymor_iosys = pytest.importorskip("pymor.models.iosys")
+    from pymor.reductors.bt import BTReductor
+
+    for seed in range(4):
+        g = _random_stable(seed + 20, n=12)
+        fom = pymor_iosys.LTIModel.from_matrices(*(np.asarray(M) for M in (g.A, g.B, g.C, g.D)))
+        np.testing.assert_allclose(hankel_singular_values(g), fom.hsv()[: g.n_states], rtol=1e-8,
+                                   atol=1e-10 * fom.hsv()[0])
+        for r in (2, 5):
+            rom = BTReductor(fom).reduce(r)
+            w = np.logspace(-2, 2, 60)
+            G_ref = np.stack([rom.transfer_function.eval_tf(1j * x) for x in w])
+            np.testing.assert_allclose(balanced_truncation(g, r).model.freqresp(w), G_ref, rtol=1e-6,
+                                       atol=1e-8 * np.max(np.abs(G_ref)))
