@@ -132,3 +132,11 @@ def test_bad_groups_and_orders_raise(plant):
         structured_reduction(plant, {"a": ["boiler1"], "b": ["boiler1"]}, 1)
     with pytest.raises(ModelError, match="method"):
         structured_reduction(plant, BOILERS, 2, method="modal")
+
+
+def test_models_outside_h_infinity_have_an_infinite_norm():
+    from plantwise.models import StateSpace
+
+    assert hinf_norm(StateSpace([[1.0]], [[1.0]], [[1.0]], Ts=None)) == float("inf")
+    assert hinf_norm(StateSpace([[1.2]], [[1.0]], [[1.0]], Ts=1.0)) == float("inf")
+    assert np.isclose(hinf_norm(StateSpace([[-1.0]], [[1.0]], [[1.0]], Ts=None)), 1.0, rtol=1e-6)

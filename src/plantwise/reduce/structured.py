@@ -19,8 +19,10 @@ IEEE TAC 41(10), 1996).
 
 For a global model with an integrating mode (the seed's boiler house as printed),
 ``stable_only=True`` takes the Gramians of the stable part, expressed in the original state
-coordinates, and singular perturbation then keeps each group's DC gains, so the inventory mode
-stays exactly at s = 0.
+coordinates, and adds the group's rows of the marginal modes' right and left eigenvector bases
+to its projection, so the inventory mode stays exactly at s = 0 with its residue (the ramp rate).
+Singular perturbation alone keeps each group's DC gains and so the pole at 0, but not the
+residue: on the boiler house it turns the ramp rate 0.01875 into -8.6 (r = 1).
 """
 
 from __future__ import annotations
@@ -131,11 +133,16 @@ def _group_model(plant: Any, units: Sequence[str], name: str) -> StateSpace:
     return StateSpace(A, B, C, D, Ts=plant.Ts, input_names=ins, output_names=outs, name=name)
 
 
-def _group_states(plant: Any, units: Sequence[str]) -> np.ndarray:
+def _state_offsets(plant: Any) -> dict[str, int]:
+    """Index of each active unit's first state in the global model."""
     offsets, pos = {}, 0
     for u in plant.active_submodels:
         offsets[u] = pos
         pos += plant[u].model.n_states
+    return offsets
+
+
+def _group_states(plant: Any, units: Sequence[str], offsets: Mapping[str, int]) -> np.ndarray:
     return np.concatenate([offsets[u] + np.arange(plant[u].model.n_states) for u in units]).astype(int)
 
 
@@ -296,7 +303,8 @@ def structured_reduction(
         raise ModelError(f"gramians must be 'global', 'lowrank' or 'lmi'; got {gramians!r}.")
     named, order_map = _groups(plant, groups, orders)
     full = plant.global_model(sparse=None if gramians == "lowrank" else False)
-    idx = {g: _group_states(plant, units) for g, units in named.items()}
+    offsets = _state_offsets(plant)
+    idx = {g: _group_states(plant, units, offsets) for g, units in named.items()}
     if gramians == "lowrank":
         if stable_only:
             raise ModelError("stable_only needs the dense Gramians (gramians='global').")
@@ -389,15 +397,15 @@ def reduce_configurations(plant: Any, group: Sequence[str], order: int, **option
 def hinf_norm(model: StateSpace, n_points: int = 2000) -> float:
     """H-infinity norm by a dense log-spaced frequency grid refined around the peak.
 
-    A grid estimate (a lower bound up to the grid's resolution); poles on the imaginary axis or the
-    unit circle make it infinite and are reported as inf.
+    A grid estimate (a lower bound up to the grid's resolution); a model with poles on or beyond
+    the imaginary axis or the unit circle is not in H-infinity and gets inf.
     """
     if not model.n_states:
         return float(np.linalg.norm(_dense(model.D), 2))
     poles = model.poles()
-    if (model.is_discrete and np.any(np.abs(np.abs(poles) - 1) < 1e-9)) or (
-            not model.is_discrete and np.any(np.abs(poles.real) < 1e-12 * max(1.0, np.max(np.abs(poles))))):
-        return float("inf")
+    if (model.is_discrete and np.any(np.abs(poles) > 1 - 1e-9)) or (
+            not model.is_discrete and np.any(poles.real > -1e-12 * max(1.0, np.max(np.abs(poles))))):
+        return float("inf")  # on or beyond the stability boundary: no finite H-inf norm
     if model.is_discrete:
         w = np.linspace(0, np.pi / model.Ts, n_points)
     else:
