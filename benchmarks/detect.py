@@ -1,0 +1,146 @@
+"""Time residual generation and change tests for a 1,000-submodel plant at 10^5 samples.
+
+The plant is a chain of ``--units`` (1000) second-order units (``x1+ = 0.9 x1 + 0.1 u``,
+``x2+ = 0.05 x1 + 0.95 x2``, output x2, unit static gain), unit i fed by
+``0.5 feed + 0.5 unit_{i-1}.level``; the feed and every level are measured with
+noise 0.01. Data: one random-step feed, ``--samples`` (10^5; ``--quick`` 10^4) samples
+simulated with the sparse global model. The detector: per-unit residuals (1000
+Kalman predictors, 2000 states in one sparse bank), a two-sided CUSUM per unit, a
+chi-square test on windows of 10 samples and a GLR variance test (window 20) per
+unit, false-alarm rate 1e-3 per sample in total, isolation after every alarm episode.
+
+Measured: set-up time (1000 Riccati equations, whitening, thresholds), the batch run
+(``Detector.run``) in samples per second, the residual filter alone, and the alarms
+per 10^4 samples. The plant-wide Kalman filter is left out (a dense 2000-state filter
+costs 4 x 10^6 flops a sample; it is timed on the boiler house in the example).
+
+Writes ``<output>/detect.json`` (default ``benchmarks/results``; ``detect_quick.json``
+with ``--quick``) and a bar chart under ``<output>/detect/``; the last line printed is
+one JSON object with ``units``, ``samples``, ``setup_s``, ``run_s``,
+``samples_per_second``, ``residual_samples_per_second`` and ``alarms_per_1e4``.
+
+Usage::
+
+    python benchmarks/detect.py --quick
+    python benchmarks/detect.py --output benchmarks/results
+"""
+
+from __future__ import annotations
+
+import os
+
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from plantwise.detect import ChiSquareTest, CusumTest, Detector, GLRVarianceTest, unit_residuals  # noqa: E402
+from plantwise.models import StateSpace  # noqa: E402
+from plantwise.plant import Plant  # noqa: E402
+
+NOISE = 0.01
+RATE = 1e-3
+
+
+def chain_plant(units: int) -> Plant:
+    unit = StateSpace([[0.9, 0.0], [0.05, 0.95]], [[0.1], [0.0]], [[0.0, 1.0]],
+                      input_names=["inflow"], output_names=["level"])
+    plant = Plant("chain", Ts=1.0)
+    plant.add_input("feed")
+    for i in range(units):
+        plant.add_submodel(f"u{i}", unit)
+        plant.connect(f"u{i}.inflow", "feed" if i == 0 else {"feed": 0.5, f"u{i - 1}.level": 0.5})
+    for i in range(units):
+        plant.add_output(f"l{i}", f"u{i}.level")
+    return plant
+
+
+def record(plant: Plant, samples: int, rng: np.random.Generator) -> np.ndarray:
+    feed = np.where(np.cumsum(rng.random(samples) < 0.02) % 2 == 0, 1.0, -1.0)
+    levels = plant.global_model(sparse=True).simulate(feed[:, None])
+    s = np.column_stack([feed, levels])
+    return s + NOISE * rng.standard_normal(s.shape)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="10^4 samples")
+    parser.add_argument("--units", type=int, default=1000)
+    parser.add_argument("--samples", type=int, default=None)
+    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results")
+    args = parser.parse_args()
+    samples = args.samples or (10_000 if args.quick else 100_000)
+    rng = np.random.default_rng(0)
+    plant = chain_plant(args.units)
+    sensors = {"feed": NOISE, **{f"u{i}.level": NOISE for i in range(args.units)}}
+
+    start = time.perf_counter()
+    generator = unit_residuals(plant, sensors)
+    detector = Detector(generator, [CusumTest(1.0), ChiSquareTest(window=10), GLRVarianceTest(window=20)],
+                        false_alarm_rate=RATE, warmup=100)
+    setup = time.perf_counter() - start
+
+    signals = record(plant, samples, rng)
+    order = [1 + int(name[1:].split(".")[0]) if name != "feed" else 0 for name in generator.signals]
+    signals = signals[:, order]
+
+    start = time.perf_counter()
+    generator.run(signals[: min(samples, 20_000)])
+    filter_rate = min(samples, 20_000) / (time.perf_counter() - start)
+
+    start = time.perf_counter()
+    result = detector.run(signals)
+    run = time.perf_counter() - start
+    alarms = int(np.sum(result.alarm_indices() >= 100))
+
+    summary = {
+        "units": args.units,
+        "samples": samples,
+        "setup_s": round(setup, 3),
+        "run_s": round(run, 3),
+        "samples_per_second": round(samples / run, 1),
+        "residual_samples_per_second": round(filter_rate, 1),
+        "alarms_per_1e4": round(1e4 * alarms / (samples - 100), 3),
+    }
+    record_doc = {
+        **summary,
+        "requested_alarms_per_1e4": 1e4 * RATE,
+        "diagnoses": len(result.diagnoses),
+        "tests": ["cusum(shift=1)", "chi2(window=10)", "glr_variance(window=20)"],
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }
+    args.output.mkdir(parents=True, exist_ok=True)
+    name = "detect_quick.json" if args.quick else "detect.json"
+    (args.output / name).write_text(json.dumps(record_doc, indent=1) + "\n", encoding="utf-8")
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        folder = args.output / "detect"
+        folder.mkdir(exist_ok=True)
+        fig, ax = plt.subplots(figsize=(5, 3))
+        ax.bar(["residuals only", "residuals + tests"], [filter_rate, samples / run])
+        ax.set_ylabel("samples / s")
+        ax.set_title(f"{args.units} submodels")
+        fig.tight_layout()
+        fig.savefig(folder / ("throughput_quick.png" if args.quick else "throughput.png"), dpi=120)
+        plt.close(fig)
+    except ImportError:
+        pass
+    print(f"{args.units} submodels, {samples} samples: set-up {setup:.2f} s, run {run:.2f} s "
+          f"({samples / run:.0f} samples/s; residual filter alone {filter_rate:.0f} samples/s), "
+          f"{alarms} alarms ({summary['alarms_per_1e4']} per 10^4, requested {1e4 * RATE:g})")
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()

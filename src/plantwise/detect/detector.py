@@ -1,0 +1,386 @@
+"""Streaming fault detector: residuals, whitening, change tests, isolation; online and batch.
+
+:class:`Detector` runs a :class:`ResidualGenerator`, whitens its residuals (with the
+model-predicted covariance, or with the mean and covariance estimated on fault-free
+data by :meth:`Detector.calibrate`), feeds them to change tests whose thresholds
+share a requested false-alarm rate, and after the first alarm of an episode scores
+fault candidates over a diagnosis window (:mod:`plantwise.detect.isolation`).
+``update(sample)`` and ``run(data)`` execute the same per-sample code, so they agree
+sample by sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from plantwise.data import IOData
+from plantwise.detect.changes import ChangeTest, check_rate
+from plantwise.detect.isolation import Diagnosis, Isolator, inconsistent_groups
+from plantwise.detect.residuals import ResidualGenerator
+from plantwise.errors import DataError, InsufficientDataError, ModelError, NumericalError
+
+__all__ = ["Alarm", "DetectionResult", "Detector"]
+
+
+@dataclass(frozen=True)
+class Alarm:
+    """One alarm: sample index and time, the test, and the residual channel or group that fired."""
+
+    index: int
+    time: float
+    test: str
+    group: str
+    signal: str
+    statistic: float
+    threshold: float
+
+
+@dataclass(frozen=True)
+class DetectionResult:
+    """Batch result: whitened residuals, statistics per test, alarms and diagnoses."""
+
+    residuals: np.ndarray
+    statistics: dict[str, np.ndarray]
+    alarms: list[Alarm]
+    diagnoses: list[Diagnosis]
+
+    @property
+    def first_alarm(self) -> Alarm | None:
+        return self.alarms[0] if self.alarms else None
+
+    def alarm_indices(self) -> np.ndarray:
+        """Distinct samples with at least one alarm."""
+        return np.unique([a.index for a in self.alarms]).astype(int)
+
+
+class Detector:
+    """Fault detector over a residual generator.
+
+    Parameters
+    ----------
+    generator : ResidualGenerator
+        From :func:`unit_residuals`, :func:`plant_innovations` or their ``stack``.
+    tests : sequence of ChangeTest
+        Change tests; each watches all residual groups or its ``groups``.
+    false_alarm_rate : float
+        Requested false alarms per sample of the whole detector, in (0, 1); split
+        equally (Bonferroni) over every statistic of every test.
+    diagnosis_window : int
+        Samples after the first alarm of an episode before it is diagnosed.
+    lookback : int
+        Samples before the first alarm included in the diagnosis window (a fault
+        whose trace is a short transient, like a sensor bias seen through a unit
+        with zero static gain, is often detected after its transient).
+    warmup : int
+        Samples at the start whose residuals are not tested (filter start-up).
+    Ts : float
+        Sample time of the data, used to check timestamps.
+
+    Raises
+    ------
+    DataError
+        ``false_alarm_rate`` outside (0, 1).
+
+    Notes
+    -----
+    Alarms are events: an alarmed statistic is reset, so the rate is alarms per
+    sample (the inverse of the mean time between false alarms, Basseville &
+    Nikiforov 1993, Sec. 4.4).
+    """
+
+    def __init__(
+        self,
+        generator: ResidualGenerator,
+        tests: Sequence[ChangeTest],
+        false_alarm_rate: float = 1e-3,
+        diagnosis_window: int = 40,
+        lookback: int = 20,
+        warmup: int = 0,
+        Ts: float = 1.0,
+    ) -> None:
+        self.generator = generator
+        self.false_alarm_rate = check_rate(false_alarm_rate)
+        if not tests:
+            raise ModelError("give at least one change test (ChiSquareTest, CusumTest, GLRMeanTest, ...).")
+        self.tests = tuple(tests)
+        names = [t.name for t in self.tests]
+        if len(set(names)) != len(names):
+            raise ModelError(
+                f"tests {names} repeat a kind; give one test per kind and use its ``groups`` to split "
+                "it over residual groups with different settings."
+            )
+        self.diagnosis_window = int(diagnosis_window)
+        self.lookback = int(lookback)
+        self.warmup = int(warmup)
+        self.Ts = float(Ts)
+        self._plan = [self._bind(t) for t in self.tests]
+        n_stats = sum(len(cols) if t.per_channel else len(gs) for t, (gs, cols) in zip(self.tests, self._plan))
+        self.alpha_per_statistic = self.false_alarm_rate / n_stats
+        self._mean = np.zeros(generator.n_residuals)
+        self._white = self._whitener(generator.covariance)
+        self._model_white = self._white
+        self._isolator = Isolator(generator)
+        self._candidates = {c.label: c for c in self._isolator.candidates}
+        self.reset()
+
+    # -------------------------------------------------------------- set-up
+    def _bind(self, test: ChangeTest) -> tuple[list[int], np.ndarray]:
+        gen = self.generator
+        wanted = gen.groups if test.groups is None else tuple(test.groups)
+        unknown = [g for g in wanted if g not in gen.groups]
+        if unknown:
+            raise ModelError(f"test {test.name} names groups {unknown}; the generator has {list(gen.groups)}.")
+        groups = [gen.groups.index(g) for g in wanted]
+        cols = np.concatenate([np.flatnonzero(gen.group_index == g) for g in groups])
+        return groups, cols
+
+    def _whitener(self, cov: np.ndarray) -> sp.csr_array:
+        blocks = []
+        for g in range(len(self.generator.groups)):
+            cols = np.flatnonzero(self.generator.group_index == g)
+            block = cov[np.ix_(cols, cols)]
+            try:
+                L = np.linalg.cholesky((block + block.T) / 2)
+            except np.linalg.LinAlgError:
+                raise NumericalError(
+                    f"the residual covariance of group {self.generator.groups[g]!r} is not positive definite; "
+                    "give every measured signal a positive noise level, or calibrate on more data."
+                ) from None
+            blocks.append(sla.solve_triangular(L, np.eye(len(cols)), lower=True))
+        return sp.csr_array(sp.block_diag(blocks, format="csr"))
+
+    def calibrate(self, data: IOData | np.ndarray, skip: int | None = None) -> Detector:
+        """Estimate the residual mean and covariance per group on fault-free data.
+
+        Parameters
+        ----------
+        data : IOData or ndarray (N, n_signals)
+            Fault-free record with every signal of the generator.
+        skip : int, optional
+            Start-up samples left out of the estimates (default: ``warmup``).
+
+        Returns
+        -------
+        Detector
+            ``self``, whitening with the estimates; thresholds stay those of the
+            requested rate, which now hold for the calibrated residuals.
+        """
+        s = self._signal_matrix(data)
+        skip = self.warmup if skip is None else int(skip)
+        r, _ = self.generator.run(s)
+        r = r[skip:]
+        if r.shape[0] < 10 * self.generator.n_residuals + 10:
+            raise InsufficientDataError(
+                f"calibration needs at least {10 * self.generator.n_residuals + 10} samples after start-up; "
+                f"got {r.shape[0]}."
+            )
+        self._mean = r.mean(axis=0)
+        cov = np.cov(r, rowvar=False).reshape(r.shape[1], r.shape[1])
+        self._white = self._whitener(cov)
+        self.reset()
+        return self
+
+    def reset(self) -> None:
+        """Restart the filters, tests and episode (keeps the calibration)."""
+        gen = self.generator
+        self._x = gen.initial_state()
+        self._k = 0
+        self._t: float | None = None
+        self._states = []
+        for test, (groups, cols) in zip(self.tests, self._plan):
+            dims = np.array([int(np.sum(gen.group_index == g)) for g in groups])
+            channel_group = np.repeat(np.arange(len(groups)), dims)
+            state = test.state(dims, channel_group)
+            state.set_thresholds(self.alpha_per_statistic)
+            self._states.append(state)
+        span = self.lookback + self.diagnosis_window + 1
+        self._history = np.zeros((span, gen.n_residuals))
+        self._history_raw = np.zeros((span, gen.n_residuals))
+        self._episode: int | None = None
+        self.diagnoses: list[Diagnosis] = []
+
+    # -------------------------------------------------------------- input
+    def _signal_matrix(self, data: IOData | np.ndarray) -> np.ndarray:
+        names = self.generator.signals
+        if isinstance(data, IOData):
+            if data.n_experiments != 1:
+                raise DataError("pass one experiment at a time (data.experiments[i]); filters restart between them.")
+            if abs(data.Ts - self.Ts) > 1e-9 * self.Ts:
+                raise DataError(f"the data have Ts={data.Ts}, the detector Ts={self.Ts}.")
+            available = {n: data.y[:, k] for k, n in enumerate(data.output_names)}
+            available.update({n: data.u[:, k] for k, n in enumerate(data.input_names)})
+            missing = [n for n in names if n not in available]
+            if missing:
+                raise DataError(f"the data have no channels {missing}; the detector needs {list(names)}.")
+            s = np.column_stack([available[n] for n in names])
+        else:
+            s = np.array(data, dtype=float)
+            if s.ndim != 2 or s.shape[1] != len(names):
+                raise DataError(f"signals must have shape (N, {len(names)}) in the order {list(names)}; got {s.shape}.")
+        bad = ~np.isfinite(s)
+        if bad.any():
+            k, c = np.argwhere(bad)[0]
+            raise DataError(
+                f"sample {k} has a missing or non-finite value in channel {names[c]!r}; fill the gap "
+                "(e.g. hold the last value) or restart the detector after it."
+            )
+        return s
+
+    def _sample_vector(self, sample: Mapping[str, float] | Sequence[float] | np.ndarray) -> np.ndarray:
+        names = self.generator.signals
+        if isinstance(sample, Mapping):
+            missing = [n for n in names if n not in sample]
+            if missing:
+                raise DataError(f"the sample has no channels {missing}; it needs {list(names)}.")
+            s = np.array([float(sample[n]) for n in names])
+        else:
+            s = np.asarray(sample, dtype=float).reshape(-1)
+            if s.size != len(names):
+                raise DataError(f"a sample has {len(names)} channels {list(names)}; got {s.size} values.")
+        bad = np.flatnonzero(~np.isfinite(s))
+        if bad.size:
+            raise DataError(
+                f"the sample has missing or non-finite channels {[names[i] for i in bad]}; "
+                "fill them before update (e.g. hold the last value)."
+            )
+        return s
+
+    # -------------------------------------------------------------- running
+    def update(self, sample: Mapping[str, float] | Sequence[float] | np.ndarray, time: float | None = None) -> list[Alarm]:
+        """Process one sample and return the alarms it raises.
+
+        Parameters
+        ----------
+        sample : mapping or array
+            Values of every signal of the generator (names or generator order).
+        time : float, optional
+            Timestamp; must increase by about ``Ts`` (gaps and repeats are refused).
+
+        Raises
+        ------
+        DataError
+            Missing (NaN) channels, or a timestamp not after the previous one.
+        """
+        s = self._sample_vector(sample)
+        t = self._check_time(time)
+        return self._step(s, t)
+
+    def _check_time(self, time: float | None) -> float:
+        if time is None:
+            t = (self._t + self.Ts) if self._t is not None else 0.0
+        else:
+            t = float(time)
+            if not np.isfinite(t):
+                raise DataError(f"timestamp must be finite; got {time!r}.")
+            if self._t is not None and t <= self._t:
+                raise DataError(
+                    f"timestamp {t} is not after the previous one {self._t}: samples must arrive in order. "
+                    "Sort the data by time or drop the repeated sample."
+                )
+        self._t = t
+        return t
+
+    def _step(self, s: np.ndarray, t: float) -> list[Alarm]:
+        gen = self.generator
+        self._x, r = gen.step(self._x, s)
+        z = self._white @ (r - self._mean)
+        k = self._k
+        self._k += 1
+        self._history[k % self._history.shape[0]] = z
+        self._history_raw[k % self._history.shape[0]] = self._model_white @ r
+        self._last_stats = []
+        alarms: list[Alarm] = []
+        if k >= self.warmup:
+            for test, state, (groups, cols) in zip(self.tests, self._states, self._plan):
+                stat, fired = state.step(z[cols])
+                self._last_stats.append(stat)
+                for i in np.flatnonzero(fired):
+                    if test.per_channel:
+                        res = gen.residuals[cols[i]]
+                        group = gen.groups[gen.group_index[cols[i]]]
+                    else:
+                        group = gen.groups[groups[i]]
+                        res = group
+                    alarms.append(Alarm(k, t, test.name, group, res, float(stat[i]), float(state.h[i])))
+        else:
+            self._last_stats = [np.zeros(len(cols) if te.per_channel else len(gs))
+                                for te, (gs, cols) in zip(self.tests, self._plan)]
+        if alarms and self._episode is None:
+            self._episode = k
+        if self._episode is not None and k - self._episode >= self.diagnosis_window:
+            self.diagnoses.append(self._diagnose(k))
+            self._episode = None
+        return alarms
+
+    def _diagnose(self, k: int) -> Diagnosis:
+        span = self._history.shape[0]
+        start = max(0, self._episode - self.lookback)
+        idx = np.arange(start, k + 1) % span
+        z = self._history[idx]
+        scores, evidence = self._isolator.scores(z)
+        best = next(iter(scores))
+        ties = tuple(c for c, v in scores.items() if abs(v - scores[best]) < 1e-12)
+        chosen = self._candidates[best]
+        names = self.generator.residuals
+        inside = sorted(chosen.signature, key=lambda j: -evidence[names[j]])
+        signal = names[inside[0]] if inside else ""
+        invalid = ()
+        if chosen.kind == "unit":
+            bad = inconsistent_groups(self._history_raw[idx], self.generator)
+            invalid = tuple(g for g in bad if g == chosen.name)
+        return Diagnosis(self._episode, (start, k + 1), scores, evidence, best, ties, signal, invalid)
+
+    def run(self, data: IOData | np.ndarray, time: Sequence[float] | None = None) -> DetectionResult:
+        """Process a whole record from a fresh start; same results as :meth:`update` per sample.
+
+        Parameters
+        ----------
+        data : IOData or ndarray (N, n_signals)
+            Record with every signal of the generator.
+        time : sequence of float, optional
+            Timestamps of an array record (IOData carries its own).
+        """
+        s = self._signal_matrix(data)
+        if isinstance(data, IOData):
+            times = data.time
+        elif time is not None:
+            times = np.asarray(time, dtype=float).reshape(-1)
+            if times.size != s.shape[0]:
+                raise DataError(f"time has {times.size} entries for {s.shape[0]} samples.")
+            if np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
+                k = int(np.flatnonzero(~(np.diff(times) > 0))[0]) + 1 if np.any(np.diff(times) <= 0) else 0
+                raise DataError(f"timestamps must be finite and increasing; sample {k} is out of order.")
+        else:
+            times = np.arange(s.shape[0]) * self.Ts
+        self.reset()
+        N = s.shape[0]
+        residuals = np.empty((N, self.generator.n_residuals))
+        stats = {t.name: [] for t in self.tests}
+        alarms: list[Alarm] = []
+        for k in range(N):
+            self._t = float(times[k])
+            alarms += self._step(s[k], float(times[k]))
+            residuals[k] = self._history[k % self._history.shape[0]]
+            for test, st in zip(self.tests, self._last_stats):
+                stats[test.name].append(st)
+        return DetectionResult(residuals, {k: np.array(v) for k, v in stats.items()}, alarms, list(self.diagnoses))
+
+    @property
+    def thresholds(self) -> dict[str, np.ndarray]:
+        """Thresholds per test (per channel for CUSUM, per group otherwise)."""
+        return {t.name: s.h.copy() for t, s in zip(self.tests, self._states)}
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "false_alarm_rate": self.false_alarm_rate,
+            "alpha_per_statistic": self.alpha_per_statistic,
+            "groups": list(self.generator.groups),
+            "residuals": list(self.generator.residuals),
+            "thresholds": {k: v.tolist() for k, v in self.thresholds.items()},
+        }

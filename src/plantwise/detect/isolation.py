@@ -1,0 +1,180 @@
+"""Fault isolation by structured residuals, model invalidation, and flags in the model store.
+
+Each candidate fault has a *signature*: the set of residuals it can reach (Gertler
+1998, Ch. 4, structured residuals). A fault inside unit i reaches only unit i's
+residuals; a fault in the sensor of signal s reaches every residual whose unit reads
+or outputs s. After an alarm, each residual's evidence is the chi-square excess z-score of
+its whitened energy over the diagnosis window, ``x_j = (E_j - n) / sqrt(2 n)``, mapped
+to a degree of firing ``zeta_j = clip((x_j - z_low) / (z_high - z_low), 0, 1)``;
+a candidate's score is the fuzzy Hamming agreement of ``zeta`` with its signature,
+``1 - mean_j |zeta_j - [j in signature]|``. Candidates with equal signatures (e.g. a
+unit and the sensor only that unit reads) are not isolable from each other and get
+equal scores; the listing says so by ``ties``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from plantwise.detect.residuals import ResidualGenerator
+from plantwise.errors import ModelError, StoreError
+
+__all__ = ["Candidate", "Diagnosis", "Isolator", "candidates", "isolation_scores", "flag_suspect", "is_suspect"]
+
+SUSPECT_PREFIX = "SUSPECT:"
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A fault hypothesis: ``kind`` ``"unit"`` (its dynamics or actuators) or ``"sensor"``."""
+
+    kind: str
+    name: str
+    signature: frozenset[int]
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind}:{self.name}"
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Isolation after an alarm.
+
+    Attributes
+    ----------
+    alarm_index : int
+        Sample of the first alarm of the episode.
+    window : tuple of int
+        Samples ``[start, stop)`` the evidence was taken from.
+    scores : dict of str to float
+        Candidate label (``"unit:boiler2"``, ``"sensor:header.p"``) to score in [0, 1], best first.
+    evidence : dict of str to float
+        Residual name to its chi-square excess z-score over the window.
+    best : str
+        Label of the best candidate.
+    ties : tuple of str
+        Candidates with the best score (not isolable from ``best``).
+    signal : str
+        The residual with the largest evidence inside the best candidate's signature.
+    invalidated : tuple of str
+        Units whose residual is inconsistent with their model's own predicted
+        uncertainty and which are the best candidate: re-identify them.
+    """
+
+    alarm_index: int
+    window: tuple[int, int]
+    scores: dict[str, float]
+    evidence: dict[str, float]
+    best: str
+    ties: tuple[str, ...]
+    signal: str
+    invalidated: tuple[str, ...] = field(default=())
+
+
+def candidates(generator: ResidualGenerator) -> list[Candidate]:
+    """Unit and sensor fault hypotheses with their signatures over the unit residuals.
+
+    The plant-wide innovations (group ``"plant"``) depend on every sensor and unit
+    and carry no isolating information, so they are left out of the signatures.
+    """
+    units = [g for g in generator.groups if g != "plant"]
+    index = {g: k for k, g in enumerate(generator.groups)}
+    local = [j for j in range(generator.n_residuals) if generator.groups[generator.group_index[j]] != "plant"]
+    out = [Candidate("unit", g, frozenset(j for j in local if generator.group_index[j] == index[g])) for g in units]
+    for s in generator.signals:
+        sig = frozenset(j for j in local if s in generator.sources[j])
+        if sig:
+            out.append(Candidate("sensor", s, sig))
+    return out
+
+
+class Isolator:
+    """Candidates of a generator and their signature matrix, built once; :meth:`scores` per window.
+
+    A residual whose excess z-score is below ``z_low`` counts as silent (3.5 is about
+    the 1e-3 tail of the chi-square excess for 60 samples), above ``z_high`` as fired,
+    linearly in between.
+    """
+
+    def __init__(self, generator: ResidualGenerator, z_low: float = 3.5, z_high: float = 7.0) -> None:
+        if not (0 <= z_low < z_high):
+            raise ModelError(f"need 0 <= z_low < z_high; got z_low={z_low!r}, z_high={z_high!r}.")
+        self.generator = generator
+        self.z_low, self.z_high = float(z_low), float(z_high)
+        self.candidates = candidates(generator)
+        self.local = np.array(sorted(set().union(*(c.signature for c in self.candidates))), dtype=int)
+        position = {j: k for k, j in enumerate(self.local)}
+        self.signatures = np.zeros((len(self.candidates), self.local.size))
+        for i, c in enumerate(self.candidates):
+            self.signatures[i, [position[j] for j in c.signature]] = 1.0
+
+    def scores(self, z: np.ndarray) -> tuple[dict[str, float], dict[str, float]]:
+        """``(scores, evidence)`` from whitened residuals ``z`` (n, n_r), scores best first."""
+        n = z.shape[0]
+        excess = (np.sum(z * z, axis=0) - n) / np.sqrt(2.0 * n)
+        zeta = np.clip((excess[self.local] - self.z_low) / (self.z_high - self.z_low), 0.0, 1.0)
+        M = self.signatures
+        mismatch = M @ (1.0 - zeta) + (1.0 - M) @ zeta
+        values = 1.0 - mismatch / max(self.local.size, 1)
+        order = np.argsort(-values, kind="stable")
+        scores = {self.candidates[i].label: float(values[i]) for i in order}
+        names = self.generator.residuals
+        evidence = {names[j]: float(excess[j]) for j in range(len(names))}
+        return scores, evidence
+
+
+def isolation_scores(
+    z: np.ndarray, generator: ResidualGenerator, z_low: float = 3.5, z_high: float = 7.0
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Scores of every candidate from whitened residuals ``z`` (n, n_r) of a diagnosis window.
+
+    One-off form of :class:`Isolator`; returns ``(scores, evidence)``, scores best first.
+    """
+    return Isolator(generator, z_low, z_high).scores(z)
+
+
+def inconsistent_groups(
+    r_model_white: np.ndarray, generator: ResidualGenerator, level: float = 1e-3
+) -> list[str]:
+    """Groups whose residual energy over the window exceeds the chi-square bound of their own model.
+
+    ``r_model_white`` is whitened with the model-predicted covariance (not a
+    calibrated one): the test is whether the data are consistent with the model's
+    own uncertainty (model invalidation, Smith & Doyle 1992 in spirit).
+    """
+    n = r_model_white.shape[0]
+    out = []
+    for g, name in enumerate(generator.groups):
+        cols = generator.group_index == g
+        e = float(np.sum(r_model_white[:, cols] ** 2))
+        if e > stats.chi2.isf(level, n * int(cols.sum())):
+            out.append(name)
+    return out
+
+
+def flag_suspect(store: object, name: str, reason: str) -> int:
+    """Mark the stored model ``name`` as suspect; returns the marker version.
+
+    The store has no status field, so the marker is a new version holding the same
+    model (the active one, else the latest) with the note ``"SUSPECT: <reason>"``; the
+    active tag is left where it was, so :meth:`ModelStore.get` returns what it did.
+
+    Raises
+    ------
+    StoreError
+        ``name`` is not in the store.
+    """
+    model = store.get(name)
+    if not isinstance(reason, str) or not reason:
+        raise StoreError("give the reason for flagging a model as suspect, e.g. 'residual inconsistent'.")
+    return int(store.put(name, model, note=f"{SUSPECT_PREFIX} {reason}"))
+
+
+def is_suspect(store: object, name: str) -> bool:
+    """Whether the latest version of ``name`` is a suspect marker (:func:`flag_suspect`)."""
+    versions = store.versions(name)
+    return bool(versions) and versions[-1].note.startswith(SUSPECT_PREFIX)

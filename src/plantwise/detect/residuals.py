@@ -1,0 +1,351 @@
+"""Residual generators from a Plant: per-submodel boundary predictors and plant-wide innovations.
+
+A residual generator is a linear filter from the measured signals ``s`` to residuals
+``r`` that are zero-mean white noise while the plant behaves as its models say
+(Gertler 1998, Ch. 3; Basseville & Nikiforov 1993, Sec. 7.2).
+
+* Per submodel (:func:`unit_residuals`): the unit's model is driven by the measured
+  signals at its own boundary (its inputs, formed from measured sources through the
+  interconnection L) and compared with its measured outputs. A fault inside a unit,
+  or in a sensor the unit reads, shows only in the residuals of the units touching it.
+* Plant-wide (:func:`plant_innovations`): a Kalman filter on the global model from
+  the measured external inputs to every measured signal; the residuals are its
+  innovations.
+
+Sensor noise on a *measured input* is the errors-in-variables problem: with
+``u_m = u + e_u`` and ``y_m = y + e_y`` the model ``x+ = A x + B u``, ``y = C x + D u``
+becomes ``x+ = A x + B u_m - B e_u`` and ``y_m = C x + D u_m + (e_y - D e_u)``, so the
+filter sees process noise ``-B e_u`` correlated with measurement noise
+``e_y - D e_u``. Both are linear in the vector of sensor errors, whose standard
+deviations the caller gives; the steady-state Kalman predictor (with the cross
+covariance S) then follows from one discrete Riccati equation per unit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from plantwise.errors import DataError, ModelError, NumericalError, StructureError
+from plantwise.models import StateSpace
+from plantwise.plant import Plant
+
+__all__ = ["ResidualGenerator", "unit_residuals", "plant_innovations", "kalman_predictor"]
+
+
+@dataclass(frozen=True)
+class ResidualGenerator:
+    """A bank of steady-state predictors: ``x+ = F x + G s``, ``r = H x + J s``.
+
+    Attributes
+    ----------
+    F, G, H, J : scipy.sparse.csr_array
+        Filter matrices (block diagonal over groups in F).
+    signals : tuple of str
+        Measured signals ``s`` in column order (external inputs ``w`` by name,
+        submodel outputs as ``unit.signal``).
+    residuals : tuple of str
+        Residual names, ``group:signal``.
+    groups : tuple of str
+        Group (unit, or ``"plant"``) of each residual group, in order.
+    group_index : ndarray of int
+        Group number of each residual.
+    covariance : ndarray, shape (n_r, n_r)
+        Predicted residual covariance (block diagonal over groups) from the models
+        and the sensor noise: the innovation covariance ``C P C^T + R``.
+    sources : tuple of frozenset of str
+        Measured signals each residual depends on (the fault signatures of sensors).
+    """
+
+    F: sp.csr_array
+    G: sp.csr_array
+    H: sp.csr_array
+    J: sp.csr_array
+    signals: tuple[str, ...]
+    residuals: tuple[str, ...]
+    groups: tuple[str, ...]
+    group_index: np.ndarray
+    covariance: np.ndarray
+    sources: tuple[frozenset[str], ...]
+
+    @property
+    def n_states(self) -> int:
+        return self.F.shape[0]
+
+    @property
+    def n_residuals(self) -> int:
+        return len(self.residuals)
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(self.n_states)
+
+    def step(self, x: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One sample: residual ``r = H x + J s`` and the next state."""
+        r = self.H @ x + self.J @ s
+        return self.F @ x + self.G @ s, r
+
+    def run(self, s: np.ndarray, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals of a whole record ``s`` (N, n_s); returns ``(r, x_end)``."""
+        x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float).copy()
+        # Simulating the filter as one sparse model in time would be faster, but the
+        # same arithmetic as :meth:`step` keeps batch and online results identical.
+        out = np.empty((s.shape[0], self.n_residuals))
+        for k in range(s.shape[0]):
+            x, out[k] = self.step(x, s[k])
+        return out, x
+
+    def stack(self, other: ResidualGenerator) -> ResidualGenerator:
+        """Both banks side by side on the union of their measured signals."""
+        signals = self.signals + tuple(n for n in other.signals if n not in self.signals)
+        index = {n: k for k, n in enumerate(signals)}
+
+        def widen(M: sp.csr_array, names: tuple[str, ...]) -> sp.csr_array:
+            P = sp.csr_array((np.ones(len(names)), ([index[n] for n in names], range(len(names)))),
+                             shape=(len(signals), len(names)))
+            return sp.csr_array(M @ P.T)
+
+        cov = sla.block_diag(self.covariance, other.covariance)
+        return ResidualGenerator(
+            sp.block_diag([self.F, other.F], format="csr"),
+            sp.vstack([widen(self.G, self.signals), widen(other.G, other.signals)], format="csr"),
+            sp.block_diag([self.H, other.H], format="csr"),
+            sp.vstack([widen(self.J, self.signals), widen(other.J, other.signals)], format="csr"),
+            signals, self.residuals + other.residuals, self.groups + other.groups,
+            np.concatenate([self.group_index, other.group_index + len(self.groups)]),
+            cov, self.sources + other.sources,
+        )
+
+
+def kalman_predictor(
+    A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state one-step Kalman predictor gain and innovation covariance.
+
+    Solves ``P = A P A^T + Q - (A P C^T + S)(C P C^T + R)^-1 (A P C^T + S)^T``
+    (Anderson & Moore 1979, Sec. 5.5, correlated noise) and returns
+    ``K = (A P C^T + S) Sigma^-1`` and ``Sigma = C P C^T + R``.
+
+    Raises
+    ------
+    NumericalError
+        The Riccati equation has no stabilizing solution (an unobservable unstable mode).
+    """
+    n, p = A.shape[0], C.shape[0]
+    S = np.zeros((n, p)) if S is None else S
+    if n == 0:
+        return np.zeros((0, p)), R.copy()
+    try:
+        P = sla.solve_discrete_are(A.T, C.T, Q, R, s=S)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise NumericalError(
+            f"the Kalman filter Riccati equation has no stabilizing solution ({exc}); "
+            "check that every unstable mode is observable from the measured outputs, "
+            "or add process noise on it."
+        ) from None
+    sigma = C @ P @ C.T + R
+    sigma = (sigma + sigma.T) / 2
+    K = np.linalg.solve(sigma, (A @ P @ C.T + S).T).T
+    return K, sigma
+
+
+def _check_sensors(sensors: Mapping[str, float]) -> dict[str, float]:
+    if not isinstance(sensors, Mapping) or not sensors:
+        raise DataError("sensors must map each measured signal name to its noise standard deviation.")
+    out = {}
+    for name, std in sensors.items():
+        value = float(std)
+        if not np.isfinite(value) or value <= 0:
+            raise DataError(
+                f"the noise standard deviation of sensor {name!r} must be positive and finite; got {std!r}. "
+                "Give a small positive value for a nearly exact sensor."
+            )
+        out[str(name)] = value
+    return out
+
+
+def _filter_block(
+    model: StateSpace, Mu: np.ndarray, My: np.ndarray, sigma_e: np.ndarray, Q_extra: np.ndarray | None
+) -> tuple[np.ndarray, ...]:
+    """F, G, H, J and residual covariance of one errors-in-variables Kalman predictor."""
+    A, B, C, D = (np.asarray(M.toarray() if sp.issparse(M) else M, dtype=float)
+                  for M in (model.A, model.B, model.C, model.D))
+    Sig = np.diag(sigma_e ** 2)
+    Gw, Gv = -B @ Mu, My - D @ Mu
+    Q = Gw @ Sig @ Gw.T + (0.0 if Q_extra is None else Q_extra)
+    R = Gv @ Sig @ Gv.T
+    S = Gw @ Sig @ Gv.T
+    K, cov = kalman_predictor(A, C, Q, R, S)
+    F = A - K @ C
+    G = B @ Mu + K @ (My - D @ Mu)
+    return F, G, -C, My - D @ Mu, cov
+
+
+def unit_residuals(
+    plant: Plant,
+    sensors: Mapping[str, float],
+    units: Sequence[str] | None = None,
+    process_noise: Mapping[str, np.ndarray] | None = None,
+) -> ResidualGenerator:
+    """Per-submodel residual generators driven by the measured signals at each unit's boundary.
+
+    Parameters
+    ----------
+    plant : Plant
+        Discrete-time plant with identified submodels.
+    sensors : mapping of str to float
+        Measured signals and the standard deviation of their sensor noise: external
+        inputs by name (``"FF"``), submodel outputs as ``"unit.signal"``.
+    units : sequence of str, optional
+        Units to monitor; by default every active unit whose inputs can be formed
+        from measured signals and which has a measured output.
+    process_noise : mapping of str to ndarray, optional
+        Extra state noise covariance per unit (n_states x n_states), e.g. from an
+        identified innovation model; it adds to the input-noise term.
+
+    Returns
+    -------
+    ResidualGenerator
+        One group per unit; residual ``unit:signal`` per measured output.
+
+    Raises
+    ------
+    StructureError
+        A requested unit reads an unmeasured signal or has no measured output.
+
+    Notes
+    -----
+    Gertler (1998), Sec. 3.2, residuals from input-output models; the unit's inputs
+    are ``u_m = L_uw w_m + L_uy y_m`` with measured sources, so a fault outside the
+    unit and its sensors cannot reach its residual. Noise covariances follow from the
+    sensor noise as in the module notes.
+    """
+    if plant.Ts is None:
+        raise ModelError("residual generation needs a discrete-time plant; build it with Ts (boiler_house(Ts=1.0)).")
+    sensors = _check_sensors(sensors)
+    conn = plant.interconnection()
+    names = tuple(sensors)
+    col = {n: k for k, n in enumerate(names)}
+    sig = np.array([sensors[n] for n in names])
+    L_uw, L_uy = conn.L_uw.tocsr(), conn.L_uy.tocsr()
+    u_row = {n: k for k, n in enumerate(conn.u)}
+    active = plant.active_submodels
+    candidates = list(active if units is None else units)
+    blocks, residuals, groups, group_index, sources, covs = [], [], [], [], [], []
+    for name in candidates:
+        unit = plant[name]
+        if not unit.active:
+            raise StructureError(f"unit {name!r} is switched off; switch it on or leave it out of units.")
+        measured_out = [k for k, o in enumerate(unit.outputs) if unit.signal(o) in col]
+        Mu = np.zeros((len(unit.inputs), len(names)))
+        missing = []
+        for i, local in enumerate(unit.inputs):
+            r = u_row[unit.signal(local)]
+            for L, labels in ((L_uw, conn.w), (L_uy, conn.y)):
+                start, stop = L.indptr[r], L.indptr[r + 1]
+                for c, v in zip(L.indices[start:stop], L.data[start:stop]):
+                    src = labels[c]
+                    if src in col:
+                        Mu[i, col[src]] += v
+                    else:
+                        missing.append(src)
+        if missing or not measured_out:
+            if units is None:
+                continue
+            why = f"reads unmeasured signals {sorted(set(missing))}" if missing else "has no measured output"
+            raise StructureError(f"unit {name!r} {why}; add them to sensors or leave the unit out.")
+        model = unit.model
+        rows = np.array(measured_out)
+        model = StateSpace(model.A, model.B, np.asarray(_dense(model.C))[rows], np.asarray(model.D)[rows],
+                           Ts=model.Ts)
+        My = np.zeros((len(rows), len(names)))
+        for j, k in enumerate(rows):
+            My[j, col[unit.signal(unit.outputs[k])]] = 1.0
+        Q_extra = None if process_noise is None or name not in process_noise else np.asarray(process_noise[name])
+        # Only the unit's own sensors enter its filter: work on those columns.
+        used = np.flatnonzero(np.any(Mu != 0, axis=0) | np.any(My != 0, axis=0))
+        F, G, H, J, cov = _filter_block(model, Mu[:, used], My[:, used], sig[used], Q_extra)
+        blocks.append((F, _scatter(G, used, len(names)), H, _scatter(J, used, len(names))))
+        covs.append(cov)
+        reads = frozenset(names[c] for c in np.nonzero(np.any(Mu != 0, axis=0))[0])
+        for k in rows:
+            out = unit.signal(unit.outputs[k])
+            residuals.append(f"{name}:{unit.outputs[k]}")
+            group_index.append(len(groups))
+            sources.append(reads | {out})
+        groups.append(name)
+    if not groups:
+        raise StructureError("no unit can be monitored: none has all its inputs and an output measured.")
+    return ResidualGenerator(
+        sp.block_diag([b[0] for b in blocks], format="csr"),
+        sp.vstack([b[1] for b in blocks], format="csr"),
+        sp.block_diag([b[2] for b in blocks], format="csr"),
+        sp.vstack([b[3] for b in blocks], format="csr"),
+        names, tuple(residuals), tuple(groups), np.array(group_index, dtype=int),
+        sla.block_diag(*covs), tuple(sources),
+    )
+
+
+def _scatter(M: np.ndarray, columns: np.ndarray, width: int) -> sp.csr_array:
+    rows, cols = np.nonzero(M)
+    return sp.csr_array((M[rows, cols], (rows, columns[cols])), shape=(M.shape[0], width))
+
+
+def _dense(M: object) -> np.ndarray:
+    return M.toarray() if sp.issparse(M) else np.asarray(M)
+
+
+def plant_innovations(
+    plant: Plant, sensors: Mapping[str, float], process_noise: np.ndarray | None = None
+) -> ResidualGenerator:
+    """Innovations of a Kalman filter on the plant-wide model (one residual group ``"plant"``).
+
+    The global model is assembled from the external inputs to every measured
+    submodel output (:meth:`Plant.global_model`); the measured external inputs drive
+    it, with their sensor noise entering as errors in variables.
+
+    Parameters
+    ----------
+    plant, sensors
+        As in :func:`unit_residuals`; every external input must be measured.
+    process_noise : ndarray, optional
+        Extra state noise covariance of the global model.
+
+    Notes
+    -----
+    Basseville & Nikiforov (1993), Sec. 3.2.4 (innovations of the Kalman filter as
+    the residual of a state-space model); Anderson & Moore (1979), Ch. 5.
+    """
+    sensors = _check_sensors(sensors)
+    missing = [w for w in plant.inputs if w not in sensors]
+    if missing:
+        raise StructureError(f"external inputs {missing} are not measured; the plant-wide filter needs them all.")
+    view = plant.copy()
+    measured_y = [n for n in sensors if n not in plant.inputs]
+    sources = set(plant.sources())
+    unknown = [n for n in measured_y if n not in sources]
+    if unknown:
+        raise StructureError(f"sensors {unknown} are neither external inputs nor submodel outputs of the plant.")
+    if not measured_y:
+        raise StructureError("no submodel output is measured; the plant-wide filter has nothing to compare.")
+    for name in list(view.outputs):
+        view.remove_output(name)
+    labels = [f"_m{k}" for k in range(len(measured_y))]
+    for label, signal_name in zip(labels, measured_y):
+        view.add_output(label, signal_name)
+    model = view.global_model(sparse=False)
+    names = tuple(plant.inputs) + tuple(measured_y)
+    sig = np.array([sensors[n] for n in names])
+    n_w = len(plant.inputs)
+    Mu = np.hstack([np.eye(n_w), np.zeros((n_w, len(measured_y)))])
+    My = np.hstack([np.zeros((len(measured_y), n_w)), np.eye(len(measured_y))])
+    F, G, H, J, cov = _filter_block(model, Mu, My, sig, process_noise)
+    everything = frozenset(names)
+    return ResidualGenerator(
+        sp.csr_array(F), sp.csr_array(G), sp.csr_array(H), sp.csr_array(J), names,
+        tuple(f"plant:{n}" for n in measured_y), ("plant",), np.zeros(len(measured_y), dtype=int),
+        cov, tuple(everything for _ in measured_y),
+    )
