@@ -224,7 +224,7 @@ def unit_residuals(
     sensor noise as in the module notes.
     """
     if plant.Ts is None:
-        raise ModelError("residual generation needs a discrete-time plant; build it with Ts (boiler_house(Ts=1.0)).")
+        raise ModelError("residual generation needs a discrete-time plant; build it with Ts (e.g. boiler_house(Ts=0.2)).")
     sensors = _check_sensors(sensors)
     conn = plant.interconnection()
     names = tuple(sensors)

@@ -41,7 +41,11 @@ def boiler_house(Ts: float | None = None, consumer_gain: float = 100.0, Ks: floa
     ----------
     Ts : float, optional
         Sample time; None keeps the continuous-time models, a number samples
-        each submodel exactly (ZOH) before connecting them.
+        each submodel exactly (ZOH) before connecting them. Sampling the units
+        separately is not sampling the plant: above Ts = 0.25 s the sampled
+        loop through the boilers' pressure feedthrough is unstable (pole modulus
+        1.50 at 0.5 s, 3.98 at 1 s; 0.988 at 0.25 s). For dynamics, use Ts <= 0.25 s
+        or sample the continuous global model (``boiler_house().global_model().discretize(Ts)``).
     consumer_gain : float
         k_L of the pressure-dependent consumer; 0 gives the integrating plant.
     Ks : float
