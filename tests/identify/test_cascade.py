@@ -176,3 +176,18 @@ def test_method1_on_noisy_data_is_close_to_the_truth_on_average() -> None:
                                       ).g2) for s in range(4)]
     mean = np.mean(responses, axis=0)
     assert np.sqrt(np.mean(np.abs(mean - G2) ** 2) / np.mean(np.abs(G2) ** 2)) < 0.2
+
+
+def test_method2_recovers_g2_of_the_noise_free_linearized_double_tank() -> None:
+    """Johansson (2000) tanks 3 -> 1 linearized at h3 = 1.8, h1 = 12.4 cm, each subsystem ZOH at Ts = 1 s."""
+    A, a, g, kc, k, h3, h1 = 28.0, 0.071, 981.0, 0.5, 3.33, 1.8, 12.4
+    T3, T1 = A / a * np.sqrt(2 * h3 / g), A / a * np.sqrt(2 * h1 / g)
+    def zoh(num: list[float], den: list[float]) -> tuple[list[float], list[float]]:
+        b, a_, _ = signal.cont2discrete((num, den), 1.0, method="zoh")
+        return list(np.trim_zeros(np.ravel(b), "f")), list(a_)
+
+    g1, g2 = zoh([kc * k * T3 / A], [T3, 1.0]), zoh([T1 / T3], [T1, 1.0])
+    data = cascade_data(g1, g2, n=300)
+    model = cascade_method2(data, 1, 2)
+    np.testing.assert_allclose(freq(model.g2), tf_freq(*g2), atol=1e-6)
+    np.testing.assert_allclose(freq(model.g1), tf_freq(*g1), atol=1e-6)
