@@ -260,3 +260,15 @@ def test_input_covariance_given_a_c_k_has_the_monte_carlo_coverage():
     assert lo <= inside <= hi, (inside, lo, hi)
     ratio = np.trace(np.linalg.solve(np.mean(covariances, axis=0), np.cov(np.array(estimates), rowvar=False)))
     assert abs(ratio / truth.size - 1) < 0.15, ratio / truth.size
+
+
+def test_the_observability_estimate_is_in_the_basis_of_the_returned_model():
+    rng = np.random.default_rng(7)
+    A = np.array([[0.7, 0.2], [-0.2, 0.6]])
+    g = StateSpace(A, [[1.0], [0.5]], [[1.0, 0.0], [0.3, 1.0]], np.zeros((2, 1)), Ts=1.0)
+    u = rng.standard_normal((2000, 1))
+    result = moesp(IOData(g.simulate(u) + 0.01 * rng.standard_normal((2000, 2)), u), 2, 8)
+    Gamma = result.observability
+    assert Gamma.shape == (16, 2)
+    np.testing.assert_allclose(Gamma[:2], np.asarray(result.model.C), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Gamma[:-2] @ np.asarray(result.model.A), Gamma[2:], atol=0.05 * np.abs(Gamma).max())

@@ -35,8 +35,8 @@ import numpy as np
 from scipy import linalg, optimize, signal
 
 from plantwise.data import IOData, as_iodata
-from plantwise.errors import ConvergenceError, DataError, ModelError, NumericalError, StructureError
-from plantwise.identify.subspace import _coefficients, _oblique, _orth_rows, _perp, _Rows, moesp
+from plantwise.errors import ConvergenceError, DataError, ModelError, NumericalError, PlantwiseWarning, StructureError
+from plantwise.identify.subspace import moesp
 from plantwise.models import Provenance, StateSpace
 from plantwise.validation import check_order
 
@@ -465,15 +465,10 @@ def _check_fit(crit: float, data: IOData, g1: StateSpace, g3: StateSpace, lam: t
 # ------------------------------------------------------------------ Method 2
 def _simo_observability(data: IOData, order: int, horizon: int) -> np.ndarray:
     """PO-MOESP estimate of the extended observability matrix Gamma (rows: time blocks of (y1, y2))."""
-    L, _, m, l, _, _ = _coefficients(data, horizon, "hankel", {})
-    rows = _Rows(L, m, l, horizon)
-    i = horizon
-    Uf, Up, Yp, Yf = rows.take("u", i, 2 * i), rows.take("u", 0, i), rows.take("y", 0, i), rows.take("y", i, 2 * i)
-    Wp = np.vstack([Up, Yp])
-    basis = _orth_rows(Uf, "future input")
-    _, F = _oblique(Yf, Wp, basis)
-    U, s, _ = linalg.svd(F @ _perp(Wp, basis), full_matrices=False)
-    return U[:, :order] * np.sqrt(s[:order])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlantwiseWarning)  # an unstable SIMO A is judged by the caller
+        result = moesp(data, order, horizon, method="hankel", stochastic=False, input_estimate="moesp")
+    return result.observability
 
 
 def cascade_method2(

@@ -96,6 +96,7 @@ class SubspaceResult:
     weighting: str
     method: str
     input_covariance: np.ndarray | None = None
+    observability: np.ndarray | None = None
 
     def innovations_form(self) -> StateSpace:
         """The model with the innovations as extra inputs ``e@<output>`` (B_e = K, D_e = I)."""
@@ -459,7 +460,7 @@ def subspace_id(
     Ts = data.Ts if isinstance(data, IOData) else 1.0
     model = StateSpace(A, B, C, D, Ts=Ts, input_names=input_names, output_names=output_names,
                        provenance=provenance)
-    return SubspaceResult(model, K, noise, s, n, i, weighting, method, input_cov)
+    return SubspaceResult(model, K, noise, s, n, i, weighting, method, input_cov, Gamma)
 
 
 def _shift_invariance(Gamma: np.ndarray, l: int, stable: bool) -> tuple[np.ndarray, np.ndarray]:
