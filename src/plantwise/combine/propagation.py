@@ -36,7 +36,7 @@ from scipy import signal
 from plantwise.combine.moments import collapse_convolution, gaussian_moment
 from plantwise.errors import ModelError, PlantwiseWarning, StructureError
 from plantwise.models import FrequencyResponse, PolynomialModel
-from plantwise.validation import check_covariance, check_rng
+from plantwise.validation import check_covariance, check_order, check_rng
 
 __all__ = [
     "UncertainTransferFunction",
@@ -266,7 +266,7 @@ def _jacobian(poly: _Polynomial, units: Sequence[_Unit]) -> np.ndarray:
             # multilinear: the derivative wrt theta_i,k is the expansion with x_i replaced by e_k
             cols.append(_evaluate(poly, xi)[0])
         blocks.append(np.column_stack(cols) if cols else np.zeros((poly.length, 0)))
-    return np.hstack(blocks)
+    return np.hstack(blocks) if blocks else np.zeros((poly.length, 0))
 
 
 # ----------------------------------------------------------------------------- results
@@ -513,7 +513,9 @@ def _channel(w: str, z: str, units: list[_Unit], u_index: Mapping[str, int], out
     num = _Polynomial(kn, fn, tuple(entries))
     x = [np.r_[1.0, u.mean][None, :] for u in units]
     constant = float(_evaluate(den, x)[0, 0])
-    deterministic = not units or not np.any(_jacobian(den, units)[0])
+    # D(0) is a product of the factors' constant coefficients: deterministic when no factor's
+    # constant coefficient depends on its submodel's parameters (strictly proper loops).
+    deterministic = all(not np.any(den.entries[i][c][0, 1:]) for row in den.factors for i, c in enumerate(row))
     return _Channel(w, z, tuple(units), num, den, constant if deterministic and constant != 0 else 1.0)
 
 
@@ -558,19 +560,19 @@ def propagate(plant: Any, cross_covariances: Mapping[tuple[str, str], Any] | Non
     for ch in spec.channels:
         joint = _Joint(ch.units, spec.covariances)
         m_num, m_den = _mean(ch.num, joint), _mean(ch.den, joint)
-        second = np.block([[_second_moment(ch.num, ch.num, joint), _second_moment(ch.num, ch.den, joint)],
-                           [np.zeros((ch.den.length, ch.num.length)), _second_moment(ch.den, ch.den, joint)]])
-        second[ch.num.length:, : ch.num.length] = second[: ch.num.length, ch.num.length:].T
+        cross = _second_moment(ch.num, ch.den, joint)
+        second = np.block([[_second_moment(ch.num, ch.num, joint), cross],
+                           [cross.T, _second_moment(ch.den, ch.den, joint)]])
         mean = np.r_[m_num, m_den]
         cov = second - np.outer(mean, mean)
         proper[(ch.input, ch.output)] = _tf(ch, m_num, m_den, (cov + cov.T) / 2, spec.Ts)
         x = [np.r_[1.0, u.mean][None, :] for u in ch.units]
         s_num, s_den = _evaluate(ch.num, x)[0], _evaluate(ch.den, x)[0]
         J = np.vstack([_jacobian(ch.num, ch.units), _jacobian(ch.den, ch.units)])
-        idx = np.concatenate([np.arange(spec.sizes[spec.names.index(u.name)]) +
-                              sum(spec.sizes[: spec.names.index(u.name)]) for u in ch.units]) if ch.units else []
-        sub = spec.covariance[np.ix_(idx, idx)] if ch.units else np.zeros((0, 0))
-        lin = J @ sub @ J.T if ch.units else np.zeros((mean.size, mean.size))
+        units = ch.units
+        sub = np.block([[_block(spec.covariances, a.name, b.name, a.mean.size, b.mean.size) for b in units]
+                        for a in units]) if units else np.zeros((0, 0))
+        lin = J @ sub @ J.T
         simple[(ch.input, ch.output)] = _tf(ch, s_num, s_den, (lin + lin.T) / 2, spec.Ts)
     return Propagation(proper, simple, tuple((c.input, c.output) for c in spec.channels))
 
@@ -662,8 +664,6 @@ def monte_carlo(plant: Any, n: int, rng: np.random.Generator | int | None = 0,
     progress : bool
         Show a progress bar (tqdm).
     """
-    from plantwise.validation import check_order
-
     n = check_order(n, "n", 2)
     batch_size = check_order(batch_size, "batch_size", 1)
     spec = _spec(plant, cross_covariances)

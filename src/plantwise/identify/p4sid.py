@@ -189,12 +189,13 @@ def _hyperparameters(terms: PriorTerms, N: np.ndarray, b: np.ndarray, theta_ls: 
     diff = np.vstack(terms.auto_smooth) @ theta_ls if terms.auto_smooth else np.zeros(1)
     d_level = max(float(np.sqrt(np.mean(diff**2))), np.sqrt(level) * 1e-6)
     centre = np.log10([level if n == "kernel_scale" else d_level for n in names])
-    kernel = [_kernel_precision(terms, size, 1.0)] if terms.kernels else []
+    # precisions at unit level: the kernel's scales as 1/c, the smoothness prior's as 1/std^2
+    unit = {"kernel_scale": _kernel_precision(terms, size, 1.0) if terms.kernels else None,
+            "smooth_std": _smooth_precision(terms, size, 1.0)}
+    powers = {"kernel_scale": 1.0, "smooth_std": 2.0}
 
     def objective(x: np.ndarray) -> float:
-        P = np.zeros((size, size))
-        for name, value in zip(names, 10.0 ** (centre + x)):
-            P += kernel[0] / value if name == "kernel_scale" else _smooth_precision(terms, size, value)
+        P = sum(unit[name] / value ** powers[name] for name, value in zip(names, 10.0 ** (centre + x)))
         return _neg_log_evidence(N, b, P)
 
     axes = [np.linspace(-4, 2, 7)] * len(names)

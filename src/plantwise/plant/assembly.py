@@ -25,8 +25,11 @@ from scipy.sparse import csgraph
 from scipy.sparse import linalg as splinalg
 
 from plantwise.errors import AlgebraicLoopError
+from plantwise.models import StateSpace
 
-__all__ = ["Interconnection", "block_diagonal", "lft_matrices"]
+__all__ = ["Interconnection", "Block", "block_diagonal", "stack_models", "lft_matrices", "assemble"]
+
+DENSE_LIMIT = 400  # plant-wide models with more states keep sparse A, B, C
 
 _LOOP_RCOND = 1e-12
 _SOLVE_BLOCK = 512
@@ -183,3 +186,52 @@ def lft_matrices(
     C = (conn.L_zy @ (C_M + D_M @ X1)).tocsr()
     D = (conn.L_zw + conn.L_zy @ (D_M @ X2)).tocsr()
     return A, B, C, D
+
+
+def stack_models(models: Sequence[StateSpace]) -> tuple[sp.csr_array, sp.csr_array, sp.csr_array, sp.csr_array]:
+    """Block-diagonal (A_M, B_M, C_M, D_M) of the models, in their order."""
+    n_x = sum(m.n_states for m in models)
+    n_u = sum(m.n_inputs for m in models)
+    n_y = sum(m.n_outputs for m in models)
+    return (block_diagonal([m.A for m in models], (n_x, n_x)), block_diagonal([m.B for m in models], (n_x, n_u)),
+            block_diagonal([m.C for m in models], (n_y, n_x)), block_diagonal([m.D for m in models], (n_y, n_u)))
+
+
+@dataclass(frozen=True)
+class Block:
+    """One block of M: a model standing for the plant signals ``inputs``/``outputs`` (names of
+    ``Interconnection.u``/``y``), its state names in the global model, and its owner for messages."""
+
+    model: StateSpace
+    inputs: Sequence[str]
+    outputs: Sequence[str]
+    states: Sequence[str]
+    owner: str
+
+
+def assemble(blocks: Sequence[Block], conn: Interconnection, Ts: float | None, name: str | None = None,
+             sparse: bool | None = None) -> StateSpace:
+    """The plant-wide StateSpace of ``blocks`` connected by ``conn`` (seed Sec. 2.1).
+
+    A block may stand for several submodels (a reduced group); the interconnection's rows and
+    columns are permuted to the blocks' signal order where it differs. ``sparse`` None keeps
+    A, B, C sparse above DENSE_LIMIT states.
+    """
+    ins = [s for b in blocks for s in b.inputs]
+    outs = [s for b in blocks for s in b.outputs]
+    if tuple(ins) != conn.u or tuple(outs) != conn.y:
+        u_index = {n: k for k, n in enumerate(conn.u)}
+        y_index = {n: k for k, n in enumerate(conn.y)}
+        u_perm = [u_index[s] for s in ins]
+        y_perm = [y_index[s] for s in outs]
+        conn = Interconnection(
+            conn.L_zw, sp.csr_array(conn.L_zy[:, y_perm]), sp.csr_array(conn.L_uw[u_perm]),
+            sp.csr_array(conn.L_uy[u_perm][:, y_perm]), conn.w, conn.z, tuple(ins), tuple(outs),
+        )
+    A_M, B_M, C_M, D_M = stack_models([b.model for b in blocks])
+    owners = [b.owner for b in blocks for _ in b.inputs]
+    A, B, C, D = lft_matrices(A_M, B_M, C_M, D_M, conn, owners)
+    if not (A.shape[0] > DENSE_LIMIT if sparse is None else sparse):
+        A, B, C = A.toarray(), B.toarray(), C.toarray()
+    return StateSpace(A, B, C, D.toarray(), Ts=Ts, input_names=conn.w, output_names=conn.z,
+                      state_names=[s for b in blocks for s in b.states], name=name)

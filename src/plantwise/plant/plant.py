@@ -19,14 +19,13 @@ import scipy.sparse as sp
 
 from plantwise.errors import DataError, ModelError, StructureError
 from plantwise.models import PolynomialModel, StateSpace
-from plantwise.plant.assembly import Interconnection, block_diagonal, lft_matrices
+from plantwise.plant.assembly import Block, Interconnection, assemble
 from plantwise.plant.expressions import Term, format_terms, is_pattern, parse_terms, resolve
 from plantwise.validation import check_sample_time
 
 __all__ = ["Plant", "Submodel"]
 
 _NAME = re.compile(r"^[A-Za-z_]\w*$")
-_DENSE_LIMIT = 400
 
 
 @dataclass(frozen=True)
@@ -479,25 +478,10 @@ class Plant:
                 f"submodels {missing} have no model yet; identify them (replace_submodel) or switch them off."
             )
         conn = self.interconnection(unconnected)
-        active = [u for u in self._units.values() if u.active]
-        models = [u.model for u in active]
-        n_x = sum(m.n_states for m in models)
-        n_u = sum(m.n_inputs for m in models)
-        n_y = sum(m.n_outputs for m in models)
-        A_M = block_diagonal([m.A for m in models], (n_x, n_x))
-        B_M = block_diagonal([m.B for m in models], (n_x, n_u))
-        C_M = block_diagonal([m.C for m in models], (n_y, n_x))
-        D_M = block_diagonal([m.D for m in models], (n_y, n_u))
-        owners = [u.name for u in active for _ in u.inputs]
-        A, B, C, D = lft_matrices(A_M, B_M, C_M, D_M, conn, owners)
-        states = [f"{u.name}.{s}" for u in active for s in u.model.state_names]
-        use_sparse = n_x > _DENSE_LIMIT if sparse is None else sparse
-        if not use_sparse:
-            A, B, C = A.toarray(), B.toarray(), C.toarray()
-        return StateSpace(
-            A, B, C, D.toarray(), Ts=self._Ts, input_names=conn.w, output_names=conn.z,
-            state_names=states, name=self.name,
-        )
+        blocks = [Block(u.model, [u.signal(i) for i in u.inputs], [u.signal(o) for o in u.outputs],
+                        [f"{u.name}.{s}" for s in u.model.state_names], u.name)
+                  for u in self._units.values() if u.active]
+        return assemble(blocks, conn, self._Ts, self.name, sparse)
 
     def configurations(
         self, group: Sequence[str], include_empty: bool = False, **options: Any

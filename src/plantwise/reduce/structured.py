@@ -32,11 +32,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from plantwise.errors import ModelError, StructureError
 from plantwise.models import StateSpace
-from plantwise.plant.assembly import Interconnection, block_diagonal, lft_matrices
+from plantwise.plant.assembly import Block, assemble, stack_models
 from plantwise.reduce.balanced import (
     _dense,
     balance_factors,
@@ -49,8 +48,6 @@ from plantwise.reduce.balanced import (
     residualize,
     stable_split,
 )
-
-_DENSE_LIMIT = 400  # as Plant.global_model: sparse matrices above this many states
 
 __all__ = [
     "StructuredReduction",
@@ -120,14 +117,7 @@ def _groups(plant: Any, groups: Sequence[str] | Mapping[str, Sequence[str]],
 
 
 def _group_model(plant: Any, units: Sequence[str], name: str) -> StateSpace:
-    models = [plant[u].model for u in units]
-    n_x = sum(m.n_states for m in models)
-    n_u = sum(m.n_inputs for m in models)
-    n_y = sum(m.n_outputs for m in models)
-    A = block_diagonal([m.A for m in models], (n_x, n_x)).toarray()
-    B = block_diagonal([m.B for m in models], (n_x, n_u)).toarray()
-    C = block_diagonal([m.C for m in models], (n_y, n_x)).toarray()
-    D = block_diagonal([m.D for m in models], (n_y, n_u)).toarray()
+    A, B, C, D = (M.toarray() for M in stack_models([plant[u].model for u in units]))
     ins = [f"{u}.{s}" for u in units for s in plant[u].inputs]
     outs = [f"{u}.{s}" for u in units for s in plant[u].outputs]
     return StateSpace(A, B, C, D, Ts=plant.Ts, input_names=ins, output_names=outs, name=name)
@@ -148,46 +138,20 @@ def _group_states(plant: Any, units: Sequence[str], offsets: Mapping[str, int]) 
 
 def _assemble(plant: Any, replaced: Mapping[str, tuple[tuple[str, ...], StateSpace]]) -> StateSpace:
     """The global model with each group's units replaced by one (reduced) block."""
-    conn = plant.interconnection()
-    u_index = {n: k for k, n in enumerate(conn.u)}
-    y_index = {n: k for k, n in enumerate(conn.y)}
     in_group = {u: g for g, (units, _) in replaced.items() for u in units}
-    blocks: list[tuple[StateSpace, list[str], list[str], list[str], str]] = []
-    done: set[str] = set()
+    blocks, done = [], set()
     for unit in plant.active_submodels:
-        if unit in in_group:
-            g = in_group[unit]
-            if g in done:
-                continue
-            done.add(g)
-            units, model = replaced[g]
-            states = [f"{g}.x{k + 1}" for k in range(model.n_states)]
-            blocks.append((model, list(model.input_names), list(model.output_names), states, g))
-        else:
+        g = in_group.get(unit)
+        if g is None:
             sub = plant[unit]
-            blocks.append((sub.model, [sub.signal(i) for i in sub.inputs], [sub.signal(o) for o in sub.outputs],
-                           [f"{unit}.{s}" for s in sub.model.state_names], unit))
-    u_perm = [u_index[s] for _, ins, _, _, _ in blocks for s in ins]
-    y_perm = [y_index[s] for _, _, outs, _, _ in blocks for s in outs]
-    models = [b[0] for b in blocks]
-    n_x = sum(m.n_states for m in models)
-    n_u, n_y = len(u_perm), len(y_perm)
-    A_M = block_diagonal([m.A for m in models], (n_x, n_x))
-    B_M = block_diagonal([m.B for m in models], (n_x, n_u))
-    C_M = block_diagonal([m.C for m in models], (n_y, n_x))
-    D_M = block_diagonal([m.D for m in models], (n_y, n_u))
-    permuted = Interconnection(
-        conn.L_zw, sp.csr_array(conn.L_zy[:, y_perm]), sp.csr_array(conn.L_uw[u_perm]),
-        sp.csr_array(conn.L_uy[u_perm][:, y_perm]), conn.w, conn.z,
-        tuple(conn.u[k] for k in u_perm), tuple(conn.y[k] for k in y_perm),
-    )
-    owners = [name for m, ins, _, _, name in blocks for _ in ins]
-    A, B, C, D = lft_matrices(A_M, B_M, C_M, D_M, permuted, owners)
-    states = [s for b in blocks for s in b[3]]
-    if n_x <= _DENSE_LIMIT:
-        A, B, C = A.toarray(), B.toarray(), C.toarray()
-    return StateSpace(A, B, C, D.toarray(), Ts=plant.Ts, input_names=conn.w, output_names=conn.z,
-                      state_names=states, name=plant.name)
+            blocks.append(Block(sub.model, [sub.signal(i) for i in sub.inputs], [sub.signal(o) for o in sub.outputs],
+                                [f"{unit}.{s}" for s in sub.model.state_names], unit))
+        elif g not in done:
+            done.add(g)
+            model = replaced[g][1]
+            blocks.append(Block(model, model.input_names, model.output_names,
+                                [f"{g}.x{k + 1}" for k in range(model.n_states)], g))
+    return assemble(blocks, plant.interconnection(), plant.Ts, plant.name)
 
 
 def stable_gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
