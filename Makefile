@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all bench clean
+.PHONY: demo test test-all bench docs clean
 
 # Small dense kernels run faster single-threaded on a shared machine; override with OPENBLAS_NUM_THREADS=...
 export OPENBLAS_NUM_THREADS ?= 1
@@ -15,7 +15,7 @@ $(BIN)/python:
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip==26.3
-	$(BIN)/python -m pip install --quiet -e ".[all,test]"
+	$(BIN)/python -m pip install --quiet -e ".[all,test,docs]"
 	@touch $(STAMP)
 
 demo: $(STAMP)
@@ -32,6 +32,9 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/plant_assembly.py --quick
 	$(BIN)/python benchmarks/propagate.py --quick
 	$(BIN)/python benchmarks/greybox.py --quick
+
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 clean:
 	rm -rf $(VENV) demo-output .pytest_cache

@@ -39,6 +39,7 @@ __all__ = [
 ]
 
 OBJECTIVES = ("discrimination", "information", "lq", "dither")
+"""The ``objective`` values accepted by :func:`simulate_lqid`."""
 
 
 def arx_state_space(theta: np.ndarray, na: int, nb: int) -> tuple[np.ndarray, np.ndarray]:

@@ -30,6 +30,7 @@ from plantwise.errors import ModelError, NumericalError
 __all__ = ["WhiteSpectrum", "FIRSpectrum", "Spectrum", "POSITIVITY", "sample_autocovariance"]
 
 POSITIVITY = ("kyp", "toeplitz")
+"""The ``positivity`` values accepted by :class:`FIRSpectrum`."""
 
 
 def _check_inputs(n_inputs: Any) -> int:
