@@ -1,0 +1,671 @@
+"""Figures of a plant-wide run: structure, frequency and step responses, reduction, validation, alarms.
+
+Every function returns a new :class:`matplotlib.figure.Figure` on its own Agg
+canvas. Nothing touches ``matplotlib.pyplot`` and its global figure registry,
+so the functions are safe to call from worker threads and need no display.
+Matplotlib is the ``plot`` extra; without it the functions raise
+:class:`~plantwise.errors.MissingDependencyError`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from plantwise._optional import import_optional
+from plantwise.detect.detector import Alarm
+from plantwise.errors import DataError, ModelError, StructureError
+from plantwise.models import PolynomialModel, StateSpace, nrmse_fit
+from plantwise.plant import Plant
+from plantwise.plant.expressions import resolve
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "plant_diagram",
+    "bode",
+    "step_responses",
+    "singular_values",
+    "reduced_vs_full",
+    "validation",
+    "alarm_timeline",
+]
+
+Model = StateSpace | PolynomialModel
+
+_INACTIVE = "0.85"
+_N_FREQUENCIES = 300
+
+
+def _figure(width: float, height: float) -> Figure:
+    """A constrained-layout figure on an Agg canvas, outside pyplot's registry."""
+    import_optional("matplotlib", "plot")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _check_models(models: Mapping[str, Any], what: str) -> dict[str, Model]:
+    if not isinstance(models, Mapping) or not models:
+        raise ModelError(f"{what} needs a non-empty mapping label -> model; got {type(models).__name__}.")
+    for label, model in models.items():
+        if not isinstance(model, (StateSpace, PolynomialModel)):
+            raise ModelError(
+                f"model {label!r} is a {type(model).__name__}; expected a StateSpace or a polynomial model (ARX, ...)."
+            )
+    return dict(models)
+
+
+def _signal_names(model: Model) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    if isinstance(model, PolynomialModel):
+        return model.input_names, (model.output_name,)
+    return model.input_names, model.output_names
+
+
+def _union(groups: Sequence[Sequence[str]]) -> list[str]:
+    return list(dict.fromkeys(name for names in groups for name in names))
+
+
+def _frequency_grid(models: Sequence[Model]) -> np.ndarray:
+    """Three decades below the lowest Nyquist frequency, or around the poles in continuous time."""
+    nyquist = [np.pi / m.Ts for m in models if m.Ts is not None]
+    if nyquist:
+        top = min(nyquist)
+        return np.logspace(np.log10(top) - 3, np.log10(top), _N_FREQUENCIES)
+    radii = np.concatenate([np.abs(m.poles()) for m in models])
+    radii = radii[radii > 1e-12]
+    low, high = (radii.min() / 10, radii.max() * 10) if radii.size else (1e-2, 1e2)
+    return np.logspace(np.log10(low), np.log10(high), _N_FREQUENCIES)
+
+
+def _check_omega(omega: Any, models: Sequence[Model]) -> np.ndarray:
+    if omega is None:
+        return _frequency_grid(models)
+    w = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
+    if w.size < 2 or not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise DataError("omega must hold at least two finite frequencies > 0 in rad/s.")
+    return np.sort(w)
+
+
+def _nyquist_lines(axes: Sequence[Any], models: Sequence[Model]) -> None:
+    for Ts in sorted({m.Ts for m in models if m.Ts is not None}):
+        for ax in axes:
+            ax.axvline(np.pi / Ts, color="0.5", lw=0.8, ls=":")
+
+
+def bode(
+    models: Mapping[str, Model],
+    omega: Any = None,
+    confidence: float = 0.95,
+    input_names: Sequence[str] | None = None,
+) -> Figure:
+    """Bode diagram of one or several models, with confidence bands where they carry a covariance.
+
+    Parameters
+    ----------
+    models : mapping str -> StateSpace or PolynomialModel
+        Label (legend entry) -> model, e.g. ``{"experiment 1": m1, "merged": m}``.
+    omega : array_like, optional
+        Frequencies in rad/s. Default: 300 points over the three decades
+        below the lowest Nyquist frequency pi / Ts among the models, so no
+        discrete model is drawn beyond its own (continuous-time models only:
+        a decade beyond their poles). A dotted line marks each Nyquist frequency.
+    confidence : float
+        Probability of the two-sided band on |G|.
+    input_names : sequence of str, optional
+        Input channels to draw, one column each; default every input of
+        every model, in order of appearance.
+
+    Returns
+    -------
+    Figure
+        Magnitude (log-log) above phase (degrees) for each output, one column
+        per input. Channels are matched by signal name across models.
+
+    Notes
+    -----
+    The band is ``|G| +- z sigma_|G|`` with sigma_|G| from the 2x2 covariance
+    of (Re G, Im G) by first-order propagation (Ljung 1999, Sec. 9.4; see
+    :meth:`plantwise.models.FrequencyResponse.magnitude_band`); its lower
+    edge is clipped at |G| / 100 to stay on the log axis.
+    """
+    models = _check_models(models, "bode")
+    if not 0 < confidence < 1:
+        raise DataError(f"confidence must be in (0, 1); got {confidence!r}.")
+    w = _check_omega(omega, list(models.values()))
+    names = {label: _signal_names(m) for label, m in models.items()}
+    inputs = list(input_names) if input_names is not None else _union([n[0] for n in names.values()])
+    outputs = _union([n[1] for n in names.values()])
+    unknown = [u for u in inputs if not any(u in n[0] for n in names.values())]
+    if not inputs or unknown:
+        raise ModelError(f"no model has the inputs {unknown}; the models have {_union([n[0] for n in names.values()])}.")
+    fig = _figure(max(4.5, 3.2 * len(inputs)), 3.6 * len(outputs))
+    axes = fig.subplots(2 * len(outputs), len(inputs), sharex=True, squeeze=False)
+    for k, (label, model) in enumerate(models.items()):
+        color = f"C{k % 10}"
+        if isinstance(model, PolynomialModel):
+            fr = model.freqresp(w)
+            response = fr.response
+            band = fr.magnitude_band(confidence) if fr.covariance is not None else None
+        else:
+            response = model.freqresp(w)
+            band = None
+        model_inputs, model_outputs = names[label]
+        for col, u in enumerate(inputs):
+            if u not in model_inputs:
+                continue
+            j = model_inputs.index(u)
+            for i, y in enumerate(model_outputs):
+                row = 2 * outputs.index(y)
+                mag_ax, phase_ax = axes[row, col], axes[row + 1, col]
+                mag = np.abs(response[:, i, j])
+                mag_ax.loglog(w, mag, color=color, lw=1.2, label=label)
+                if band is not None:
+                    lower = np.maximum(band[0][:, i, j], mag / 100)
+                    mag_ax.fill_between(w, lower, band[1][:, i, j], color=color, alpha=0.2, lw=0,
+                                        label=f"{label} {100 * confidence:g}%")
+                phase = np.degrees(np.unwrap(np.angle(response[:, i, j])))
+                phase_ax.semilogx(w, phase, color=color, lw=1.2)
+    for col, u in enumerate(inputs):
+        for r, y in enumerate(outputs):
+            axes[2 * r, col].set_title(f"{u} \u2192 {y}", fontsize=9)
+            axes[2 * r, col].set_ylabel("|G|", fontsize=8)
+            axes[2 * r + 1, col].set_ylabel("phase [deg]", fontsize=8)
+        axes[-1, col].set_xlabel("\u03c9 [rad/s]", fontsize=8)
+    for ax in axes.flat:
+        ax.grid(True, which="both", lw=0.3)
+        ax.tick_params(labelsize=7)
+    _nyquist_lines(axes.flat, list(models.values()))
+    axes[0, 0].legend(fontsize=7)
+    return fig
+
+
+def _step(model: Model, n_samples: int | None) -> tuple[np.ndarray, np.ndarray]:
+    ss = model.to_statespace() if isinstance(model, PolynomialModel) else model
+    t, y = ss.step(n_samples)
+    return t, y
+
+
+def step_responses(models: Mapping[str, Model], n_samples: int | None = None) -> Figure:
+    """Unit step responses of one or several models, one panel per input (column) and output (row).
+
+    Parameters
+    ----------
+    models : mapping str -> StateSpace or PolynomialModel
+        Label -> model; polynomial models are realized with
+        :meth:`~plantwise.models.PolynomialModel.to_statespace`.
+    n_samples : int, optional
+        Samples of each response; default each model's own decay horizon
+        (:meth:`plantwise.models.StateSpace.step`).
+
+    Returns
+    -------
+    Figure
+        Channels are matched by signal name across models; discrete-time
+        responses are drawn as steps.
+    """
+    models = _check_models(models, "step_responses")
+    names = {label: _signal_names(m) for label, m in models.items()}
+    inputs = _union([n[0] for n in names.values()])
+    outputs = _union([n[1] for n in names.values()])
+    fig = _figure(max(4.5, 3.2 * len(inputs)), max(2.6, 2.2 * len(outputs)))
+    axes = fig.subplots(len(outputs), len(inputs), squeeze=False)
+    for k, (label, model) in enumerate(models.items()):
+        t, y = _step(model, n_samples)
+        style = "steps-post" if model.Ts is not None else "default"
+        model_inputs, model_outputs = names[label]
+        for j, u in enumerate(model_inputs):
+            for i, out in enumerate(model_outputs):
+                axes[outputs.index(out), inputs.index(u)].plot(
+                    t, y[:, i, j], color=f"C{k % 10}", lw=1.2, drawstyle=style, label=label
+                )
+    for (r, out), (c, u) in ((ro, co) for ro in enumerate(outputs) for co in enumerate(inputs)):
+        ax = axes[r, c]
+        ax.set_title(f"{u} \u2192 {out}", fontsize=9)
+        ax.grid(True, lw=0.3)
+        ax.tick_params(labelsize=7)
+        if r == len(outputs) - 1:
+            ax.set_xlabel("time [s]", fontsize=8)
+    axes[0, 0].legend(fontsize=7)
+    return fig
+
+
+def singular_values(values: Any, order: int | None = None, title: str | None = None) -> Figure:
+    """Stem plot (log scale) of subspace singular values with the chosen order marked.
+
+    Parameters
+    ----------
+    values : array_like, shape (k,)
+        Singular values, largest first (e.g. ``SubspaceResult.singular_values``).
+    order : int, optional
+        Chosen model order n: the first n values are highlighted and a line
+        is drawn between value n and n + 1.
+    title : str, optional
+        Axes title.
+
+    Returns
+    -------
+    Figure
+    """
+    s = np.asarray(values, dtype=float).ravel()
+    if s.size == 0 or not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise DataError("values must be a non-empty 1-D array of finite singular values >= 0.")
+    if order is not None and not 0 <= order <= s.size:
+        raise DataError(f"order must be between 0 and {s.size} (the number of values); got {order!r}.")
+    index = np.arange(1, s.size + 1)
+    floor = s[s > 0].min() / 10 if np.any(s > 0) else 1.0
+    shown = np.maximum(s, floor)
+    fig = _figure(max(4.0, min(10.0, 0.25 * s.size + 3)), 3.0)
+    ax = fig.subplots()
+    ax.set_yscale("log")
+    kept = index <= (order if order is not None else 0)
+    ax.vlines(index, floor, shown, color="0.6", lw=1)
+    ax.plot(index[~kept], shown[~kept], "o", color="0.5", ms=4, label="discarded" if order is not None else None)
+    if order is not None:
+        ax.plot(index[kept], shown[kept], "o", color="C3", ms=5, label="kept")
+        ax.axvline(order + 0.5, color="C3", ls="--", lw=1, label=f"order {order}")
+        ax.legend(fontsize=7)
+    ax.set_xlabel("index", fontsize=8)
+    ax.set_ylabel("singular value", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(True, which="both", lw=0.3)
+    if title is not None:
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
+def _sigma_max(response: np.ndarray) -> np.ndarray:
+    """Largest singular value of each (p, m) slice of an (F, p, m) response."""
+    return np.linalg.svd(response, compute_uv=False)[:, 0]
+
+
+def reduced_vs_full(full: StateSpace, reduced: Mapping[str, StateSpace], omega: Any = None) -> Figure:
+    """Sigma plot of a full model, its reductions and the reduction errors.
+
+    Parameters
+    ----------
+    full : StateSpace
+        The full-order model.
+    reduced : mapping str -> StateSpace
+        Label -> reduced model with the inputs and outputs of ``full``.
+    omega : array_like, optional
+        Frequencies in rad/s; default as in :func:`bode`.
+
+    Returns
+    -------
+    Figure
+        sigma_max(G(i omega)) of each model (solid) and of the error
+        ``G_full - G_reduced`` (dashed, same colour as its reduced model).
+    """
+    if not isinstance(full, StateSpace):
+        raise ModelError(f"full must be a StateSpace; got {type(full).__name__}.")
+    reduced = _check_models(reduced, "reduced_vs_full")
+    for label, model in reduced.items():
+        if not isinstance(model, StateSpace) or (model.n_inputs, model.n_outputs) != (full.n_inputs, full.n_outputs):
+            raise ModelError(
+                f"reduced model {label!r} must be a StateSpace with {full.n_inputs} inputs and "
+                f"{full.n_outputs} outputs, as the full model."
+            )
+    w = _check_omega(omega, [full, *reduced.values()])
+    g_full = full.freqresp(w)
+    fig = _figure(6.4, 3.8)
+    ax = fig.subplots()
+    ax.loglog(w, _sigma_max(g_full), color="k", lw=1.6, label=f"full (n={full.n_states})")
+    for k, (label, model) in enumerate(reduced.items()):
+        g = model.freqresp(w)
+        color = f"C{k % 10}"
+        ax.loglog(w, _sigma_max(g), color=color, lw=1.2, label=f"{label} (n={model.n_states})")
+        error = np.maximum(_sigma_max(g_full - g), np.finfo(float).tiny)
+        ax.loglog(w, error, color=color, lw=1.0, ls="--", label=f"error {label}")
+    _nyquist_lines([ax], [full])
+    ax.set_xlabel("\u03c9 [rad/s]", fontsize=8)
+    ax.set_ylabel("\u03c3_max", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=7)
+    return fig
+
+
+def validation(
+    time: Any,
+    measured: Mapping[str, Any],
+    simulated: Mapping[str, Any],
+    fits: Mapping[str, float] | None = None,
+    max_panels: int = 12,
+) -> Figure:
+    """Measured against simulated signals, one panel per signal with its fit in the title.
+
+    Parameters
+    ----------
+    time : array_like, shape (N,)
+        Sample times.
+    measured, simulated : mapping str -> array_like, shape (N,)
+        Signals by name; the signals in both are drawn, in the order of ``measured``.
+    fits : mapping str -> float, optional
+        Fit in percent per signal; default the NRMSE fit
+        (:func:`plantwise.models.nrmse_fit`).
+    max_panels : int
+        At most this many signals are drawn (the first ones); the title says
+        how many were left out.
+
+    Returns
+    -------
+    Figure
+    """
+    t = np.asarray(time, dtype=float).ravel()
+    names = [name for name in measured if name in simulated]
+    if not names:
+        raise DataError("measured and simulated share no signal name; nothing to compare.")
+    if max_panels < 1:
+        raise DataError(f"max_panels must be >= 1; got {max_panels!r}.")
+    series = {}
+    for name in names:
+        y, y_hat = (np.asarray(s[name], dtype=float).ravel() for s in (measured, simulated))
+        if y.shape != t.shape or y_hat.shape != t.shape:
+            raise DataError(
+                f"signal {name!r}: measured ({y.size}), simulated ({y_hat.size}) and time ({t.size}) "
+                "must have the same length."
+            )
+        series[name] = (y, y_hat)
+    shown = names[:max_panels]
+    n_cols = 1 if len(shown) < 4 else 2
+    n_rows = -(-len(shown) // n_cols)
+    fig = _figure(6.4 if n_cols == 1 else 10.0, 1.9 * n_rows + 0.6)
+    axes = fig.subplots(n_rows, n_cols, sharex=True, squeeze=False)
+    for ax, name in zip(axes.flat, shown):
+        y, y_hat = series[name]
+        ax.plot(t, y, color="0.3", lw=1.0, label="measured")
+        ax.plot(t, y_hat, color="C1", lw=1.0, ls="--", label="simulated")
+        fit = fits.get(name) if fits is not None else (nrmse_fit(y, y_hat) if np.ptp(y) > 0 else None)
+        ax.set_title(name if fit is None else f"{name}: fit {fit:.1f}%", fontsize=9)
+        ax.grid(True, lw=0.3)
+        ax.tick_params(labelsize=7)
+    for ax in axes.flat[len(shown):]:
+        ax.set_axis_off()
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]", fontsize=8)
+    axes[0, 0].legend(fontsize=7)
+    if len(names) > len(shown):
+        fig.suptitle(f"first {len(shown)} of {len(names)} signals", fontsize=9)
+    return fig
+
+
+def alarm_timeline(
+    alarms: Sequence[Alarm],
+    time_range: tuple[float, float],
+    fault_time: float | None = None,
+    signals: Sequence[str] | None = None,
+) -> Figure:
+    """Alarms on a time axis, one row per residual group, one marker per test.
+
+    Parameters
+    ----------
+    alarms : sequence of Alarm
+        Alarms of a detector run (:class:`plantwise.detect.Alarm`).
+    time_range : (float, float)
+        Start and end of the monitored period in seconds.
+    fault_time : float, optional
+        Time a fault was injected; drawn as a vertical line, and the delay of
+        the first alarm after it goes into the title.
+    signals : sequence of str, optional
+        Rows (group names), top to bottom, so quiet groups show too; default
+        the groups that raised an alarm, in order of their first alarm.
+        Alarms of groups not listed are not drawn.
+
+    Returns
+    -------
+    Figure
+    """
+    start, end = (float(v) for v in time_range)
+    if not (np.isfinite(start) and np.isfinite(end) and start < end):
+        raise DataError(f"time_range must be (start, end) with start < end; got {time_range!r}.")
+    alarms = list(alarms)
+    rows = list(signals) if signals is not None else _union([[a.group for a in alarms]])
+    tests = _union([[a.test for a in alarms]])
+    fig = _figure(8.0, max(1.8, 0.32 * len(rows) + 1.2))
+    ax = fig.subplots()
+    markers = "o^sDvP*X"
+    for k, test in enumerate(tests):
+        hits = [a for a in alarms if a.test == test and a.group in rows]
+        ax.plot([a.time for a in hits], [rows.index(a.group) for a in hits], ls="none",
+                marker=markers[k % len(markers)], ms=5, color=f"C{k % 10}", alpha=0.8, label=test)
+    title = f"{len(alarms)} alarm{'s' if len(alarms) != 1 else ''}"
+    if fault_time is not None:
+        ax.axvline(fault_time, color="C3", ls="--", lw=1.2, label="fault injected")
+        after = [a.time for a in alarms if a.time >= fault_time]
+        title += f"; first after the fault at t = {min(after):.4g} s (delay {min(after) - fault_time:.4g} s)" \
+            if after else "; none after the fault"
+    ax.set_yticks(range(len(rows)), rows, fontsize=7)
+    ax.set_ylim(len(rows) - 0.5, -0.5)
+    ax.set_xlim(start, end)
+    ax.set_xlabel("time [s]", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(True, axis="x", lw=0.3)
+    ax.set_title(title, fontsize=9)
+    if tests or fault_time is not None:
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    return fig
+
+
+# ------------------------------------------------------------------ plant diagram
+def _edges(plant: Plant) -> list[tuple[str, str]]:
+    """Distinct (source node, target node) pairs; nodes are 'in:w', 'unit:name', 'out:z'."""
+    sources = plant.sources()
+    known = set(sources)
+    cache: dict[str, list[str]] = {}
+
+    def node(signal: str) -> str:
+        return f"unit:{signal.split('.', 1)[0]}" if "." in signal else f"in:{signal}"
+
+    pairs: list[tuple[str, str]] = []
+    for target, terms in [*plant.connections.items(), *((f"out:{z}", t) for z, t in plant.outputs.items())]:
+        dst = target if target.startswith("out:") else f"unit:{target.split('.', 1)[0]}"
+        pairs += [(node(src), dst) for src in resolve(terms, sources, known, cache)]
+    return list(dict.fromkeys(pairs))
+
+
+def _acyclic_order(nodes: list[str], edges: list[tuple[str, str]]) -> list[str]:
+    """A node order whose backward edges form a small feedback set (Eades, Lin & Smyth 1993).
+
+    Repeatedly take a sink to the back or a source to the front; when neither
+    is left, the node with the largest out-degree minus in-degree goes to the
+    front. Ties go to the earlier node in ``nodes``, so the order is deterministic.
+    """
+    succ: dict[str, set[str]] = {n: set() for n in nodes}
+    pred: dict[str, set[str]] = {n: set() for n in nodes}
+    for a, b in edges:
+        if a != b:
+            succ[a].add(b)
+            pred[b].add(a)
+    alive = dict.fromkeys(nodes)
+    front: list[str] = []
+    back: list[str] = []
+
+    def degree(n: str, table: dict[str, set[str]]) -> int:
+        return sum(m in alive for m in table[n])
+
+    while alive:
+        sink = next((n for n in alive if degree(n, succ) == 0), None)
+        if sink is not None:
+            back.append(sink)
+            del alive[sink]
+            continue
+        source = next((n for n in alive if degree(n, pred) == 0), None)
+        if source is None:
+            source = max(alive, key=lambda n: degree(n, succ) - degree(n, pred))
+        front.append(source)
+        del alive[source]
+    return front + back[::-1]
+
+
+def _layers(nodes: list[str], edges: list[tuple[str, str]]) -> dict[str, int]:
+    """Longest-path layers over the edges that go forward in :func:`_acyclic_order`."""
+    rank = {n: i for i, n in enumerate(_acyclic_order(nodes, edges))}
+    layer = {n: 0 if n.startswith("in:") else 1 for n in nodes}
+    for a, b in sorted(edges, key=lambda edge: rank[edge[0]]):
+        if rank[b] > rank[a]:
+            layer[b] = max(layer[b], layer[a] + 1)
+    last = max([layer[n] for n in nodes if n.startswith("unit:")], default=0) + 1
+    layer.update({n: last for n in nodes if n.startswith("out:")})
+    return layer
+
+
+def _columns(
+    plant: Plant, nodes: list[str], layer: dict[str, int], groups: Mapping[str, Sequence[str]] | None
+) -> tuple[list[list[str]], list[str | None]]:
+    """Node columns left to right and the group name of each column (None outside groups)."""
+    inputs = [n for n in nodes if n.startswith("in:")]
+    outputs = [n for n in nodes if n.startswith("out:")]
+    units = [n for n in nodes if n.startswith("unit:")]
+    if groups is None:
+        middle = [[n for n in units if layer[n] == k] for k in sorted({layer[n] for n in units})]
+        labels: list[str | None] = [None] * len(middle)
+    else:
+        seen: set[str] = set()
+        middle, labels = [], []
+        for name, members in groups.items():
+            missing = [m for m in members if m not in plant]
+            if missing:
+                raise StructureError(f"group {name!r} names units the plant does not have: {missing}.")
+            column = [f"unit:{m}" for m in members if f"unit:{m}" not in seen]
+            seen.update(column)
+            middle.append(sorted(column, key=lambda n: (layer[n], units.index(n))))
+            labels.append(str(name))
+        rest = [n for n in units if n not in seen]
+        if rest:
+            middle.append(sorted(rest, key=lambda n: (layer[n], units.index(n))))
+            labels.append("other")
+    columns = [inputs, *middle, outputs] if inputs or outputs else middle
+    labels = [None, *labels, None] if inputs or outputs else labels
+    return columns, labels
+
+
+def _order_by_barycentre(columns: list[list[str]], edges: list[tuple[str, str]], grouped: bool) -> None:
+    """One left-to-right sweep ordering each column by the mean row of its predecessors."""
+    if grouped:
+        return
+    row: dict[str, float] = {n: float(i) for i, n in enumerate(columns[0])}
+    preds: dict[str, list[str]] = {}
+    for a, b in edges:
+        preds.setdefault(b, []).append(a)
+    for column in columns[1:]:
+        given = {n: i for i, n in enumerate(column)}
+
+        def key(n: str) -> tuple[float, int]:
+            known = [row[p] for p in preds.get(n, []) if p in row]
+            return (float(np.mean(known)) if known else np.inf, given[n])
+
+        column.sort(key=key)
+        row.update({n: float(i) for i, n in enumerate(column)})
+
+
+def plant_diagram(plant: Plant, groups: Mapping[str, Sequence[str]] | None = None) -> Figure:
+    """Block diagram of a plant: units as boxes, external signals as dots, connections as arrows.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant; switched-off units are drawn grey with a dashed border.
+    groups : mapping str -> sequence of str, optional
+        Group name -> unit names (e.g. one boiler house each). Each group is
+        one column with a shaded background; units in no group form a last
+        column "other". Default: columns are the layers below.
+
+    Returns
+    -------
+    Figure
+        External inputs on the left, outputs on the right. Patches carry
+        gids ``unit:<name>``, ``input:<name>``, ``output:<name>``,
+        ``group:<name>`` and ``edge:<source node>-><target node>`` (nodes
+        ``in:w``, ``unit:name``, ``out:z``) for inspection.
+
+    Notes
+    -----
+    Without groups, a unit's column is the longest path to it from the
+    external inputs (Sugiyama-style layering). Cycles are broken first with
+    the greedy feedback-arc-set heuristic of Eades, Lin & Smyth (1993), ties
+    resolved in the plant's order (units as added), so the layout is
+    deterministic; the feedback edges are drawn as curved arrows below the
+    boxes and left out of the layering. Each column is ordered by the mean
+    row of its predecessors (one barycentre sweep). One arrow is drawn per
+    pair of connected nodes however many signals they exchange; a unit
+    feeding itself gets a loop.
+    The figure grows with the number of units and the fonts shrink, so
+    plants of 20-50 units stay legible.
+    """
+    if not isinstance(plant, Plant):
+        raise StructureError(f"plant_diagram needs a Plant; got {type(plant).__name__}.")
+    units = plant.submodels
+    nodes = [f"in:{w}" for w in plant.inputs] + [f"unit:{u}" for u in units] + [f"out:{z}" for z in plant.outputs]
+    edges = _edges(plant)
+    layer = _layers(nodes, edges)
+    columns, labels = _columns(plant, nodes, layer, groups)
+    _order_by_barycentre(columns, edges, groups is not None)
+
+    height = max((len(c) for c in columns), default=1)
+    n_units = len(units)
+    font = float(np.clip(9.5 - n_units / 8, 5.0, 9.0))
+    dx, box_w, box_h = 1.0, 0.72, 0.56
+    pos: dict[str, tuple[float, float]] = {}
+    for c, column in enumerate(columns):
+        offset = (height - len(column)) / 2
+        for r, n in enumerate(column):
+            pos[n] = (c * dx, -(offset + r))
+    fig = _figure(float(np.clip(1.7 * len(columns), 4.0, 28.0)), float(np.clip(0.5 * height + 1.0, 2.5, 28.0)))
+    from matplotlib.patches import Circle, FancyArrowPatch, FancyBboxPatch
+
+    ax = fig.subplots()
+    ax.set_axis_off()
+    for c, label in enumerate(labels):
+        if label is None:
+            continue
+        ax.add_patch(FancyBboxPatch((c * dx - 0.45, -height + 0.6), 0.9, height - 0.15,
+                                    boxstyle="round,pad=0.02", fc="#eef3fa", ec="#b8c7dd", lw=0.8,
+                                    zorder=0, gid=f"group:{label}"))
+        ax.text(c * dx, 0.5, label, ha="center", va="bottom", fontsize=font + 0.5, weight="bold")
+    for name, unit in units.items():
+        x, y = pos[f"unit:{name}"]
+        ax.add_patch(FancyBboxPatch(
+            (x - box_w / 2, y - box_h / 2), box_w, box_h, boxstyle="round,pad=0.02",
+            fc="white" if unit.active else _INACTIVE, ec="#2b4c7e" if unit.active else "0.55",
+            ls="-" if unit.active else "--", lw=1.0, zorder=2, gid=f"unit:{name}",
+        ))
+        ax.text(x, y, name if unit.active else f"{name}\n(off)", ha="center", va="center",
+                fontsize=font, color="black" if unit.active else "0.4", zorder=3, clip_on=True)
+    for kind, side in (("in", -1), ("out", 1)):
+        for n in (n for n in nodes if n.startswith(f"{kind}:")):
+            x, y = pos[n]
+            ax.add_patch(Circle((x, y), 0.06, fc="#2b4c7e", ec="none", zorder=2,
+                                gid=f"{'input' if kind == 'in' else 'output'}:{n[len(kind) + 1:]}"))
+            ax.text(x + 0.1 * side, y, n[len(kind) + 1:], ha="left" if side > 0 else "right",
+                    va="center", fontsize=font)
+
+    def anchor(n: str, side: int) -> tuple[float, float]:
+        x, y = pos[n]
+        return (x + side * box_w / 2, y) if n.startswith("unit:") else (x, y)
+
+    for a, b in edges:
+        inactive = any(n.startswith("unit:") and not units[n[5:]].active for n in (a, b))
+        color = "0.65" if inactive else "#44546a"
+        if a == b:
+            x, y = pos[a]
+            start, end, style = (x + box_w / 2, y + box_h / 4), (x + box_w / 2, y - box_h / 4), "arc3,rad=-1.6"
+        elif pos[b][0] > pos[a][0]:
+            start, end, style = anchor(a, 1), anchor(b, -1), "arc3,rad=0.0"
+        else:  # feedback or same column: from bottom to bottom, bending below
+            (xa, ya), (xb, yb) = pos[a], pos[b]
+            start, end, style = (xa, ya - box_h / 2), (xb, yb - box_h / 2), "arc3,rad=-0.3"
+            color = "0.65" if inactive else "#b0622d"
+        ax.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=7, lw=0.7, color=color,
+                                     connectionstyle=style, shrinkA=2, shrinkB=2, zorder=1,
+                                     ls="--" if inactive else "-", gid=f"edge:{a}->{b}"))
+    ax.set_xlim(-0.8, (len(columns) - 1) * dx + 0.8)
+    ax.set_ylim(-height + 0.2, 1.0)
+    ax.set_title(plant.name or "plant", fontsize=font + 1.5)
+    return fig
