@@ -1,13 +1,11 @@
-"""The demo unit and the ``plantwise demo`` job."""
+"""The demo unit (one boiler of seed Sec. 2.7) and its ARX demo job."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
-from click.testing import CliRunner
 
-from plantwise.cli import cli
 from plantwise.workflows import boiler_arx, boiler_unit, run_unit_demo
 
 
@@ -31,13 +29,3 @@ def test_demo_recovers_the_true_parameters_within_their_uncertainty(tmp_path):
     assert result.validation_fit_one_step > result.validation_fit_simulation > 50
     report = json.loads((tmp_path / "unit_demo.json").read_text())
     assert report["model"]["structure"] == "arx"
-
-
-def test_cli_demo_prints_the_table_and_a_json_summary(tmp_path):
-    out = tmp_path / "report"
-    res = CliRunner().invoke(cli, ["demo", "--output", str(out), "--samples", "1500"])
-    assert res.exit_code == 0, res.output
-    lines = res.output.strip().splitlines()
-    assert any(line.startswith("b[p]0") for line in lines)
-    assert "fit_simulation_percent" in json.loads(lines[-1])
-    assert (out / "unit_demo.txt").exists()

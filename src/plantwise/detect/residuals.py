@@ -189,6 +189,7 @@ def unit_residuals(
     sensors: Mapping[str, float],
     units: Sequence[str] | None = None,
     process_noise: Mapping[str, np.ndarray] | None = None,
+    predictors: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> ResidualGenerator:
     """Per-submodel residual generators driven by the measured signals at each unit's boundary.
 
@@ -205,6 +206,12 @@ def unit_residuals(
     process_noise : mapping of str to ndarray, optional
         Extra state noise covariance per unit (n_states x n_states), e.g. from an
         identified innovation model; it adds to the input-noise term.
+    predictors : mapping of str to (K, Sigma), optional
+        An identified innovations form per unit, x+ = A x + B u + K e, y = C x + D u + e
+        with Cov(e) = Sigma (ARX: the observer-form K, subspace: its Kalman gain). The unit's
+        residual is then that model's one-step prediction error, white under the model,
+        instead of a Riccati solution from sensor and process noise (valid when the
+        measured inputs are accurate; the unit must have all its outputs measured).
 
     Returns
     -------
@@ -267,7 +274,10 @@ def unit_residuals(
         Q_extra = None if process_noise is None or name not in process_noise else np.asarray(process_noise[name])
         # Only the unit's own sensors enter its filter: work on those columns.
         used = np.flatnonzero(np.any(Mu != 0, axis=0) | np.any(My != 0, axis=0))
-        F, G, H, J, cov = _filter_block(model, Mu[:, used], My[:, used], sig[used], Q_extra)
+        if predictors is not None and name in predictors:
+            F, G, H, J, cov = _innovations_block(model, Mu[:, used], My[:, used], predictors[name], name)
+        else:
+            F, G, H, J, cov = _filter_block(model, Mu[:, used], My[:, used], sig[used], Q_extra)
         blocks.append((F, _scatter(G, used, len(names)), H, _scatter(J, used, len(names))))
         covs.append(cov)
         reads = frozenset(names[c] for c in np.nonzero(np.any(Mu != 0, axis=0))[0])
@@ -287,6 +297,21 @@ def unit_residuals(
         names, tuple(residuals), tuple(groups), np.array(group_index, dtype=int),
         sla.block_diag(*covs), tuple(sources),
     )
+
+
+def _innovations_block(model: StateSpace, Mu: np.ndarray, My: np.ndarray, predictor: tuple[np.ndarray, np.ndarray],
+                       name: str) -> tuple[np.ndarray, ...]:
+    """F, G, H, J and covariance of the one-step predictor of an identified innovations form."""
+    A, B, C, D = (np.asarray(M.toarray() if sp.issparse(M) else M, dtype=float)
+                  for M in (model.A, model.B, model.C, model.D))
+    K = np.asarray(predictor[0], dtype=float).reshape(A.shape[0], -1)
+    cov = np.atleast_2d(np.asarray(predictor[1], dtype=float))
+    if K.shape[1] != C.shape[0] or cov.shape != (C.shape[0], C.shape[0]):
+        raise ModelError(f"predictor of unit {name!r}: K must be (n_states, n_outputs) = {(A.shape[0], C.shape[0])} "
+                         f"and Sigma (n_outputs, n_outputs); got {K.shape} and {cov.shape}.")
+    F = A - K @ C
+    G = B @ Mu + K @ (My - D @ Mu)
+    return F, G, -C, My - D @ Mu, cov
 
 
 def _scatter(M: np.ndarray, columns: np.ndarray, width: int) -> sp.csr_array:

@@ -65,7 +65,7 @@ from plantwise.models import StateSpace
 from plantwise.plant.expressions import Term, format_terms, parse_terms
 from plantwise.plant.plant import Plant, Submodel
 
-__all__ = ["read_plant", "write_plant", "matrices_path", "FORMAT_VERSION"]
+__all__ = ["read_plant", "read_document", "write_plant", "matrices_path", "FORMAT_VERSION", "WORKFLOW_KEYS"]
 
 FORMAT_VERSION = 1
 _FORMATS = {".toml": "toml", ".yaml": "yaml", ".yml": "yaml"}
@@ -73,6 +73,8 @@ _CONTINUOUS = "continuous"
 _MATRICES = ("A", "B", "C", "D")
 _CSR_PARTS = ("data", "indices", "indptr", "shape")
 _TOP_KEYS = {"plant", "inputs", "submodels", "connections", "outputs"}
+# Settings of the plant-wide workflow (plantwise.workflows.settings); read_plant passes over them.
+WORKFLOW_KEYS = {"identification", "reduction", "detection", "uncertainty"}
 _PLANT_KEYS = {"name", "Ts", "version", "inputs"}
 _SUBMODEL_KEYS = {"inputs", "outputs", "states", "active", "matrices", "model_name", "Ts"}
 _ZERO_OUTPUT = "0"
@@ -143,13 +145,24 @@ def read_plant(path: str | os.PathLike[str]) -> Plant:
     7
     """
     path = Path(path)
+    return _build(_Topology(read_document(path), path), path)
+
+
+def read_document(path: str | os.PathLike[str]) -> Any:
+    """The parsed topology file (TOML or YAML) as plain Python values, unchecked.
+
+    Raises
+    ------
+    FileFormatError
+        The file is missing, unreadable, or not valid TOML/YAML.
+    """
+    path = Path(path)
     fmt = _format_of(path)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise FileFormatError(f"cannot read the plant description {path}: {_reason(exc)}.") from None
-    doc = _parse_toml(text, path) if fmt == "toml" else _parse_yaml(text, path)
-    return _build(_Topology(doc, path), path)
+    return _parse_toml(text, path) if fmt == "toml" else _parse_yaml(text, path)
 
 
 def _reason(exc: BaseException) -> str:
@@ -215,7 +228,7 @@ class _Topology:
                 f"{path}: the topology must be a table of keys ([plant], inputs, [submodels], "
                 f"[connections], [outputs]); got {type(doc).__name__}."
             )
-        self._unknown(doc, _TOP_KEYS, "the top level")
+        self._unknown(doc, _TOP_KEYS | WORKFLOW_KEYS, "the top level")
         plant = self.table(doc, "plant", "plant", required=True)
         self._unknown(plant, _PLANT_KEYS, "[plant]")
         version = plant.get("version", FORMAT_VERSION)

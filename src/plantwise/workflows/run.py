@@ -1,0 +1,383 @@
+"""The plant-wide job: ``plantwise run PLANT.toml DATA...`` and ``make demo``.
+
+:func:`run_workflow` reads the plant description and its settings
+(:mod:`plantwise.workflows.settings`), identifies every unit from its boundary
+signals in each estimation experiment and merges the estimates, assembles the
+plant-wide model and samples its uncertainty, reduces each group of parallel
+units in every configuration, validates against held-out data, runs fault
+detection on a monitoring segment, stores every model with provenance in a
+:class:`plantwise.store.ModelStore`, and writes the HTML report.
+
+Reruns reuse a unit's stored models when its boundary data (fingerprints) and
+settings are unchanged: the run record ``run.json`` in the output folder keeps,
+per unit, that key, the store versions and the figures that are not models
+(merge test, noise model, singular values). The record is rewritten atomically
+after each unit, and every store write is a transaction, so an interrupted run
+(Ctrl-C) leaves both consistent and the next run continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plantwise.data import IOData
+from plantwise.data.sources import progress_bar
+from plantwise.errors import DataError, StoreError
+from plantwise.plant import Plant, read_plant
+from plantwise.store import ModelStore
+from plantwise.workflows.settings import WorkflowSettings, read_settings
+from plantwise.workflows.steps import (
+    ConfigurationReduction,
+    Monitoring,
+    PlantUncertainty,
+    UnitResult,
+    Validation,
+    assemble,
+    boundary_data,
+    detect_faults,
+    identify_unit,
+    plant_uncertainty,
+    read_experiment,
+    reduce_groups,
+    validate,
+)
+
+__all__ = ["RunResult", "run_workflow", "unit_key", "store_unit", "check_writable", "RECORD_FILE", "REPORT_FILE",
+           "SUMMARY_FILE"]
+
+RECORD_FILE = "run.json"
+REPORT_FILE = "report.html"
+SUMMARY_FILE = "summary.json"
+_RECORD_VERSION = 1
+
+
+@dataclass
+class RunResult:
+    """Everything one run produced (the report is built from it)."""
+
+    plant_file: Path
+    plant: Plant
+    identified: Plant
+    settings: WorkflowSettings
+    experiments: dict[str, IOData]
+    units: dict[str, UnitResult]
+    uncertainty: PlantUncertainty | None
+    reductions: list[ConfigurationReduction]
+    validation: Validation | None
+    monitoring: Monitoring | None
+    store_url: str | None
+    output_dir: Path
+    timings: dict[str, float] = field(default_factory=dict)
+    report: Path | None = None
+
+    @property
+    def states_full(self) -> int:
+        return int(self.identified.global_model(sparse=False).n_states)
+
+    def summary(self) -> dict[str, Any]:
+        """Headline figures (JSON-safe); the last line ``make demo`` prints."""
+        fits = self.validation.fit if self.validation is not None else {}
+        alarms = self.monitoring.result.alarms if self.monitoring is not None else []
+        nominal = [r for r in self.reductions if len(r.units_on) == len(self.settings.reduction.groups[r.group])]
+        return {
+            "submodels": len(self.plant.submodels),
+            "identified": len(self.units),
+            "reused": sum(u.reused for u in self.units.values()),
+            "states_full": self.states_full,
+            "states_reduced": nominal[0].states_reduced if nominal else None,
+            "configurations": len(self.reductions),
+            "max_relative_reduction_error": max((r.relative_error for r in self.reductions), default=None),
+            "median_fit": float(np.median(list(fits.values()))) if fits else None,
+            "min_fit": float(min(fits.values())) if fits else None,
+            "alarms": len(alarms),
+            "alarmed_units": self.monitoring.alarmed_units() if self.monitoring is not None else [],
+            "report": None if self.report is None else str(self.report),
+            "store": self.store_url,
+            "seconds": round(sum(self.timings.values()), 2),
+        }
+
+    def table(self) -> str:
+        """The summary table: one line per unit (method, experiments, fit, states, alarms), then the groups."""
+        alarms: dict[str, int] = {}
+        for a in (self.monitoring.result.alarms if self.monitoring is not None else []):
+            alarms[a.group] = alarms.get(a.group, 0) + 1
+        lines = [f"{'submodel':<14} {'method':<9} {'exp':>3} {'states':>6} {'fit %':>7} {'merge p':>8} "
+                 f"{'alarms':>6}  stored"]
+        for name, u in self.units.items():
+            fit = next(iter(u.fit.values()), float("nan"))
+            p = "" if u.consistency is None else f"{u.consistency['p_value']:.3f}"
+            stored = "" if u.store_version is None else f"v{u.store_version}" + (" (reused)" if u.reused else "")
+            lines.append(f"{name:<14} {u.settings.method:<9} {len(u.individual):>3} {u.n_states:>6} {fit:7.2f} "
+                         f"{p:>8} {alarms.get(name, 0):>6}  {stored}")
+        if self.reductions:
+            lines.append("")
+            lines.append(f"{'group':<8} {'units on':<44} {'states':>11} {'Hinf error':>11} {'relative':>9}")
+            for r in self.reductions:
+                lines.append(f"{r.group:<8} {', '.join(r.units_on):<44} {r.states_full:>4} -> {r.states_reduced:<4} "
+                             f"{r.hinf_error:11.4g} {r.relative_error:9.4f}")
+        if self.validation is not None:
+            lines.append("")
+            lines.append(f"validation on {self.validation.name!r}: median fit {self.validation.median_fit:.2f} % over "
+                         f"{len(self.validation.fit)} plant outputs (min {min(self.validation.fit.values()):.2f} %)")
+        if self.monitoring is not None:
+            first = self.monitoring.result.first_alarm
+            lines.append(f"fault detection on {self.monitoring.name!r}: {len(self.monitoring.result.alarms)} alarms"
+                         + ("" if first is None else f", first at t = {first.time:g} s in {first.group}"))
+        return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- the run record
+def unit_key(name: str, result_settings: Any, experiments: Sequence[IOData]) -> str:
+    """The reuse key of a unit: its name, settings and the fingerprints of its boundary data."""
+    text = json.dumps({"unit": name, "settings": result_settings.key(),
+                       "data": [d.fingerprint() for d in experiments]}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def check_writable(folder: Path, what: str) -> None:
+    """Raise DataError unless files can be created in ``folder`` (or in the nearest existing parent)."""
+    probe_dir = folder
+    while not probe_dir.exists() and probe_dir != probe_dir.parent:
+        probe_dir = probe_dir.parent
+    try:
+        if not probe_dir.is_dir():
+            raise NotADirectoryError(f"{probe_dir} is not a folder")
+        with tempfile.NamedTemporaryFile(dir=probe_dir, prefix=".plantwise-write-test-"):
+            pass
+    except OSError as exc:
+        raise DataError(f"cannot write {what}: {folder} is not writable ({exc.strerror or exc}).") from None
+
+
+def _write_json(path: Path, doc: Any) -> None:
+    """Write JSON atomically (temporary file in the same folder, then rename)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class _Record:
+    """The run record: per unit the reuse key, store versions and non-model figures."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.units: dict[str, Any] = {}
+        if path.exists():
+            try:
+                doc = json.loads(path.read_text(encoding="utf-8"))
+                if doc.get("version") == _RECORD_VERSION:
+                    self.units = dict(doc.get("units", {}))
+            except (OSError, ValueError, AttributeError):
+                self.units = {}  # an unreadable record only costs the reuse
+
+    def save(self) -> None:
+        _write_json(self.path, {"version": _RECORD_VERSION, "units": self.units})
+
+    def reuse(self, store: ModelStore | None, name: str, key: str, settings: Any) -> UnitResult | None:
+        entry = self.units.get(name)
+        if store is None or entry is None or entry.get("key") != key:
+            return None
+        try:
+            model = store.get(name, entry["version"])
+            individual = {exp: store.get(f"{name}@{exp}", v) for exp, v in entry["individual"].items()}
+        except (StoreError, KeyError):
+            return None
+        noise = None if entry.get("noise") is None else (np.array(entry["noise"][0]), np.array(entry["noise"][1]))
+        sv = None if entry.get("singular_values") is None else np.array(entry["singular_values"])
+        return UnitResult(name, settings, model, individual, sv, entry.get("consistency"), noise=noise,
+                          reused=True, store_version=entry["version"])
+
+    def keep(self, name: str, key: str, result: UnitResult, individual_versions: Mapping[str, int]) -> None:
+        self.units[name] = {
+            "key": key,
+            "version": result.store_version,
+            "individual": dict(individual_versions),
+            "consistency": result.consistency,
+            "noise": None if result.noise is None else [result.noise[0].tolist(), result.noise[1].tolist()],
+            "singular_values": None if result.singular_values is None else result.singular_values.tolist(),
+        }
+        self.save()
+
+
+def store_unit(store: ModelStore, result: UnitResult, key: str) -> dict[str, int]:
+    """Store a unit's per-experiment models as ``unit@experiment`` and its plant model as ``unit``."""
+    versions = {exp: store.put(f"{result.name}@{exp}", model, note=f"plantwise run {key}: experiment {exp}")
+                for exp, model in result.individual.items()}
+    how = "merged" if len(result.individual) > 1 else "identified"
+    result.store_version = store.put(result.name, result.model,
+                                     note=f"plantwise run {key}: {how} from {', '.join(result.individual)}")
+    return versions
+
+
+# ----------------------------------------------------------------------------- the job
+def run_workflow(
+    plant_file: str | Path,
+    data_files: Sequence[str | Path],
+    *,
+    validation: str | Path | None = None,
+    monitoring: str | Path | None = None,
+    store: str | Path | None = "models.db",
+    output_dir: str | Path = "plantwise-output",
+    client: Any = None,
+    progress: bool = False,
+    report: bool = True,
+    echo: Callable[[str], None] | None = None,
+) -> RunResult:
+    """Run the plant-wide workflow and write the run record, the summary and the report.
+
+    Parameters
+    ----------
+    plant_file : path
+        Plant description (TOML/YAML) with the workflow tables.
+    data_files : sequence of path
+        Estimation experiments (CSV/Parquet), one per file.
+    validation : path, optional
+        Held-out experiment: plant-wide simulation fit per output.
+    monitoring : path, optional
+        Later segment on which fault detection runs (calibrated on the experiment the
+        settings name in ``detection.calibration``, else the last estimation experiment).
+    store : path or URL, optional
+        Model store (SQLite file or SQLAlchemy URL); None stores nothing and reuses nothing.
+    output_dir : path
+        Folder for ``run.json``, ``summary.json`` and ``report.html``.
+    client : dask.distributed.Client, optional
+        Identify the units as Dask tasks (same models as the serial run).
+    progress : bool
+        Show progress bars.
+    echo : callable, optional
+        Receives one line per step.
+
+    Raises
+    ------
+    FileFormatError, DataError, StructureError, StoreError
+        Bad description, data or store; raised before anything is written.
+    """
+    say = echo or (lambda line: None)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    plant_file = Path(plant_file)
+    plant = read_plant(plant_file)
+    settings = read_settings(plant_file, plant)
+    if not data_files:
+        raise DataError("give at least one estimation data file.")
+    experiments = {}
+    for path in data_files:
+        data = read_experiment(path, plant)
+        if data.name in experiments:
+            raise DataError(f"two data files are named {data.name!r}; experiments are named by file stem.")
+        experiments[data.name] = data
+    held_out = read_experiment(validation, plant) if validation is not None else None
+    later = read_experiment(monitoring, plant) if monitoring is not None else None
+    out = Path(output_dir)
+    check_writable(out, "the output folder")
+    if store is not None and "://" not in str(store):
+        check_writable(Path(store).resolve().parent, f"the model store {store}")
+    model_store = ModelStore(store) if store is not None else None
+    out.mkdir(parents=True, exist_ok=True)
+    timings["read"] = time.perf_counter() - t0
+    say(f"read {plant_file.name}: {len(plant.submodels)} submodels; {len(experiments)} experiments "
+        f"({', '.join(f'{n}: {d.n_samples} samples' for n, d in experiments.items())})")
+
+    # identification
+    t = time.perf_counter()
+    record = _Record(out / RECORD_FILE)
+    units: dict[str, UnitResult] = {}
+    todo = {}
+    for name, unit_settings in settings.identification.items():
+        local = [boundary_data(plant, d, name) for d in experiments.values()]
+        key = unit_key(name, unit_settings, local)
+        reused = record.reuse(model_store, name, key, unit_settings)
+        if reused is not None:
+            units[name] = reused
+        else:
+            todo[name] = (unit_settings, local, key)
+    with progress_bar(len(todo), progress, unit="units") as bar:
+        for name, result in _identify(todo, client, bar):
+            if model_store is not None:
+                versions = store_unit(model_store, result, todo[name][2])
+                record.keep(name, todo[name][2], result, versions)
+            units[name] = result
+    units = {name: units[name] for name in settings.identification}
+    timings["identify"] = time.perf_counter() - t
+    say(f"identified {len(todo)} units, reused {len(units) - len(todo)} from the store "
+        f"({timings['identify']:.1f} s)")
+
+    t = time.perf_counter()
+    identified = assemble(plant, units)
+    if model_store is not None:
+        model_store.put(identified.name or plant_file.stem, identified, note="plantwise run: assembled plant")
+    uncertainty = plant_uncertainty(identified, settings.draws) if settings.draws > 1 else None
+    timings["assemble"] = time.perf_counter() - t
+    say(f"assembled the plant-wide model: {identified.global_model(sparse=False).n_states} states"
+        + ("" if uncertainty is None else f", {uncertainty.draws} Monte Carlo draws of "
+                                          f"{len(uncertainty.uncertain_units)} uncertain units"))
+
+    t = time.perf_counter()
+    reductions = reduce_groups(identified, settings.reduction) if settings.reduction.groups else []
+    timings["reduce"] = time.perf_counter() - t
+    say(f"reduced {len(settings.reduction.groups)} groups in {len(reductions)} configurations "
+        f"({timings['reduce']:.1f} s)")
+
+    t = time.perf_counter()
+    checked = validate(identified, held_out, units) if held_out is not None else None
+    timings["validate"] = time.perf_counter() - t
+    if checked is not None:
+        say(f"validated on {checked.name!r}: median fit {checked.median_fit:.2f} %")
+
+    t = time.perf_counter()
+    watched = None
+    if later is not None:
+        name = settings.detection.calibration
+        if name is not None and name not in experiments:
+            raise DataError(f"detection.calibration = {name!r} is not one of the experiments {list(experiments)}.")
+        calibration = experiments[name] if name is not None else list(experiments.values())[-1]
+        watched = detect_faults(identified, calibration, later, settings.detection,
+                                {n: u.noise for n, u in units.items() if u.noise is not None})
+        say(f"fault detection on {later.name!r}: {len(watched.result.alarms)} alarms")
+    timings["detect"] = time.perf_counter() - t
+
+    result = RunResult(plant_file, plant, identified, settings, experiments, units, uncertainty, reductions,
+                       checked, watched, None if model_store is None else model_store.url, out, timings)
+    if report:
+        from plantwise.workflows.report import write_report
+
+        t = time.perf_counter()
+        result.report = write_report(result, out / REPORT_FILE)
+        timings["report"] = time.perf_counter() - t
+        say(f"report written to {result.report}")
+    _write_json(out / SUMMARY_FILE, {**result.summary(), "python": platform.python_version()})
+    return result
+
+
+def _identify(todo: Mapping[str, tuple[Any, list[IOData], str]], client: Any, bar: Any
+              ) -> Iterator[tuple[str, UnitResult]]:
+    """Identify the units serially or as Dask tasks, yielding each as it is done (to be stored at once)."""
+    if client is None:
+        for name, (unit_settings, local, _) in todo.items():
+            yield name, identify_unit(name, unit_settings, local)
+            bar.update(1)
+        return
+    from dask.distributed import as_completed
+
+    futures = {client.submit(identify_unit, name, s, local, pure=False): name for name, (s, local, _) in todo.items()}
+    try:
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+            bar.update(1)
+    finally:
+        client.cancel(list(futures))

@@ -1,0 +1,332 @@
+"""The bundled demo plant: boiler houses feeding a main steam header (seed Sec. 2.7, extended).
+
+Each house ``h<k>`` is the seed's boiler house: three parallel boilers
+(:func:`plantwise.workflows.boiler_arx`, inputs FF, p; output SF) feeding a
+house header. A pipe carries the house's steam to the main header; the main
+header feeds the consumers, who draw more at higher pressure (SD_total =
+SD + k_L p), which makes the plant strictly stable (DESIGN.md). With the
+default five houses the plant has 26 submodels and 41 states.
+
+Every unit is written in discrete time (Ts = 1 s) as an ARX model with white
+equation noise, so the true values of what is identified are known:
+
+* boiler: ZOH-sampled seed boiler, A(q) SF = B_FF(q) FF + B_p(q) p + e;
+* house header: p(t+1) = p(t) + Ts/V_H (SF(t) - F(t)) + e(t), SF the sum of its boilers;
+* pipe: F(t+1) = a F(t) + (1 - a) K_P (p_in(t) - p_out(t)) + e(t) (a first-order
+  flow lag: the gain from p_out is minus the gain from p_in, the prior the
+  plant description gives P4SID);
+* main header: p(t+1) = p(t) + Ts/V_M (F(t) - SD_total(t)) + e(t).
+
+The plant is defined by these sampled units and their connections (the
+units are sampled, then connected; seed Sec. 2.1): the data it generates are
+what the identified units, connected the same way, should reproduce.
+:func:`simulate_network` draws the data; :func:`write_demo` writes the plant
+description (topology with identification, reduction and detection
+settings) and four data files: a step test, routine operation, a held-out
+noise-free validation step test, and a later monitoring segment in which one
+boiler's fuel line starts to leak.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plantwise.data import IOData
+from plantwise.errors import DataError
+from plantwise.models import ARX
+from plantwise.plant import Plant
+from plantwise.validation import check_rng
+from plantwise.workflows.demo import boiler_arx
+
+__all__ = ["NetworkSpec", "network_spec", "steam_network", "simulate_network", "demo_experiments", "write_demo",
+           "FAULT_UNIT"]
+
+TS = 1.0
+BOILERS_PER_HOUSE = 3
+FAULT_UNIT = "h2_boiler3"
+FAULT_SIZE = -1.0  # fuel lost by FAULT_UNIT (a leak after the flow meter), in step-test units
+_NOISE_STD = {"boiler": 0.2, "header": 0.004, "pipe": 0.2, "main": 0.002}
+
+
+@dataclass(frozen=True)
+class NetworkSpec:
+    """Physical parameters of the demo plant (deterministic from a seed)."""
+
+    houses: int
+    boilers: dict[str, dict[str, float]]
+    header_volume: dict[str, float]
+    pipe_gain: dict[str, float]
+    pipe_lag: dict[str, float]
+    main_volume: float
+    consumer_gain: float
+    noise_std: dict[str, float]
+
+
+def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
+    """Draw the boilers' T, V, K around the seed's values and the houses' header and pipe sizes."""
+    if not isinstance(houses, (int, np.integer)) or houses < 1:
+        raise DataError(f"houses must be a positive integer; got {houses!r}.")
+    gen = check_rng(seed)
+    boilers, volume, gain, lag = {}, {}, {}, {}
+    for h in range(1, houses + 1):
+        for b in range(1, BOILERS_PER_HOUSE + 1):
+            boilers[f"h{h}_boiler{b}"] = {
+                "T": float(np.round(gen.uniform(4.0, 14.0), 2)),
+                "V": float(np.round(gen.uniform(250.0, 750.0), 0)),
+                "K": float(np.round(gen.uniform(90.0, 160.0), 0)),
+            }
+        volume[f"h{h}"] = float(np.round(gen.uniform(900.0, 1300.0), 0))
+        gain[f"h{h}"] = float(np.round(gen.uniform(250.0, 400.0), 0))
+        lag[f"h{h}"] = float(np.round(gen.uniform(2.0, 5.0), 2))
+    return NetworkSpec(houses, boilers, volume, gain, lag, main_volume=3000.0, consumer_gain=300.0,
+                       noise_std=dict(_NOISE_STD))
+
+
+def _units(spec: NetworkSpec) -> dict[str, ARX]:
+    """The true discrete units as ARX models with their equation-noise variance."""
+    s2 = {kind: std**2 for kind, std in spec.noise_std.items()}
+    units: dict[str, ARX] = {}
+    for h in range(1, spec.houses + 1):
+        house = f"h{h}"
+        for b in range(1, BOILERS_PER_HOUSE + 1):
+            name = f"{house}_boiler{b}"
+            units[name] = boiler_arx(Ts=TS, noise_variance=s2["boiler"], **spec.boilers[name])
+        k = TS / spec.header_volume[house]
+        units[f"{house}_header"] = ARX(a=[1.0, -1.0], b=[[k], [-k]], nk=[1, 1], Ts=TS, noise_variance=s2["header"],
+                                       input_names=["SF", "F"], output_name="p")
+        a = float(np.exp(-TS / spec.pipe_lag[house]))
+        g = (1.0 - a) * spec.pipe_gain[house]
+        units[f"{house}_pipe"] = ARX(a=[1.0, -a], b=[[g], [-g]], nk=[1, 1], Ts=TS, noise_variance=s2["pipe"],
+                                     input_names=["p_in", "p_out"], output_name="F")
+    k = TS / spec.main_volume
+    units["main"] = ARX(a=[1.0, -1.0], b=[[k], [-k]], nk=[1, 1], Ts=TS, noise_variance=s2["main"],
+                        input_names=["F", "SD"], output_name="p")
+    return units
+
+
+def _boiler_inputs(spec: NetworkSpec) -> list[str]:
+    return [f"FF_{name.replace('_boiler', 'b')}" for name in spec.boilers]
+
+
+def steam_network(spec: NetworkSpec | None = None, models: dict[str, Any] | None = None,
+                  noise_inputs: bool = False) -> Plant:
+    """The demo plant: inputs FF_h<k>b<i> (fuel of each boiler) and SD; an output per unit output.
+
+    Parameters
+    ----------
+    spec : NetworkSpec, optional
+        Default :func:`network_spec` ``()``.
+    models : mapping, optional
+        Submodel name -> model; default the true ARX units. Names absent from the
+        mapping are declared without a model (to be identified).
+    noise_inputs : bool
+        Realize every unit with its equation noise as an extra input ``e``,
+        connected to an external input ``e_<unit>`` (for simulation).
+    """
+    spec = network_spec() if spec is None else spec
+    true = _units(spec)
+    models = true if models is None else models
+    plant = Plant("steam network", Ts=TS)
+    fuels = _boiler_inputs(spec)
+    plant.add_input(*fuels, "SD")
+    for name, unit in true.items():
+        model = models.get(name)
+        if noise_inputs:
+            plant.add_submodel(name, unit.to_statespace(noise=True))
+            plant.add_input(f"e_{name}")
+            plant.connect(f"{name}.e", f"e_{name}")
+        elif model is None:
+            plant.declare_submodel(name, list(unit.input_names), [unit.output_name])
+        else:
+            plant.add_submodel(name, model)
+    for fuel, boiler in zip(fuels, spec.boilers):
+        house = boiler.split("_")[0]
+        plant.connect(f"{boiler}.FF", fuel)
+        plant.connect(f"{boiler}.p", f"{house}_header.p")
+    for h in range(1, spec.houses + 1):
+        house = f"h{h}"
+        plant.connect(f"{house}_header.SF", f"sum({house}_boiler*.SF)")
+        plant.connect(f"{house}_header.F", f"{house}_pipe.F")
+        plant.connect(f"{house}_pipe.p_in", f"{house}_header.p")
+        plant.connect(f"{house}_pipe.p_out", "main.p")
+    plant.connect("main.F", "sum(h*_pipe.F)")
+    plant.connect("main.SD", {"SD": 1.0, "main.p": spec.consumer_gain})
+    for name, unit in true.items():
+        plant.add_output(f"{name}_{unit.output_name}", f"{name}.{unit.output_name}")
+    return plant
+
+
+def _steps(n: int, level: float, hold: tuple[int, int], gen: np.random.Generator) -> np.ndarray:
+    """Steps between random levels in [-level, level], each held a random number of samples."""
+    out = np.empty(n)
+    t = 0
+    while t < n:
+        k = int(gen.integers(*hold))
+        out[t:t + k] = gen.uniform(-level, level)
+        t += k
+    return out
+
+
+def _routine(n: int, level: float, gen: np.random.Generator) -> np.ndarray:
+    """Slow operating variation: white noise through a first-order filter of time constant 60 s."""
+    a = np.exp(-TS / 60.0)
+    e = gen.standard_normal(n) * level * np.sqrt(1 - a**2)
+    out = np.empty(n)
+    acc = 0.0
+    for t in range(n):
+        acc = a * acc + e[t]
+        out[t] = acc
+    return out
+
+
+def simulate_network(spec: NetworkSpec, inputs: np.ndarray, noise: bool = True, seed: int = 0,
+                     fault_start: int | None = None, name: str | None = None) -> IOData:
+    """Simulate the plant; returns every external input and unit output as IOData.
+
+    Parameters
+    ----------
+    spec : NetworkSpec
+    inputs : ndarray, shape (N, n_boilers + 1)
+        Commanded fuel of each boiler, then the demand SD.
+    noise : bool
+        Equation noise in every unit (False: the noise-free response).
+    fault_start : int, optional
+        From this sample the fuel reaching :data:`FAULT_UNIT` is the commanded
+        (recorded) fuel plus :data:`FAULT_SIZE` (a leak after the flow meter).
+    """
+    plant = steam_network(spec, noise_inputs=True)
+    model = plant.global_model(sparse=False)
+    n = inputs.shape[0]
+    fuels = _boiler_inputs(spec)
+    if inputs.shape[1] != len(fuels) + 1:
+        raise DataError(f"inputs must have {len(fuels) + 1} columns (fuel of each boiler, then SD); "
+                        f"got {inputs.shape[1]}.")
+    gen = check_rng(seed)
+    w = np.zeros((n, len(plant.inputs)))
+    index = {s: k for k, s in enumerate(plant.inputs)}
+    actual = inputs.copy()
+    if fault_start is not None:
+        col = list(spec.boilers).index(FAULT_UNIT)
+        actual[fault_start:, col] += FAULT_SIZE
+    for k, s in enumerate([*fuels, "SD"]):
+        w[:, index[s]] = actual[:, k]
+    if noise:
+        for unit in plant.submodels:
+            kind = "boiler" if "boiler" in unit else unit.split("_")[-1]
+            w[:, index[f"e_{unit}"]] = spec.noise_std[kind] * gen.standard_normal(n)
+    y = model.simulate(w)
+    outputs = [plant.outputs[o][0].source for o in plant.outputs]
+    return IOData(y, inputs, Ts=TS, output_names=outputs, input_names=[*fuels, "SD"], name=name)
+
+
+def demo_experiments(spec: NetworkSpec, seed: int = 0, n_samples: int = 3000) -> dict[str, IOData]:
+    """Step test, routine operation, noise-free validation step test and a monitoring segment with a fault.
+
+    The step test moves every boiler's fuel and the demand in steps held 20-120 s;
+    routine operation varies them slowly and little; the monitoring segment is
+    routine operation in which :data:`FAULT_UNIT` loses fuel (:data:`FAULT_SIZE`) halfway.
+    """
+    gen = check_rng(seed)
+    m = len(spec.boilers)
+
+    def step_inputs(n: int) -> np.ndarray:
+        return np.column_stack([_steps(n, 1.0, (20, 120), gen) for _ in range(m)] + [_steps(n, 20.0, (40, 200), gen)])
+
+    def routine_inputs(n: int) -> np.ndarray:
+        return np.column_stack([0.5 + _routine(n, 0.3, gen) for _ in range(m)] + [_routine(n, 10.0, gen)])
+
+    seeds = gen.integers(0, 2**32, size=4)
+    half = n_samples // 2
+    return {
+        "step_test": simulate_network(spec, step_inputs(n_samples), seed=int(seeds[0]), name="step_test"),
+        "routine": simulate_network(spec, routine_inputs(n_samples), seed=int(seeds[1]), name="routine"),
+        "validation": simulate_network(spec, step_inputs(half), noise=False, name="validation"),
+        "monitoring": simulate_network(spec, routine_inputs(n_samples), seed=int(seeds[3]), fault_start=half,
+                                       name="monitoring"),
+    }
+
+
+def _settings_text(spec: NetworkSpec) -> str:
+    groups = "\n".join(f'h{h} = "h{h}_boiler*"' for h in range(1, spec.houses + 1))
+    return f'''
+# ---- workflow settings (plantwise.workflows.settings) ----
+[identification."h*_boiler*"]
+method = "arx"
+na = 2
+nb = [2, 3]
+nk = [1, 0]
+
+[identification."h*_header"]
+method = "arx"
+na = 1
+nb = [1, 1]
+nk = [1, 1]
+
+[identification."h*_pipe"]
+method = "p4sid"
+order = 1
+horizon = 10
+priors = [
+    {{kind = "GainRatio", output = "F", numerator = "p_out", denominator = "p_in", ratio = -1.0}},
+    {{kind = "NoFeedthrough"}},
+]
+
+[identification."h1_boiler*"]     # later entries override earlier patterns
+method = "subspace"
+order = 2
+horizon = 10
+
+[identification.main]
+method = "arx"
+na = 1
+nb = [1, 1]
+nk = [1, 1]
+
+[reduction]
+outputs = ["h*_header_p", "h*_pipe_F", "main_p"]
+order = 2
+method = "truncate"
+configurations = "all"
+
+[reduction.groups]
+{groups}
+
+[detection]
+false_alarm_rate = 1e-3
+sensor_std = 0.01
+calibration = "routine"
+
+[uncertainty]
+draws = 200
+'''
+
+
+def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: int = 3000,
+               fmt: str = "csv") -> dict[str, Path]:
+    """Write the demo plant's description and data files into ``folder``.
+
+    Returns the paths by role: ``plant`` (the TOML description, submodels declared
+    for identification), ``step_test`` and ``routine`` (estimation experiments),
+    ``validation`` (noise-free, held out) and ``monitoring`` (fault in
+    :data:`FAULT_UNIT` from the middle on). Deterministic in ``seed``.
+    """
+    from plantwise.plant import write_plant
+
+    if fmt not in ("csv", "parquet"):
+        raise DataError(f"fmt must be 'csv' or 'parquet'; got {fmt!r}.")
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    spec = network_spec(houses, seed)
+    plant = steam_network(spec, models={})
+    topology, _ = write_plant(plant, out / "plant.toml")
+    topology.write_text(topology.read_text(encoding="utf-8") + _settings_text(spec), encoding="utf-8")
+    paths = {"plant": topology}
+    for role, data in demo_experiments(spec, seed, n_samples).items():
+        path = out / f"{role}.{fmt}"
+        (data.to_csv if fmt == "csv" else data.to_parquet)(path)
+        paths[role] = path
+    return paths

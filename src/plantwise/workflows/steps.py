@@ -1,0 +1,465 @@
+"""The steps of the plant-wide workflow, each usable on its own (and from the command line).
+
+1. :func:`read_experiment` — a CSV/Parquet file of measured signals, checked against the plant;
+2. :func:`boundary_data` — a unit's inputs ``L_uw w + L_uy y`` and its outputs (seed Sec. 2.1);
+3. :func:`identify_unit` — ARX (with covariance), subspace or P4SID per experiment, merged
+   when the unit has several (seed Secs. 2.2-2.4);
+4. :func:`assemble` and :func:`plant_uncertainty` — the plant-wide model and the spread of its
+   gains and frequency responses from the units' parameter covariances (seed Sec. 2.3);
+5. :func:`reduce_groups` — structured reduction of each group of parallel units in every
+   on/off configuration (seed Sec. 2.7);
+6. :func:`validate` — plant-wide simulation against held-out data, fit per output;
+7. :func:`detect_faults` — unit residuals and change tests on a monitoring segment (seed Sec. 2.9).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import optimize
+
+from plantwise.combine import merge
+from plantwise.data import IOData
+from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
+from plantwise.detect.detector import DetectionResult
+from plantwise.errors import DataError, FileFormatError, PlantwiseWarning, StabilityError
+from plantwise.identify import arx, p4sid, subspace_id
+from plantwise.models import StateSpace
+from plantwise.models.polynomial import PolynomialModel, nrmse_fit
+from plantwise.plant import Plant
+from plantwise.reduce import hinf_norm, structured_reduction
+from plantwise.validation import check_rng
+from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
+
+__all__ = ["read_experiment", "measured_signals", "boundary_data", "UnitResult", "identify_unit", "assemble",
+           "PlantUncertainty", "plant_uncertainty", "ConfigurationReduction", "reduce_groups", "Validation",
+           "validate", "Monitoring", "detect_faults", "TIME_COLUMN"]
+
+TIME_COLUMN = "time"
+_DETECTION_WARMUP = 50
+
+
+# ----------------------------------------------------------------------------- data
+def measured_signals(plant: Plant) -> list[str]:
+    """The signals the workflow reads: external inputs, then every active unit's outputs ``unit.signal``."""
+    outputs = [u.signal(o) for u in plant.submodels.values() if u.active for o in u.outputs]
+    return [*plant.inputs, *outputs]
+
+
+def read_experiment(path: str | Path, plant: Plant) -> IOData:
+    """Read one experiment (CSV or Parquet) with a column per measured signal.
+
+    Columns are the plant's external inputs and the outputs ``unit.signal`` of its
+    active units; a ``time`` column, if present, sets the sample time (it must
+    agree with the plant's). Other columns are ignored. The experiment is named
+    after the file stem.
+
+    Raises
+    ------
+    FileFormatError
+        The file cannot be read or parsed.
+    DataError
+        Columns are missing, values are not finite, or the sample time differs.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet", ".pq"):
+        raise FileFormatError(f"{path}: data files must be .csv or .parquet; got {suffix or 'no suffix'!r}.")
+    try:
+        frame = pd.read_csv(path) if suffix == ".csv" else pd.read_parquet(path)
+    except FileNotFoundError:
+        raise FileFormatError(f"{path}: no such data file.") from None
+    except Exception as exc:  # pandas/pyarrow raise many types for a malformed file
+        raise FileFormatError(f"{path}: cannot read it as {suffix[1:]}: {str(exc).splitlines()[0]}") from None
+    needed = measured_signals(plant)
+    missing = [c for c in needed if c not in frame.columns]
+    if missing:
+        raise DataError(f"{path}: missing columns {missing[:8]}{' ...' if len(missing) > 8 else ''} "
+                        f"({len(missing)} of the {len(needed)} the plant needs: external inputs and unit outputs).")
+    try:
+        values = frame[needed].to_numpy(dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"{path}: non-numeric values in the signal columns ({exc}).") from None
+    bad = [c for c, ok in zip(needed, np.all(np.isfinite(values), axis=0)) if not ok]
+    if bad:
+        raise DataError(f"{path}: columns {bad[:8]} contain NaN or inf; fill or cut those samples.")
+    Ts = plant.Ts
+    if TIME_COLUMN in frame.columns and len(frame) > 1:
+        step = np.diff(frame[TIME_COLUMN].to_numpy(dtype=float))
+        if Ts is not None and not np.allclose(step, Ts, rtol=1e-6, atol=1e-9):
+            raise DataError(f"{path}: the time column steps by {np.median(step):g} s, the plant's Ts is {Ts:g} s.")
+    n_in = len(plant.inputs)
+    return IOData(values[:, n_in:], values[:, :n_in], Ts=Ts if Ts is not None else 1.0,
+                  output_names=needed[n_in:], input_names=needed[:n_in], name=path.stem)
+
+
+def _signals(data: IOData) -> dict[str, np.ndarray]:
+    out = {n: data.u[:, k] for k, n in enumerate(data.input_names)}
+    out.update({n: data.y[:, k] for k, n in enumerate(data.output_names)})
+    return out
+
+
+def boundary_data(plant: Plant, data: IOData, unit: str) -> IOData:
+    """The signals at the boundary of ``unit``: its inputs formed by the connections, its measured outputs.
+
+    Each input is ``L_uw w + L_uy y`` of the measured external inputs and unit outputs
+    (:meth:`Plant.interconnection`), so a unit is identified from what it sees,
+    whatever drives it (seed Sec. 2.1).
+    """
+    sub = plant[unit]
+    conn = plant.interconnection(unconnected="external")
+    signals = _signals(data)
+    missing = [s for s in (*conn.w, *conn.y) if s not in signals]
+    if missing:
+        raise DataError(f"experiment {data.name!r} lacks signals {missing[:8]} needed to form the units' inputs.")
+    w = np.column_stack([signals[s] for s in conn.w]) if conn.w else np.zeros((data.n_samples, 0))
+    y = np.column_stack([signals[s] for s in conn.y])
+    rows = [conn.u.index(sub.signal(i)) for i in sub.inputs]
+    u = (conn.L_uw[rows] @ w.T).T + (conn.L_uy[rows] @ y.T).T
+    out = np.column_stack([signals[sub.signal(o)] for o in sub.outputs])
+    return IOData(out, u, Ts=data.Ts, output_names=list(sub.outputs), input_names=list(sub.inputs),
+                  name=data.name)
+
+
+# ----------------------------------------------------------------------------- identification
+@dataclass
+class UnitResult:
+    """What the workflow identified for one unit.
+
+    Attributes
+    ----------
+    name : str
+    settings : UnitSettings
+    model : ARX or StateSpace
+        The unit's model in the plant: the merge of the per-experiment ARX models, or the
+        subspace/P4SID model of all experiments together.
+    individual : dict
+        Experiment name -> model identified on that experiment alone.
+    singular_values : ndarray or None
+        Subspace singular values (order choice) of the final estimate.
+    consistency : dict or None
+        Merging's chi-square test (statistic, dof, p_value, consistent).
+    fit : dict
+        Output -> simulation fit in % on the validation data's boundary signals (filled by validate).
+    noise : (K, Sigma) or None
+        Innovations form x+ = A x + B u + K e, y = C x + D u + e, Cov(e) = Sigma, in the
+        coordinates of the model's realization in the plant (for fault detection).
+    reused : bool
+        Taken from the model store: same data and settings as a stored version.
+    store_version : int or None
+    """
+
+    name: str
+    settings: UnitSettings
+    model: Any
+    individual: dict[str, Any]
+    singular_values: np.ndarray | None = None
+    consistency: dict[str, Any] | None = None
+    fit: dict[str, float] = field(default_factory=dict)
+    noise: tuple[np.ndarray, np.ndarray] | None = None
+    reused: bool = False
+    store_version: int | None = None
+
+    @property
+    def n_states(self) -> int:
+        model = self.model.to_statespace() if isinstance(self.model, PolynomialModel) else self.model
+        return int(model.n_states)
+
+
+def _one(settings: UnitSettings, data: IOData) -> tuple[Any, np.ndarray | None]:
+    o = settings.options
+    if settings.method == "arx":
+        return arx(data, o["na"], o["nb"], o.get("nk", 1)), None
+    if settings.method == "subspace":
+        result = subspace_id(data, o["order"], o.get("horizon", 20), weighting=o.get("weighting", "moesp"),
+                             stable=bool(o.get("stable", False)))
+        return result.model, result.singular_values
+    result = p4sid(data, o["order"], o.get("horizon", 20), prior=settings.priors(), past=o.get("past"))
+    return result.model, None
+
+
+def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IOData]) -> UnitResult:
+    """Identify one unit on each experiment's boundary data and combine the estimates.
+
+    ARX: the per-experiment estimates are merged by equivalent data
+    (:func:`plantwise.combine.merge`; the exact inverse-covariance weighted mean for
+    equal structures, seed Sec. 2.2), the noise variance is the experiments' pooled
+    one. Subspace and P4SID: one estimate from all experiments together
+    (multi-experiment Gram, no Hankel rows across experiment boundaries).
+    """
+    if not experiments:
+        raise DataError(f"unit {name!r}: no experiment to identify it from.")
+    individual, svs = {}, None
+    for k, data in enumerate(experiments):
+        individual[data.name or f"experiment{k + 1}"], svs = _one(settings, data)
+    models = list(individual.values())
+    consistency = None
+    if len(models) == 1:
+        model = models[0]
+    elif settings.method == "arx":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PlantwiseWarning)  # the test result is kept and reported
+            merged = merge(models)
+        n = np.array([m.provenance.n_samples for m in models], dtype=float)
+        s2 = float(np.sum(n * [m.noise_variance for m in models]) / n.sum())
+        model = merged.model.with_parameters(merged.model.parameters, covariance=merged.model.covariance / s2,
+                                             noise_variance=s2, provenance=merged.model.provenance)
+        c = merged.consistency
+        consistency = {"statistic": c.statistic, "dof": c.dof, "p_value": c.p_value, "consistent": c.consistent}
+    else:
+        model, svs = _one(settings, IOData.merge(*experiments, name="+".join(individual)))
+    return UnitResult(name, settings, model, individual, svs, consistency, noise=noise_model(model, experiments))
+
+
+def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, np.ndarray]:
+    """Innovations form (K, Sigma) of a unit model, in the coordinates of its realization in a plant.
+
+    ARX: its own, exactly (A(q) y = B(q) u + e has K from the observer form and
+    Sigma = s^2). A state-space model from subspace or P4SID: with A, B, C, D fixed,
+    K minimizes the one-step prediction errors of the output error on the estimation
+    experiments (a prediction-error estimate of the noise model, Ljung 1999, Sec. 7.2),
+    Sigma their sample covariance.
+    """
+    if isinstance(model, PolynomialModel):
+        K = np.asarray(model.to_statespace(noise=True).B)[:, -1:]
+        return K, np.array([[model.noise_variance]])
+    A, C = np.asarray(model.A), np.asarray(model.C)
+    n, l = A.shape[0], C.shape[0]
+    errors = [data.y - model.simulate(data.u) for data in experiments]
+
+    def residuals(k: np.ndarray) -> np.ndarray:
+        K = k.reshape(n, l)
+        predictor = StateSpace(A - K @ C, K, -C, np.eye(l), Ts=model.Ts)
+        if np.max(np.abs(np.linalg.eigvals(A - K @ C)), initial=0.0) >= 1.0:
+            return np.concatenate([np.full(v.size, 1e6) for v in errors])
+        return np.concatenate([predictor.simulate(v).ravel() for v in errors])
+
+    if n == 0:
+        K = np.zeros((0, l))
+    else:
+        K = optimize.least_squares(residuals, np.zeros(n * l), method="lm").x.reshape(n, l)
+    eps = residuals(K.ravel()).reshape(-1, l)
+    return K, np.atleast_2d(np.cov(eps, rowvar=False))
+
+
+def assemble(plant: Plant, units: Mapping[str, UnitResult]) -> Plant:
+    """A copy of ``plant`` with every identified unit replaced by its model."""
+    out = plant.copy()
+    for name, result in units.items():
+        out.replace_submodel(name, result.model)
+    return out
+
+
+# ----------------------------------------------------------------------------- uncertainty
+@dataclass(frozen=True)
+class PlantUncertainty:
+    """Monte Carlo spread of the plant-wide model from the units' parameter covariances.
+
+    ``dcgain_mean``/``dcgain_std``: (outputs x inputs); ``omega`` and ``response`` (draws,
+    n_omega, outputs, inputs) of the channels in ``channels`` for confidence bands;
+    ``stable_fraction``: draws whose plant-wide model is stable; ``uncertain_units``: the
+    units drawn (the others have no covariance and stay at their estimate).
+    """
+
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    dcgain_mean: np.ndarray
+    dcgain_std: np.ndarray
+    omega: np.ndarray
+    response: np.ndarray
+    stable_fraction: float
+    draws: int
+    uncertain_units: tuple[str, ...]
+
+
+def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator | int = 0,
+                      n_omega: int = 60) -> PlantUncertainty:
+    """Draw every unit with a covariance from its parameter distribution and reassemble the plant.
+
+    The seed's exact moments (:func:`plantwise.combine.propagate`) grow with the
+    number of loop terms of det(I - L G); for a plant of tens of coupled units this
+    sampling gives the same first two moments to a stated Monte Carlo error
+    (std / sqrt(draws)) at a cost linear in the plant size.
+    """
+    gen = check_rng(rng)
+    nominal = plant.global_model(sparse=False)
+    uncertain = tuple(n for n, s in plant.submodels.items()
+                      if s.active and isinstance(s.polynomial, PolynomialModel) and s.polynomial.has_covariance)
+    Ts = nominal.Ts or 1.0
+    omega = np.logspace(-3, np.log10(np.pi / Ts), n_omega)
+    gains, responses, stable = [], [], 0
+    samples = {n: plant[n].polynomial.sample_models(draws, gen) for n in uncertain}
+    for k in range(draws):
+        variant = plant.copy()
+        for n in uncertain:
+            variant.replace_submodel(n, samples[n][k])
+        model = variant.global_model(sparse=False)
+        if not model.is_stable():
+            continue
+        stable += 1
+        gains.append(model.dcgain())
+        responses.append(model.freqresp(omega))
+    if not gains:
+        raise StabilityError("no Monte Carlo draw of the plant-wide model is stable; the units' uncertainty "
+                             "is too large to say anything about the plant.")
+    gains_a = np.asarray(gains)
+    return PlantUncertainty(nominal.input_names, nominal.output_names, gains_a.mean(axis=0),
+                            gains_a.std(axis=0, ddof=1) if len(gains) > 1 else np.zeros_like(gains_a[0]),
+                            omega, np.asarray(responses), stable / max(draws, 1), draws, uncertain)
+
+
+# ----------------------------------------------------------------------------- reduction
+@dataclass(frozen=True)
+class ConfigurationReduction:
+    """Structured reduction of one group in one on/off configuration."""
+
+    group: str
+    units_on: tuple[str, ...]
+    states_group: int
+    order: int
+    states_full: int
+    states_reduced: int
+    hinf_error: float
+    hinf_full: float
+    stable: bool
+    full: StateSpace
+    reduced: StateSpace
+
+    @property
+    def relative_error(self) -> float:
+        return self.hinf_error / self.hinf_full if self.hinf_full > 0 else float("nan")
+
+
+def reduce_groups(plant: Plant, settings: ReductionSettings) -> list[ConfigurationReduction]:
+    """Reduce each group of parallel units with respect to the plant, in every configuration.
+
+    For each group and each on/off subset of its units (all subsets with at least one
+    unit on, or only all-on for ``configurations = "nominal"``) the units that are on
+    are balanced with the diagonal blocks of the plant-wide Gramians and truncated to
+    ``order`` states (seed Sec. 2.7, :func:`plantwise.reduce.structured_reduction`);
+    every other unit keeps its physical states. With ``settings.outputs`` the plant is
+    reduced for those outputs only (the others are dropped from the models compared).
+    """
+    if settings.outputs is not None:
+        plant = plant.copy()
+        for name in [o for o in plant.outputs if o not in settings.outputs]:
+            plant.remove_output(name)
+    out = []
+    for group, units in settings.groups.items():
+        configs = plant.configurations(list(units), sparse=False)
+        for on, full in configs:
+            variant = plant.copy()
+            off = [u for u in units if u not in on]
+            if off:
+                variant.switch_off(*off)
+            n_group = sum(variant[u].model.n_states for u in on)
+            r = min(settings.order, n_group)
+            result = structured_reduction(variant, list(on), r, method=settings.method)
+            reduced = result.model
+            h_full = hinf_norm(full)
+            err = hinf_norm(full - reduced) if reduced.is_stable() else float("inf")
+            out.append(ConfigurationReduction(group, tuple(on), n_group, r, full.n_states, reduced.n_states,
+                                              err, h_full, reduced.is_stable(), full, reduced))
+            if settings.configurations == "nominal":
+                break
+    return out
+
+
+# ----------------------------------------------------------------------------- validation
+@dataclass(frozen=True)
+class Validation:
+    """Plant-wide simulation against held-out data: fit per plant output (NRMSE, %)."""
+
+    name: str | None
+    time: np.ndarray
+    measured: dict[str, np.ndarray]
+    simulated: dict[str, np.ndarray]
+    fit: dict[str, float]
+
+    @property
+    def median_fit(self) -> float:
+        return float(np.median(list(self.fit.values())))
+
+
+def _outputs_of(plant: Plant, data: IOData) -> dict[str, np.ndarray]:
+    conn = plant.interconnection(unconnected="external")
+    signals = _signals(data)
+    w = np.column_stack([signals[s] for s in conn.w]) if conn.w else np.zeros((data.n_samples, 0))
+    y = np.column_stack([signals[s] for s in conn.y])
+    z = (conn.L_zw @ w.T).T + (conn.L_zy @ y.T).T
+    return {name: z[:, k] for k, name in enumerate(conn.z)}
+
+
+def validate(plant: Plant, data: IOData, units: Mapping[str, UnitResult] | None = None) -> Validation:
+    """Simulate the identified plant from the data's external inputs; fit of each plant output.
+
+    With ``units``, each unit's own simulation fit from its measured boundary inputs is
+    stored in its ``fit``.
+    """
+    model = plant.global_model(sparse=False)
+    signals = _signals(data)
+    w = np.column_stack([signals[s] for s in model.input_names])
+    z = model.simulate(w)
+    measured = _outputs_of(plant, data)
+    simulated = {name: z[:, k] for k, name in enumerate(model.output_names)}
+    fit = {name: nrmse_fit(measured[name], simulated[name]) for name in simulated}
+    for name, result in (units or {}).items():
+        local = boundary_data(plant, data, name)
+        sys = result.model.to_statespace() if isinstance(result.model, PolynomialModel) else result.model
+        y_hat = sys.simulate(local.u)
+        result.fit = {o: nrmse_fit(local.y[:, k], y_hat[:, k]) for k, o in enumerate(local.output_names)}
+    return Validation(data.name, data.time, measured, simulated, fit)
+
+
+# ----------------------------------------------------------------------------- detection
+@dataclass(frozen=True)
+class Monitoring:
+    """Fault detection on a monitoring segment: the detector's result and what it watched."""
+
+    name: str | None
+    time: np.ndarray
+    result: DetectionResult
+    units: tuple[str, ...]
+    false_alarm_rate: float
+
+    def alarmed_units(self) -> list[str]:
+        """Units with at least one alarm, in order of their first alarm."""
+        seen: list[str] = []
+        for alarm in self.result.alarms:
+            if alarm.group not in seen:
+                seen.append(alarm.group)
+        return seen
+
+
+def detect_faults(plant: Plant, calibration: IOData, monitoring: IOData, settings: DetectionSettings,
+                  noise_models: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Monitoring:
+    """Per-unit residuals from the boundary signals, CUSUM and chi-square tests, calibrated on fault-free data.
+
+    A unit with a noise model (``noise_models``: unit -> (K, Sigma), see
+    :func:`noise_model`) is watched through its one-step prediction errors; the
+    others through a Kalman predictor from sensor noise alone, each measured signal
+    getting ``sensor_std`` times its standard deviation on the calibration data. The
+    residual mean and covariance are calibrated on
+    ``calibration``, then ``monitoring`` is run (seed Sec. 2.9).
+    """
+    signals = _signals(calibration)
+    sensors = {s: max(settings.sensor_std * float(np.std(v)), 1e-9) for s, v in signals.items()}
+    predictors = {name: noise for name, noise in (noise_models or {}).items() if plant[name].active}
+    generator = unit_residuals(plant, sensors, predictors=predictors)
+    tests = [CusumTest(shift=1.0), ChiSquareTest(window=10)]
+    detector = Detector(generator, tests, false_alarm_rate=settings.false_alarm_rate, warmup=_DETECTION_WARMUP,
+                        Ts=monitoring.Ts)
+
+    def stack(data: IOData) -> np.ndarray:
+        values = _signals(data)
+        return np.column_stack([values[s] for s in generator.signals])
+
+    detector.calibrate(stack(calibration), skip=_DETECTION_WARMUP)
+    result = detector.run(stack(monitoring), time=monitoring.time)
+    return Monitoring(monitoring.name, monitoring.time, result, generator.groups, settings.false_alarm_rate)
