@@ -304,6 +304,16 @@ class StateSpace:
             )
         object.__setattr__(self, key, value)
 
+    def __getstate__(self) -> dict[str, Any]:
+        return {slot: getattr(self, slot) for slot in self.__slots__}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # Pickling (Dask workers, multiprocessing) must not trip the immutability guard,
+        # and the matrices come back read-only as the constructor leaves them.
+        for slot in self.__slots__:
+            value = state[slot]
+            object.__setattr__(self, slot, _read_only(value) if slot in ("_A", "_B", "_C", "_D") else value)
+
     # ------------------------------------------------------------------ attributes
     @classmethod
     def static(

@@ -287,8 +287,10 @@ def run_workflow(
     check_writable(out, "the output folder")
     if store is not None and "://" not in str(store):
         check_writable(Path(store).resolve().parent, f"the model store {store}")
-    model_store = ModelStore(store) if store is not None else None
     out.mkdir(parents=True, exist_ok=True)
+    if store is not None and "://" not in str(store):
+        Path(store).resolve().parent.mkdir(parents=True, exist_ok=True)
+    model_store = ModelStore(store) if store is not None else None
     timings["read"] = time.perf_counter() - t0
     say(f"read {plant_file.name}: {len(plant.submodels)} submodels; {len(experiments)} experiments "
         f"({', '.join(f'{n}: {d.n_samples} samples' for n, d in experiments.items())})")
