@@ -23,6 +23,7 @@ __all__ = [
     "MissingDependencyError",
     "PlantwiseWarning",
     "StoreError",
+    "ClusterError",
 ]
 
 
@@ -80,3 +81,7 @@ class PlantwiseWarning(UserWarning):
 
 class StoreError(PlantwiseError):
     """A model store cannot be opened, read or written, or has no such model or version."""
+
+
+class ClusterError(PlantwiseError, ConnectionError):
+    """A Dask scheduler cannot be reached or a cluster cannot be started."""

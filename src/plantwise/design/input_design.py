@@ -220,10 +220,14 @@ def design_input(
         colour = sum(cp.sum_squares(R[t]) for t in range(1, M + 1))
         second = cp.Problem(cp.Minimize(colour), constraints + [power <= best * (1 + 1e-8) + 1e-14])
         with warnings.catch_warnings():
-            # an inaccurate tie-break is discarded below, so cvxpy's warning about it is noise
+            # an inaccurate or failed tie-break is discarded, so cvxpy's warning about it is noise
             warnings.simplefilter("ignore", UserWarning)
-            second.solve(solver=solver)
-            if second.status != "optimal":
+            try:
+                second.solve(solver=solver)
+                tie_broken = second.status == "optimal"
+            except cp.error.SolverError:
+                tie_broken = False
+            if not tie_broken:
                 problem.solve(solver=solver)
     Rv = np.stack([np.asarray(r.value, dtype=float).reshape(m, m) for r in R])
     Rv[0] = (Rv[0] + Rv[0].T) / 2

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,7 +19,7 @@ from typing import Any
 import click
 import numpy as np
 
-from plantwise.errors import DataError, PlantwiseWarning, StoreError
+from plantwise.errors import ClusterError, DataError, ModelError, StoreError
 from plantwise.models.polynomial import PolynomialModel
 
 __all__ = ["COMMANDS", "run", "demo", "identify", "merge_models", "assemble_plant", "reduce", "design", "detect",
@@ -47,12 +46,16 @@ def _dask(parallel: bool, scheduler: str | None) -> Iterator[Any]:
     from plantwise._optional import import_optional
 
     distributed = import_optional("dask.distributed", "scale")
-    if scheduler is not None:
-        client = distributed.Client(scheduler, timeout="20s")
-    else:
-        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                           dashboard_address=None)
-        client = distributed.Client(cluster)
+    try:
+        if scheduler is not None:
+            client = distributed.Client(scheduler, timeout="20s")
+        else:
+            cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                               dashboard_address=":0")
+            client = distributed.Client(cluster)
+    except (OSError, TimeoutError) as exc:
+        where = f"the Dask scheduler at {scheduler}" if scheduler else "a local Dask cluster"
+        raise ClusterError(f"cannot reach {where}: {str(exc).splitlines()[0]}") from None
     try:
         yield client
     finally:
@@ -222,27 +225,27 @@ def merge_models(names: tuple[str, ...], target: str, store: str, strict: bool) 
 
     \b
     Example:
-      plantwise merge h1_boiler1@step_test h1_boiler1@routine --into h1_boiler1 --store models.db
+      plantwise merge h2_boiler1@step_test h2_boiler1@routine --into h2_boiler1 --store models.db
     """
-    from plantwise.combine import merge
     from plantwise.store import ModelStore
+    from plantwise.workflows.steps import merge_estimates
 
     models = ModelStore(store, create=False)
     sources = []
     for item in names:
         name, _, version = item.partition(":")
+        if version and not version.isdigit():
+            raise DataError(f"{item!r}: give NAME or NAME:VERSION with an integer version.")
         sources.append(models.get(name, int(version) if version else None))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", PlantwiseWarning)
-        result = merge(sources, strict=strict)
-    for w in caught:
-        click.echo(f"warning: {w.message}", err=True)
-    version = models.put(target, result.model, note=f"merged from {', '.join(names)}")
-    c = result.consistency
-    click.echo(f"merged {len(sources)} models into {target} v{version}: chi-square {c.statistic:.4g} on {c.dof} "
-               f"degrees of freedom, p = {c.p_value:.3g} ({'consistent' if c.consistent else 'NOT consistent'})")
-    click.echo(_json({"name": target, "version": version, "statistic": c.statistic, "dof": c.dof,
-                      "p_value": c.p_value, "consistent": c.consistent}))
+    merged, c = merge_estimates(sources)
+    verdict = "consistent" if c["consistent"] else "NOT consistent: the merged covariance understates the error"
+    if strict and not c["consistent"]:
+        raise ModelError(f"the models disagree beyond their uncertainty (p = {c['p_value']:.3g}); nothing stored.")
+    version = models.put(target, merged, note=f"merged from {', '.join(names)}")
+    click.echo(f"merged {len(sources)} models into {target} v{version}: chi-square {c['statistic']:.4g} on "
+               f"{c['dof']} degrees of freedom, p = {c['p_value']:.3g} ({verdict}); noise variance "
+               f"{merged.noise_variance:.4g}")
+    click.echo(_json({"name": target, "version": version, **c, "noise_variance": merged.noise_variance}))
 
 
 def _stored_plant(plant_file: Path, store: str) -> tuple[Any, Any, dict[str, Any]]:
@@ -346,13 +349,16 @@ def reduce(plant_file: Path, store: str, order: int | None, nominal: bool) -> No
 @_STORE
 @click.option("--samples", default=2000, show_default=True, type=click.IntRange(min=10), help="Experiment length N.")
 @click.option("--gamma", default=100.0, show_default=True, type=float,
-              help="Required accuracy: N * information >= gamma * identity on the parameters.")
+              help="Accuracy gamma of the application set delta^T Q delta <= 1/gamma (seed eq. (11)); "
+                   "a larger gamma needs more input power.")
 @click.option("--lags", default=10, show_default=True, type=click.IntRange(min=0), help="FIR spectrum lags M.")
+@click.option("--weight", "weight_scale", default=None, type=click.FloatRange(min=0, min_open=True),
+              help="Application set delta^T (w I) delta <= 1/gamma on the parameters (default w = 1).")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="CSV file for the designed input signal.")
-def design(unit: str, input_name: str, store: str, samples: int, gamma: float, lags: int, seed: int,
-           output: Path) -> None:
+def design(unit: str, input_name: str, store: str, samples: int, gamma: float, lags: int,
+           weight_scale: float | None, seed: int, output: Path) -> None:
     """Least-power identification input for one input of a stored ARX unit (seed Sec. 2.10).
 
     \b
@@ -371,7 +377,8 @@ def design(unit: str, input_name: str, store: str, samples: int, gamma: float, l
         raise DataError(f"{unit} has inputs {list(model.input_names)}; got --input {input_name!r}.")
     j = model.input_names.index(input_name)
     info = arx_information(model.a[1:], model.b[j], model.noise_variance, nk=model.nk[j])
-    result = design_input(info, FIRSpectrum(1, lags), samples, gamma).raise_for_status()
+    weight = np.eye(info.n_params) if weight_scale is None else weight_scale * np.eye(info.n_params)
+    result = design_input(info, FIRSpectrum(1, lags), samples, gamma, weight=weight).raise_for_status()
     u = result.spectrum.realize(samples, seed)
     output.parent.mkdir(parents=True, exist_ok=True)
     pd.DataFrame({input_name: np.asarray(u).reshape(samples, -1)[:, 0]}).to_csv(output, index_label="sample")

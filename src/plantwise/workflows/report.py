@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 __all__ = ["write_report", "MAX_UNIT_FIGURES"]
 
 # Bode/step figures per unit kind: a plant of 50 units gets a readable report, the tables list every unit.
-MAX_UNIT_FIGURES = 12
+MAX_UNIT_FIGURES = 6
 _PACKAGES = ("plantwise", "numpy", "scipy", "matplotlib", "pandas", "cvxpy", "dask")
 
 
@@ -59,11 +59,10 @@ def _identification(report: Report, run: RunResult) -> None:
                                      "(seed Sec. 2.2), subspace and P4SID estimates use all experiments at once.")
     rows = []
     for name, u in run.units.items():
-        prov = getattr(u.model, "provenance", None)
         rows.append({"unit": name, "method": u.settings.method, "experiments": len(u.individual),
                      "states": u.n_states, "validation fit %": next(iter(u.fit.values()), np.nan),
                      "merge p-value": None if u.consistency is None else u.consistency["p_value"],
-                     "estimation fit %": None if prov is None else prov.fit_percent,
+                     "innovation std": None if u.noise is None else float(np.sqrt(u.noise[1][0, 0])),
                      "store version": u.store_version, "reused": u.reused})
     report.table(rows, caption="Submodels: method, experiments, states, simulation fit on the validation data's "
                                "boundary signals")
@@ -71,17 +70,19 @@ def _identification(report: Report, run: RunResult) -> None:
               for r in _parameter_rows(name, u.model)]
     if params:
         report.table(params, caption="Parameters of the polynomial models with their standard deviations")
-    kinds: dict[str, list[str]] = {}
+    kinds: dict[tuple[str, tuple[str, ...], tuple[str, ...]], list[str]] = {}
     for name, u in run.units.items():
-        kinds.setdefault(u.settings.method, []).append(name)
-    for method, names in kinds.items():
+        sub = run.plant[name]
+        kinds.setdefault((u.settings.method, tuple(sub.inputs), tuple(sub.outputs)), []).append(name)
+    for (method, inputs, outputs), names in kinds.items():
         shown = names[:MAX_UNIT_FIGURES]
         models = {n: run.units[n].model for n in shown}
-        report.figure(figures.bode(models), caption=f"Bode plots of the {method} units {', '.join(shown)} "
+        what = f"{method} units ({', '.join(inputs)} -> {', '.join(outputs)})"
+        report.figure(figures.bode(models), caption=f"Bode plots of the {what}: {', '.join(shown)} "
                                                     "(95 % bands from the parameter covariance where there is one)",
-                      alt=f"Bode plots of the {method} units")
-        report.figure(figures.step_responses(models), caption=f"Step responses of the {method} units",
-                      alt=f"step responses of the {method} units")
+                      alt=f"Bode plots of the {what}")
+        report.figure(figures.step_responses(models), caption=f"Step responses of the {what}",
+                      alt=f"step responses of the {what}")
     for name, u in run.units.items():
         if u.singular_values is not None:
             report.figure(figures.singular_values(u.singular_values, order=u.n_states, title=name),

@@ -47,6 +47,8 @@ from plantwise.workflows.steps import (
     boundary_data,
     detect_faults,
     identify_unit,
+    merge_estimates,
+    noise_model,
     plant_uncertainty,
     read_experiment,
     reduce_groups,
@@ -214,6 +216,43 @@ class _Record:
         self.save()
 
 
+def _from_store(store: ModelStore | None, name: str, key: str, settings: Any, local: Sequence[IOData]
+                ) -> tuple[UnitResult, dict[str, int]] | None:
+    """A unit that ``plantwise identify`` stored under the same key (in its version notes), without a run record.
+
+    The figures the store does not keep are recomputed: the noise model, and the merge test
+    of ARX units (:func:`plantwise.combine.merge` is deterministic); subspace singular values are lost.
+    """
+    if store is None:
+        return None
+    prefix = f"plantwise run {key}: "
+    try:
+        names = set(store.names())
+        if name not in names:
+            return None
+        mine = [v.version for v in store.versions(name) if v.note.startswith(prefix)]
+        individual, versions = {}, {}
+        for data in local:
+            exp = f"{name}@{data.name}"
+            found = [v.version for v in store.versions(exp) if v.note == f"{prefix}experiment {data.name}"] \
+                if exp in names else []
+            if not found:
+                return None
+            versions[data.name] = found[-1]
+            individual[data.name] = store.get(exp, found[-1])
+        if not mine:
+            return None
+        model = store.get(name, mine[-1])
+    except (StoreError, KeyError):
+        return None
+    consistency = None
+    if settings.method == "arx" and len(individual) > 1:
+        consistency = merge_estimates(list(individual.values()))[1]
+    result = UnitResult(name, settings, model, individual, None, consistency, noise=noise_model(model, local),
+                        reused=True, store_version=mine[-1])
+    return result, versions
+
+
 def store_unit(store: ModelStore, result: UnitResult, key: str) -> dict[str, int]:
     """Store a unit's per-experiment models as ``unit@experiment`` and its plant model as ``unit``."""
     versions = {exp: store.put(f"{result.name}@{exp}", model, note=f"plantwise run {key}: experiment {exp}")
@@ -283,6 +322,10 @@ def run_workflow(
         experiments[data.name] = data
     held_out = read_experiment(validation, plant) if validation is not None else None
     later = read_experiment(monitoring, plant) if monitoring is not None else None
+    calibration_name = settings.detection.calibration
+    if later is not None and calibration_name is not None and calibration_name not in experiments:
+        raise DataError(f"detection.calibration = {calibration_name!r} is not one of the experiments "
+                        f"{list(experiments)}.")
     out = Path(output_dir)
     check_writable(out, "the output folder")
     if store is not None and "://" not in str(store):
@@ -304,6 +347,11 @@ def run_workflow(
         local = [boundary_data(plant, d, name) for d in experiments.values()]
         key = unit_key(name, unit_settings, local)
         reused = record.reuse(model_store, name, key, unit_settings)
+        if reused is None:  # stored by `plantwise identify` (no run record yet)
+            found = _from_store(model_store, name, key, unit_settings, local)
+            if found is not None:
+                reused = found[0]
+                record.keep(name, key, reused, found[1])
         if reused is not None:
             units[name] = reused
         else:
@@ -344,10 +392,8 @@ def run_workflow(
     t = time.perf_counter()
     watched = None
     if later is not None:
-        name = settings.detection.calibration
-        if name is not None and name not in experiments:
-            raise DataError(f"detection.calibration = {name!r} is not one of the experiments {list(experiments)}.")
-        calibration = experiments[name] if name is not None else list(experiments.values())[-1]
+        calibration = (experiments[calibration_name] if calibration_name is not None
+                       else list(experiments.values())[-1])
         watched = detect_faults(identified, calibration, later, settings.detection,
                                 {n: u.noise for n, u in units.items() if u.noise is not None})
         say(f"fault detection on {later.name!r}: {len(watched.result.alarms)} alarms")

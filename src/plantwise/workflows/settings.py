@@ -99,7 +99,7 @@ class ReductionSettings:
 
 @dataclass(frozen=True)
 class DetectionSettings:
-    """Fault detection on a monitoring segment (seed Sec. 2.9)."""
+    """Fault detection on a monitoring segment (seed Sec. 1, subtask T3.1.4)."""
 
     false_alarm_rate: float = 1e-3
     sensor_std: float = 0.01
@@ -141,6 +141,7 @@ def _unit_settings(spec: Any, where: str, path: Path) -> UnitSettings:
     if missing:
         raise _fail(path, f"[{where}] lacks {missing} for method {method!r}.")
     options = {k: v for k, v in spec.items() if k != "method"}
+    _check_options(method, options, where, path)
     settings = UnitSettings(method, options)
     if method == "p4sid":
         for p in options.get("priors", []):
@@ -152,6 +153,44 @@ def _unit_settings(spec: Any, where: str, path: Path) -> UnitSettings:
         except TypeError as exc:
             raise _fail(path, f"[{where}] priors: {exc}.") from None
     return settings
+
+
+def _is_int(value: Any, low: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= low
+
+
+def _check_options(method: str, options: Mapping[str, Any], where: str, path: Path) -> None:
+    """Types and ranges of the orders (the lengths per input are checked per unit, in _resolve)."""
+    if method == "arx":
+        if not _is_int(options["na"], 0):
+            raise _fail(path, f"[{where}] na must be a non-negative integer; got {options['na']!r}.")
+        for key, low in (("nb", 0), ("nk", 0)):
+            value = options.get(key, 1)
+            values = value if isinstance(value, list) else [value]
+            if not values or not all(_is_int(v, low) for v in values):
+                raise _fail(path, f"[{where}] {key} must be a non-negative integer or a list of them, one per "
+                                  f"input; got {value!r}.")
+        return
+    for key in ("order", "horizon", "past"):
+        if key in options and not _is_int(options[key], 1):
+            raise _fail(path, f"[{where}] {key} must be a positive integer; got {options[key]!r}.")
+    if "weighting" in options and options["weighting"] not in ("moesp", "n4sid", "cva"):
+        raise _fail(path, f"[{where}] weighting must be 'moesp', 'n4sid' or 'cva'; got {options['weighting']!r}.")
+    if "stable" in options and not isinstance(options["stable"], bool):
+        raise _fail(path, f"[{where}] stable must be true or false; got {options['stable']!r}.")
+    if "priors" in options and not isinstance(options["priors"], list):
+        raise _fail(path, f"[{where}] priors must be a list of tables; got {options['priors']!r}.")
+
+
+def _check_lengths(unit: str, settings: UnitSettings, plant: Plant, path: Path) -> None:
+    if settings.method != "arx":
+        return
+    m = len(plant[unit].inputs)
+    for key in ("nb", "nk"):
+        value = settings.options.get(key)
+        if isinstance(value, list) and len(value) != m:
+            raise _fail(path, f"[identification] {key} = {value!r} for {unit!r}: give one value per input "
+                              f"({m}: {list(plant[unit].inputs)}).")
 
 
 def _resolve(patterns: Mapping[str, UnitSettings], units: list[str], plant: Plant, path: Path
@@ -167,6 +206,8 @@ def _resolve(patterns: Mapping[str, UnitSettings], units: list[str], plant: Plan
         elif plant[unit].model is None:
             raise _fail(path, f"submodel {unit!r} has no model and no [identification] entry; add one, e.g. "
                               f'[identification.{unit}] method = "arx", na = 2, nb = [2], nk = [1].')
+    for unit, settings in out.items():
+        _check_lengths(unit, settings, plant, path)
     unused = [p for p in patterns if not any(fnmatch.fnmatchcase(u, p) for u in units)]
     if unused:
         raise _fail(path, f"[identification] entries {unused} match no submodel; the submodels are "
@@ -234,9 +275,9 @@ def read_settings(path: str | Path, plant: Plant) -> WorkflowSettings:
     if extra:
         raise _fail(path, f"unknown keys {extra} in [detection].")
     rate, std = det.get("false_alarm_rate", 1e-3), det.get("sensor_std", 0.01)
-    if not isinstance(rate, (int, float)) or not 0 < rate < 1:
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < 1:
         raise _fail(path, f"detection.false_alarm_rate must be in (0, 1); got {rate!r}.")
-    if not isinstance(std, (int, float)) or not std > 0:
+    if isinstance(std, bool) or not isinstance(std, (int, float)) or not std > 0:
         raise _fail(path, f"detection.sensor_std must be positive; got {std!r}.")
     detection = DetectionSettings(float(rate), float(std), det.get("calibration"))
     unc = _table(doc, "uncertainty", path)

@@ -43,7 +43,7 @@ from plantwise.validation import check_rng
 from plantwise.workflows.demo import boiler_arx
 
 __all__ = ["NetworkSpec", "network_spec", "steam_network", "simulate_network", "demo_experiments", "write_demo",
-           "FAULT_UNIT"]
+           "FAULT_UNIT", "fault_unit"]
 
 TS = 1.0
 BOILERS_PER_HOUSE = 3
@@ -84,6 +84,11 @@ def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
         lag[f"h{h}"] = float(np.round(gen.uniform(2.0, 5.0), 2))
     return NetworkSpec(houses, boilers, volume, gain, lag, main_volume=3000.0, consumer_gain=300.0,
                        noise_std=dict(_NOISE_STD))
+
+
+def fault_unit(spec: NetworkSpec) -> str:
+    """The boiler that leaks in the monitoring data: :data:`FAULT_UNIT`, or the last boiler of a one-house plant."""
+    return FAULT_UNIT if FAULT_UNIT in spec.boilers else list(spec.boilers)[-1]
 
 
 def _units(spec: NetworkSpec) -> dict[str, ARX]:
@@ -195,7 +200,7 @@ def simulate_network(spec: NetworkSpec, inputs: np.ndarray, noise: bool = True, 
     noise : bool
         Equation noise in every unit (False: the noise-free response).
     fault_start : int, optional
-        From this sample the fuel reaching :data:`FAULT_UNIT` is the commanded
+        From this sample the fuel reaching :func:`fault_unit` (:data:`FAULT_UNIT`) is the commanded
         (recorded) fuel plus :data:`FAULT_SIZE` (a leak after the flow meter).
     """
     plant = steam_network(spec, noise_inputs=True)
@@ -210,7 +215,7 @@ def simulate_network(spec: NetworkSpec, inputs: np.ndarray, noise: bool = True, 
     index = {s: k for k, s in enumerate(plant.inputs)}
     actual = inputs.copy()
     if fault_start is not None:
-        col = list(spec.boilers).index(FAULT_UNIT)
+        col = list(spec.boilers).index(fault_unit(spec))
         actual[fault_start:, col] += FAULT_SIZE
     for k, s in enumerate([*fuels, "SD"]):
         w[:, index[s]] = actual[:, k]
@@ -296,7 +301,7 @@ configurations = "all"
 {groups}
 
 [detection]
-false_alarm_rate = 1e-3
+false_alarm_rate = 1e-4
 sensor_std = 0.01
 calibration = "routine"
 

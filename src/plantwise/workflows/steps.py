@@ -9,7 +9,8 @@
 5. :func:`reduce_groups` — structured reduction of each group of parallel units in every
    on/off configuration (seed Sec. 2.7);
 6. :func:`validate` — plant-wide simulation against held-out data, fit per output;
-7. :func:`detect_faults` — unit residuals and change tests on a monitoring segment (seed Sec. 2.9).
+7. :func:`detect_faults` — unit residuals and change tests on a monitoring segment (seed Sec. 1,
+   subtask T3.1.4).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from plantwise.reduce import hinf_norm, structured_reduction
 from plantwise.validation import check_rng
 from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
 
-__all__ = ["read_experiment", "measured_signals", "boundary_data", "UnitResult", "identify_unit", "assemble",
+__all__ = ["read_experiment", "measured_signals", "boundary_data", "UnitResult", "identify_unit", "merge_estimates", "assemble",
            "PlantUncertainty", "plant_uncertainty", "ConfigurationReduction", "reduce_groups", "Validation",
            "validate", "Monitoring", "detect_faults", "TIME_COLUMN"]
 
@@ -203,15 +204,7 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
     if len(models) == 1:
         model = models[0]
     elif settings.method == "arx":
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", PlantwiseWarning)  # the test result is kept and reported
-            merged = merge(models)
-        n = np.array([m.provenance.n_samples for m in models], dtype=float)
-        s2 = float(np.sum(n * [m.noise_variance for m in models]) / n.sum())
-        model = merged.model.with_parameters(merged.model.parameters, covariance=merged.model.covariance / s2,
-                                             noise_variance=s2, provenance=merged.model.provenance)
-        c = merged.consistency
-        consistency = {"statistic": c.statistic, "dof": c.dof, "p_value": c.p_value, "consistent": c.consistent}
+        model, consistency = merge_estimates(models)
     else:
         model, svs = _one(settings, IOData.merge(*experiments, name="+".join(individual)))
     return UnitResult(name, settings, model, individual, svs, consistency, noise=noise_model(model, experiments))
@@ -246,6 +239,26 @@ def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, 
         K = optimize.least_squares(residuals, np.zeros(n * l), method="lm").x.reshape(n, l)
     eps = residuals(K.ravel()).reshape(-1, l)
     return K, np.atleast_2d(np.cov(eps, rowvar=False))
+
+
+def merge_estimates(models: Sequence[PolynomialModel]) -> tuple[PolynomialModel, dict[str, Any]]:
+    """Merge ARX estimates of one unit from several experiments (seed Sec. 2.2).
+
+    The merged parameters and their covariance are those of :func:`plantwise.combine.merge`;
+    the noise variance is the experiments' pooled one (weighted by their equations), so the
+    model keeps a usable innovation variance for prediction and fault detection. The
+    consistency test is returned as a dict (statistic, dof, p_value, consistent) instead of
+    a warning, for the report.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlantwiseWarning)  # the test result is kept and reported
+        merged = merge(models)
+    n = np.array([m.provenance.n_samples if m.provenance is not None else 1 for m in models], dtype=float)
+    s2 = float(np.sum(n * [m.noise_variance for m in models]) / n.sum())
+    model = merged.model.with_parameters(merged.model.parameters, covariance=merged.model.covariance / s2,
+                                         noise_variance=s2, provenance=merged.model.provenance)
+    c = merged.consistency
+    return model, {"statistic": c.statistic, "dof": c.dof, "p_value": c.p_value, "consistent": c.consistent}
 
 
 def assemble(plant: Plant, units: Mapping[str, UnitResult]) -> Plant:
@@ -446,7 +459,7 @@ def detect_faults(plant: Plant, calibration: IOData, monitoring: IOData, setting
     others through a Kalman predictor from sensor noise alone, each measured signal
     getting ``sensor_std`` times its standard deviation on the calibration data. The
     residual mean and covariance are calibrated on
-    ``calibration``, then ``monitoring`` is run (seed Sec. 2.9).
+    ``calibration``, then ``monitoring`` is run (seed Sec. 1, subtask T3.1.4).
     """
     signals = _signals(calibration)
     sensors = {s: max(settings.sensor_std * float(np.std(v)), 1e-9) for s, v in signals.items()}

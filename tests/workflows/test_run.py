@@ -1,0 +1,201 @@
+"""run_workflow: its summary, reuse of stored units, what a change re-identifies, Ctrl-C safety, Dask."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import plantwise.workflows.run as run_module
+from plantwise.models import StateSpace
+from plantwise.store import ModelStore
+from plantwise.workflows.run import run_workflow
+from plantwise.workflows.steam_network import write_demo
+from support.workflow_demo import copy_demo
+
+
+def _run(paths, folder, **options):
+    return run_workflow(paths["plant"], [paths["step_test"], paths["routine"]], validation=paths["validation"],
+                        monitoring=paths["monitoring"], store=folder / "models.db", output_dir=folder / "out",
+                        report=False, **options)
+
+
+def _assert_same_model(a, b, exact=True):
+    if isinstance(a, StateSpace):
+        assert isinstance(b, StateSpace)
+        for m in ("A", "B", "C", "D"):
+            x, y = np.asarray(getattr(a, m)), np.asarray(getattr(b, m))
+            if exact:
+                np.testing.assert_array_equal(x, y)
+            else:
+                np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * max(1.0, np.abs(x).max()))
+    else:
+        assert type(a) is type(b)
+        if exact:
+            np.testing.assert_array_equal(a.parameters, b.parameters)
+            np.testing.assert_array_equal(a.covariance, b.covariance)
+        else:
+            np.testing.assert_allclose(a.parameters, b.parameters, rtol=0, atol=1e-12 * np.abs(a.parameters).max())
+
+
+@pytest.fixture
+def fast_demo(demo2, tmp_path):
+    """A private copy of the two-house demo without Monte Carlo draws and with nominal reduction only."""
+    paths = copy_demo(demo2, tmp_path / "data")
+    text = paths["plant"].read_text(encoding="utf-8")
+    text = text.replace("draws = 200", "draws = 0").replace('configurations = "all"', 'configurations = "nominal"')
+    paths["plant"].write_text(text, encoding="utf-8")
+    return paths
+
+
+def test_summary_agrees_with_the_parts(run2):
+    s = run2.summary()
+    assert s["submodels"] == 11 and s["identified"] == 11 and s["reused"] == 0
+    assert s["states_full"] == run2.identified.global_model().n_states == 17
+    assert s["configurations"] == len(run2.reductions) == 14
+    assert s["median_fit"] == pytest.approx(float(np.median(list(run2.validation.fit.values()))), abs=1e-12)
+    assert s["min_fit"] == min(run2.validation.fit.values())
+    assert s["alarms"] == len(run2.monitoring.result.alarms)
+    assert s["alarmed_units"][0] == "h2_boiler3"
+    nominal = [r for r in run2.reductions if len(r.units_on) == 3]
+    assert s["states_reduced"] == nominal[0].states_reduced == 17 - 6 + 2
+    assert s["max_relative_reduction_error"] == max(r.relative_error for r in run2.reductions)
+    assert s["report"] is None and not (run2.output_dir / "report.html").exists()
+    written = json.loads((run2.output_dir / "summary.json").read_text())
+    assert {k: written[k] for k in s} == json.loads(json.dumps(s))
+    assert len(run2.table().splitlines()) == 1 + 11 + 2 + 14 + 2 + 1
+
+
+def test_rerun_reuses_every_stored_unit_with_identical_parameters(run2, demo2):
+    folder = run2.output_dir.parent
+    again = _run(demo2, folder)
+    assert again.summary()["reused"] == again.summary()["identified"] == 11
+    for name, unit in again.units.items():
+        assert unit.reused and unit.store_version == run2.units[name].store_version
+        _assert_same_model(unit.model, run2.units[name].model)
+        assert list(unit.individual) == list(run2.units[name].individual)
+        assert unit.consistency == run2.units[name].consistency
+        np.testing.assert_array_equal(unit.noise[0], run2.units[name].noise[0])
+    assert again.validation.fit == run2.validation.fit
+
+
+def test_changing_one_units_settings_reidentifies_only_that_unit(fast_demo, tmp_path):
+    first = _run(fast_demo, tmp_path)
+    text = fast_demo["plant"].read_text(encoding="utf-8")
+    main = '[identification.main]\nmethod = "arx"\n'
+    edited = text.replace(main + "na = 1", main + "na = 2")
+    assert edited != text
+    fast_demo["plant"].write_text(edited, encoding="utf-8")
+    second = _run(fast_demo, tmp_path)
+    assert [n for n, u in second.units.items() if not u.reused] == ["main"]
+    assert second.units["main"].model.na == 2 and second.units["main"].store_version == 2
+    for name, unit in second.units.items():
+        if name != "main":
+            _assert_same_model(unit.model, first.units[name].model)
+
+
+def test_changing_one_data_file_reidentifies_every_unit(fast_demo, tmp_path):
+    _run(fast_demo, tmp_path)
+    other = write_demo(tmp_path / "seed1", houses=2, seed=1, n_samples=1500)
+    shutil.copy(other["routine"], fast_demo["routine"])  # another routine segment, same name
+    second = _run(fast_demo, tmp_path)
+    assert second.summary()["reused"] == 0
+    assert {u.store_version for u in second.units.values()} == {2}
+
+
+def test_a_change_in_one_signal_reidentifies_only_the_units_that_see_it(fast_demo, tmp_path):
+    _run(fast_demo, tmp_path)
+    frame = pd.read_csv(fast_demo["routine"])
+    frame.loc[10, "SD"] += 1e-3  # one sample of the demand, an input of main alone (main.SD = SD + 300 main.p)
+    frame.to_csv(fast_demo["routine"], index=False)
+    second = _run(fast_demo, tmp_path)
+    assert [n for n, u in second.units.items() if not u.reused] == ["main"]
+
+
+def test_interrupted_run_keeps_exactly_the_finished_units_and_the_next_run_reuses_them(fast_demo, tmp_path,
+                                                                                       monkeypatch):
+    finished = 4
+    calls = []
+    real = run_module.identify_unit
+
+    def interrupting(name, *args, **kwargs):
+        calls.append(name)
+        if len(calls) == finished + 1:
+            raise KeyboardInterrupt
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(run_module, "identify_unit", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        run_workflow(fast_demo["plant"], [fast_demo["step_test"], fast_demo["routine"]],
+                     validation=fast_demo["validation"], monitoring=fast_demo["monitoring"],
+                     store=tmp_path / "models.db", output_dir=tmp_path / "out", report=True)
+    done = calls[:finished]
+    store = ModelStore(tmp_path / "models.db", create=False)
+    assert sorted(store.names()) == sorted([*done, *(f"{u}@{e}" for u in done for e in ("step_test", "routine"))])
+    for name in store.names():
+        store.get(name)
+    record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert record["version"] == 1 and list(record["units"]) == done
+    assert not (tmp_path / "out" / "report.html").exists() and not (tmp_path / "out" / "summary.json").exists()
+    assert not list((tmp_path / "out").glob(".*tmp"))
+
+    monkeypatch.setattr(run_module, "identify_unit", real)
+    again = _run(fast_demo, tmp_path)
+    assert [n for n, u in again.units.items() if u.reused] == done
+    assert again.summary()["reused"] == finished
+
+
+def test_dask_workers_identify_the_same_units_as_the_serial_run(run2, demo2, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        parallel = run_workflow(demo2["plant"], [demo2["step_test"], demo2["routine"]], store=None,
+                                output_dir=tmp_path / "out", client=client, report=False)
+    assert list(parallel.units) == list(run2.units)
+    for name, unit in parallel.units.items():
+        assert not unit.reused
+        _assert_same_model(unit.model, run2.units[name].model, exact=False)
+        for exp, model in unit.individual.items():
+            _assert_same_model(model, run2.units[name].individual[exp], exact=False)
+
+
+def test_run_after_identify_reuses_its_stored_units_and_recomputes_their_figures(fast_demo, tmp_path):
+    from plantwise.plant import read_plant
+    from plantwise.workflows.run import store_unit, unit_key
+    from plantwise.workflows.settings import read_settings
+    from plantwise.workflows.steps import boundary_data, identify_unit, read_experiment
+
+    plant = read_plant(fast_demo["plant"])
+    settings = read_settings(fast_demo["plant"], plant)
+    data = [read_experiment(fast_demo[e], plant) for e in ("step_test", "routine")]
+    store = ModelStore(tmp_path / "models.db")
+    direct = {}
+    for name, s in settings.identification.items():  # what `plantwise identify` does
+        local = [boundary_data(plant, d, name) for d in data]
+        direct[name] = identify_unit(name, s, local)
+        store_unit(store, direct[name], unit_key(name, s, local))
+    result = _run(fast_demo, tmp_path)
+    assert result.summary()["reused"] == 11
+    for name, unit in result.units.items():
+        assert unit.store_version == 1
+        _assert_same_model(unit.model, direct[name].model)
+        assert unit.consistency == direct[name].consistency
+        np.testing.assert_allclose(unit.noise[1], direct[name].noise[1], rtol=1e-12)
+    record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert set(record["units"]) == set(result.units)  # the next run takes them from the record
+    assert sorted(ModelStore(tmp_path / "models.db").names()).count("main") == 1
+    assert [v.version for v in ModelStore(tmp_path / "models.db").versions("main")] == [1]
+
+
+def test_unknown_calibration_experiment_is_refused_before_anything_is_written(fast_demo, tmp_path):
+    from plantwise.errors import DataError
+
+    text = fast_demo["plant"].read_text(encoding="utf-8")
+    fast_demo["plant"].write_text(text.replace('calibration = "routine"', 'calibration = "quiet_night"'),
+                                  encoding="utf-8")
+    with pytest.raises(DataError, match="detection.calibration = 'quiet_night'"):
+        _run(fast_demo, tmp_path)
+    assert not (tmp_path / "models.db").exists() and not (tmp_path / "out").exists()

@@ -1,0 +1,195 @@
+"""The workflow steps against independent computations: boundary signals, merging, validation, reduction,
+plant uncertainty and fault detection."""
+
+from __future__ import annotations
+
+import importlib
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import signal, stats
+
+from plantwise.combine import propagate
+from plantwise.errors import PlantwiseWarning
+from plantwise.plant import read_plant
+from plantwise.workflows.settings import UnitSettings
+from plantwise.workflows.steps import (
+    assemble,
+    boundary_data,
+    identify_unit,
+    plant_uncertainty,
+    read_experiment,
+    reduce_groups,
+    validate,
+)
+
+sn = importlib.import_module("plantwise.workflows.steam_network")  # the package exports a function of that name
+
+BOILER_ARX = UnitSettings("arx", {"na": 2, "nb": [2, 3], "nk": [1, 0]})
+FIRST_ORDER_ARX = UnitSettings("arx", {"na": 1, "nb": [1, 1], "nk": [1, 1]})
+
+
+@pytest.fixture(scope="module")
+def plant2(demo2):
+    return read_plant(demo2["plant"])
+
+
+@pytest.fixture(scope="module")
+def experiments2(demo2, plant2):
+    return [read_experiment(demo2[e], plant2) for e in ("step_test", "routine")]
+
+
+def test_boundary_inputs_are_the_connections_applied_to_the_recorded_columns(demo2, plant2, experiments2):
+    frame = pd.read_csv(demo2["step_test"])
+    data = experiments2[0]
+    header = boundary_data(plant2, data, "h1_header")
+    assert header.input_names == ("SF", "F") and header.output_names == ("p",)
+    np.testing.assert_array_equal(header.u[:, 0], frame[[f"h1_boiler{b}.SF" for b in (1, 2, 3)]].sum(axis=1))
+    np.testing.assert_array_equal(header.u[:, 1], frame["h1_pipe.F"])
+    np.testing.assert_array_equal(header.y[:, 0], frame["h1_header.p"])
+    main = boundary_data(plant2, data, "main")
+    np.testing.assert_allclose(main.u[:, 0], frame["h1_pipe.F"] + frame["h2_pipe.F"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(main.u[:, 1], frame["SD"] + 300.0 * frame["main.p"], rtol=0, atol=1e-12)
+    boiler = boundary_data(plant2, data, "h2_boiler3")
+    np.testing.assert_array_equal(boiler.u, frame[["FF_h2b3", "h2_header.p"]].to_numpy())
+    pipe = boundary_data(plant2, data, "h2_pipe")
+    np.testing.assert_array_equal(pipe.u, frame[["h2_header.p", "main.p"]].to_numpy())
+
+
+@pytest.mark.parametrize(("unit", "settings"), [("h2_boiler1", BOILER_ARX), ("h1_header", FIRST_ORDER_ARX),
+                                                ("main", FIRST_ORDER_ARX)])
+def test_merged_arx_is_the_inverse_covariance_weighted_mean(plant2, experiments2, unit, settings):
+    local = [boundary_data(plant2, d, unit) for d in experiments2]
+    result = identify_unit(unit, settings, local)
+    assert list(result.individual) == ["step_test", "routine"]
+    P = [m.covariance for m in result.individual.values()]
+    info = [np.linalg.inv(p) for p in P]
+    cov = np.linalg.inv(sum(info))
+    theta = cov @ sum(i @ m.parameters for i, m in zip(info, result.individual.values()))
+    scale = np.abs(theta).max()
+    np.testing.assert_allclose(result.model.parameters, theta, rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(result.model.covariance, cov, rtol=1e-6, atol=1e-12 * np.abs(cov).max())
+    true = sn._units(sn.network_spec(2, 0))[unit]
+    assert (true.na, true.nb, true.nk) == (result.model.na, result.model.nb, result.model.nk)
+    z = (result.model.parameters - true.parameters) / result.model.std
+    assert np.all(np.abs(z) < 4.0), z
+    assert 0 <= result.consistency["p_value"] <= 1
+
+
+def test_validation_fits_equal_an_independent_simulation(run2, demo2):
+    model = run2.identified.global_model(sparse=False)
+    frame = pd.read_csv(demo2["validation"])
+    w = frame[list(model.input_names)].to_numpy()
+    _, z, _ = signal.dlsim((np.asarray(model.A), np.asarray(model.B), np.asarray(model.C), np.asarray(model.D),
+                            1.0), w)
+    assert set(run2.validation.fit) == set(run2.plant.outputs)
+    for k, name in enumerate(model.output_names):
+        (source,) = [c.source for c in run2.plant.outputs[name]]
+        y = frame[source].to_numpy()
+        nrmse = 100 * (1 - np.linalg.norm(y - z[:, k]) / np.linalg.norm(y - y.mean()))
+        assert run2.validation.fit[name] == pytest.approx(nrmse, abs=1e-8), name
+    assert run2.validation.median_fit == pytest.approx(np.median(list(run2.validation.fit.values())))
+
+
+def _peak_sigma(sys, omega) -> float:
+    A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
+    z = np.exp(1j * omega)[:, None, None]
+    H = C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, np.broadcast_to(B, (omega.size, *B.shape))) + D
+    return float(np.linalg.svd(H, compute_uv=False)[:, 0].max())
+
+
+def test_reduction_errors_are_the_peak_gain_of_the_error_system(run2):
+    reductions = run2.reductions
+    assert len(reductions) == 2 * 7  # two groups of three boilers: 7 on/off configurations each
+    omega = np.unique(np.r_[0.0, np.logspace(-5, np.log10(np.pi), 3000), np.linspace(0, np.pi, 3000)])
+    for r in reductions:
+        assert r.states_full == r.full.n_states and r.states_reduced == r.reduced.n_states
+        assert r.reduced.n_states == r.full.n_states - r.states_group + r.order
+        error = r.full - r.reduced
+        peak = _peak_sigma(error, omega)
+        # the grid peak cannot exceed the H-infinity norm and, on 6000 points, misses it by < 2 %
+        assert peak <= r.hinf_error * (1 + 1e-6) + 1e-12, (r.units_on, peak, r.hinf_error)
+        if len(r.units_on) == 1:  # one boiler of 2 states kept at order 2: nothing is truncated
+            assert r.order == r.states_group == 2
+            assert r.hinf_error < 1e-8 * r.hinf_full
+        else:
+            assert peak >= 0.98 * r.hinf_error, (r.units_on, peak, r.hinf_error)
+        assert r.hinf_full == pytest.approx(_peak_sigma(r.full, omega), rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def arx_plant1(demo1):
+    """The one-house plant with every unit identified as ARX of its true structure (so propagate applies)."""
+    plant = read_plant(demo1["plant"])
+    data = [read_experiment(demo1[e], plant) for e in ("step_test", "routine")]
+    units = {name: identify_unit(name, BOILER_ARX if "boiler" in name else FIRST_ORDER_ARX,
+                                 [boundary_data(plant, d, name) for d in data]) for name in plant.submodels}
+    return assemble(plant, units)
+
+
+@pytest.fixture(scope="module")
+def spread1(arx_plant1):
+    draws = 600
+    return plant_uncertainty(arx_plant1, draws=draws, rng=1), propagate(arx_plant1)
+
+
+CHANNELS = [("FF_h1b1", "h1_boiler1_SF"), ("FF_h1b2", "main_p"), ("SD", "h1_pipe_F")]
+
+
+def _ratio_moments(tf, z: float) -> tuple[float, float]:
+    """First-order mean and std of N(z)/D(z) from the exact coefficient mean and covariance (real z)."""
+    j = np.r_[z ** -np.arange(tf.num.size), np.zeros(tf.den.size)]
+    k = np.r_[np.zeros(tf.num.size), z ** -np.arange(tf.den.size)]
+    n, d = j @ np.r_[tf.num, tf.den], k @ np.r_[tf.num, tf.den]
+    grad = j / d - k * n / d**2
+    return n / d, float(np.sqrt(grad @ tf.covariance @ grad))
+
+
+def test_monte_carlo_spread_matches_exact_propagation_at_the_nyquist_frequency(spread1):
+    mc, exact = spread1
+    assert mc.stable_fraction == 1.0 and len(mc.uncertain_units) == 6
+    assert mc.omega[-1] == pytest.approx(np.pi)
+    for w, z in CHANNELS:
+        i, j = mc.outputs.index(z), mc.inputs.index(w)
+        h = mc.response[:, -1, i, j]  # H(e^{i pi}) = H(-1), real
+        assert np.max(np.abs(h.imag)) < 1e-9 * np.max(np.abs(h.real))
+        mean, std = _ratio_moments(exact.proper[(w, z)], -1.0)
+        draws = h.size
+        # sample std of n near-Gaussian draws: standard error std / sqrt(2 (n - 1)); 4 of them (two-sided 6e-5
+        # per channel) plus 2 % for the first-order (delta-method) variance of the ratio
+        assert abs(np.std(h.real, ddof=1) - std) < 4 * std / np.sqrt(2 * (draws - 1)) + 0.02 * std, (w, z)
+        assert abs(np.mean(h.real) - mean) < 4 * std / np.sqrt(draws) + 0.01 * abs(mean), (w, z)
+
+
+@pytest.mark.xfail(strict=True, reason="plantwise.combine: UncertainTransferFunction.dcgain() sums coefficients "
+                   "whose covariance is known to ~1e-12 while Var D(1) ~ 3e-16 (D(1) ~ 1.6e-7, |d_k| up to 53): "
+                   "for the one-house plant its std is ~130 against a Monte Carlo 0.46 (FF_h1b1 -> h1_boiler1_SF)")
+def test_monte_carlo_dc_gain_spread_matches_exact_propagation(spread1):
+    mc, exact = spread1
+    for w, z in CHANNELS:
+        i, j = mc.outputs.index(z), mc.inputs.index(w)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PlantwiseWarning)  # "D(1) ... has lost most of its digits"
+            mean, var = exact.proper[(w, z)].dcgain()  # (mean, variance)
+        std = np.sqrt(var)
+        assert abs(mc.dcgain_std[i, j] - std) < 4 * std / np.sqrt(2 * (mc.draws - 1)) + 0.02 * std, (w, z)
+
+
+def test_fault_is_detected_quickly_in_the_leaking_boiler_with_few_false_alarms(run2, demo2):
+    monitoring = run2.monitoring
+    n = monitoring.time.size
+    start = n // 2
+    alarms = monitoring.result.alarms
+    late = [a for a in alarms if a.index >= start]
+    assert late and late[0].index - start <= 100, late[:1]
+    assert late[0].group == sn.FAULT_UNIT
+    diagnoses = [d for d in monitoring.result.diagnoses if d.alarm_index >= start]
+    assert diagnoses and diagnoses[0].best == f"unit:{sn.FAULT_UNIT}"
+    # false alarms: distinct alarm samples before the fault among the monitored samples after the warm-up are
+    # at most Binomial(m, rate) if the detector keeps its rate; P(X > k) < 1e-4 (confidence 99.99 %)
+    early = np.unique([a.index for a in alarms if a.index < start])
+    m = start - 50
+    k = stats.binom.isf(1e-4, m, monitoring.false_alarm_rate)
+    assert early.size <= k, (early.size, k, m)
