@@ -148,7 +148,7 @@ def test_interrupted_run_keeps_exactly_the_finished_units_and_the_next_run_reuse
     assert again.summary()["reused"] == finished
 
 
-def test_dask_workers_identify_the_same_units_as_the_serial_run(run2, demo2, tmp_path):
+def test_dask_workers_identify_and_reduce_the_same_as_the_serial_run(run2, demo2, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
@@ -160,6 +160,10 @@ def test_dask_workers_identify_the_same_units_as_the_serial_run(run2, demo2, tmp
         _assert_same_model(unit.model, run2.units[name].model, exact=False)
         for exp, model in unit.individual.items():
             _assert_same_model(model, run2.units[name].individual[exp], exact=False)
+    assert [(r.group, r.units_on) for r in parallel.reductions] == [(r.group, r.units_on) for r in run2.reductions]
+    for mine, serial in zip(parallel.reductions, run2.reductions):
+        _assert_same_model(mine.reduced, serial.reduced, exact=False)
+        assert mine.hinf_error == pytest.approx(serial.hinf_error, rel=1e-9, abs=1e-12)
 
 
 def test_run_after_identify_reuses_its_stored_units_and_recomputes_their_figures(fast_demo, tmp_path):

@@ -295,7 +295,8 @@ def run_workflow(
     output_dir : path
         Folder for ``run.json``, ``summary.json`` and ``report.html``.
     client : dask.distributed.Client, optional
-        Identify the units as Dask tasks (same models as the serial run).
+        Identify the units and reduce the configurations as Dask tasks (same models as the
+        serial run).
     progress : bool
         Show progress bars.
     echo : callable, optional
@@ -378,7 +379,7 @@ def run_workflow(
                                           f"{len(uncertainty.uncertain_units)} uncertain units"))
 
     t = time.perf_counter()
-    reductions = reduce_groups(identified, settings.reduction) if settings.reduction.groups else []
+    reductions = reduce_groups(identified, settings.reduction, client) if settings.reduction.groups else []
     timings["reduce"] = time.perf_counter() - t
     say(f"reduced {len(settings.reduction.groups)} groups in {len(reductions)} configurations "
         f"({timings['reduce']:.1f} s)")

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ from plantwise.validation import check_rng
 from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
 
 __all__ = ["read_experiment", "measured_signals", "boundary_data", "UnitResult", "identify_unit", "merge_estimates", "assemble",
-           "PlantUncertainty", "plant_uncertainty", "ConfigurationReduction", "reduce_groups", "Validation",
+           "PlantUncertainty", "plant_uncertainty", "ConfigurationReduction", "reduce_configuration", "reduce_groups", "Validation",
            "validate", "Monitoring", "detect_faults", "TIME_COLUMN"]
 
 TIME_COLUMN = "time"
@@ -349,7 +350,24 @@ class ConfigurationReduction:
         return self.hinf_error / self.hinf_full if self.hinf_full > 0 else float("nan")
 
 
-def reduce_groups(plant: Plant, settings: ReductionSettings) -> list[ConfigurationReduction]:
+def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Sequence[str],
+                         settings: ReductionSettings) -> ConfigurationReduction:
+    """Structured reduction of ``group`` with only the units ``on`` switched on (the rest of the plant as it is)."""
+    variant = plant.copy()
+    off = [u for u in units if u not in on]
+    if off:
+        variant.switch_off(*off)
+    full = variant.global_model(sparse=False)
+    n_group = sum(variant[u].model.n_states for u in on)
+    r = min(settings.order, n_group)
+    reduced = structured_reduction(variant, list(on), r, method=settings.method).model
+    stable = reduced.is_stable()
+    err = hinf_norm(full - reduced) if stable else float("inf")
+    return ConfigurationReduction(group, tuple(on), n_group, r, full.n_states, reduced.n_states, err,
+                                  hinf_norm(full), stable, full, reduced)
+
+
+def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None) -> list[ConfigurationReduction]:
     """Reduce each group of parallel units with respect to the plant, in every configuration.
 
     For each group and each on/off subset of its units (all subsets with at least one
@@ -358,30 +376,22 @@ def reduce_groups(plant: Plant, settings: ReductionSettings) -> list[Configurati
     ``order`` states (seed Sec. 2.7, :func:`plantwise.reduce.structured_reduction`);
     every other unit keeps its physical states. With ``settings.outputs`` the plant is
     reduced for those outputs only (the others are dropped from the models compared).
+    With a Dask ``client`` the configurations are reduced as tasks (same results).
     """
     if settings.outputs is not None:
         plant = plant.copy()
         for name in [o for o in plant.outputs if o not in settings.outputs]:
             plant.remove_output(name)
-    out = []
+    jobs = []
     for group, units in settings.groups.items():
-        configs = plant.configurations(list(units), sparse=False)
-        for on, full in configs:
-            variant = plant.copy()
-            off = [u for u in units if u not in on]
-            if off:
-                variant.switch_off(*off)
-            n_group = sum(variant[u].model.n_states for u in on)
-            r = min(settings.order, n_group)
-            result = structured_reduction(variant, list(on), r, method=settings.method)
-            reduced = result.model
-            h_full = hinf_norm(full)
-            err = hinf_norm(full - reduced) if reduced.is_stable() else float("inf")
-            out.append(ConfigurationReduction(group, tuple(on), n_group, r, full.n_states, reduced.n_states,
-                                              err, h_full, reduced.is_stable(), full, reduced))
-            if settings.configurations == "nominal":
-                break
-    return out
+        sizes = range(len(units), 0, -1) if settings.configurations == "all" else [len(units)]
+        jobs += [(group, units, on) for size in sizes for on in itertools.combinations(units, size)]
+    if client is None:
+        return [reduce_configuration(plant, group, units, on, settings) for group, units, on in jobs]
+    shared = client.scatter(plant, broadcast=True)
+    futures = [client.submit(reduce_configuration, shared, group, units, on, settings, pure=False)
+               for group, units, on in jobs]
+    return client.gather(futures)
 
 
 # ----------------------------------------------------------------------------- validation
