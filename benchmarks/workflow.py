@@ -4,17 +4,18 @@ The plant is ``--houses`` (10; ``--quick`` 3) boiler houses of the demo
 (:mod:`plantwise.workflows.steam_network`, 5 submodels each plus the main header),
 with two estimation experiments of ``--samples`` (20,000; ``--quick`` 3,000) samples,
 a held-out validation experiment and a monitoring segment. In one process the
-workflow runs three times: serially, with a two-worker ``LocalCluster`` (the
-identification step as Dask tasks), and serially again with the model store of the
-first run (every unit reused). Measured: the seconds of each step, the
-identification speed-up of Dask (a ratio, since the machine is shared), whether the
-Dask models equal the serial ones, and the time a rerun saves.
+workflow runs three times: serially, with a two-worker ``LocalCluster`` (units
+and configurations as Dask tasks), and serially again with the model store of the
+first run (every unit reused). Measured: the seconds of each step, the speed-up of
+Dask for identification and for the reduction of every configuration (ratios, since
+the machine is shared), whether the Dask models equal the serial ones, and the time a
+rerun saves.
 
 Writes ``<output>/workflow.json`` (``workflow_quick.json`` with ``--quick``) and a
 bar chart under ``<output>/workflow/``; the last line printed is one JSON object with
 ``submodels``, ``samples``, ``serial_identify_s``, ``dask_identify_s``,
-``dask_speedup``, ``same_models``, ``rerun_identify_s``, ``median_fit`` and
-``total_serial_s``.
+``dask_speedup``, ``serial_reduce_s``, ``dask_reduce_s``, ``dask_reduce_speedup``,
+``same_models``, ``rerun_identify_s``, ``median_fit`` and ``total_serial_s``.
 
 Usage::
 
@@ -81,6 +82,9 @@ def main() -> None:
         "serial_identify_s": serial.timings["identify"],
         "dask_identify_s": parallel.timings["identify"],
         "dask_speedup": serial.timings["identify"] / parallel.timings["identify"],
+        "serial_reduce_s": serial.timings["reduce"],
+        "dask_reduce_s": parallel.timings["reduce"],
+        "dask_reduce_speedup": serial.timings["reduce"] / parallel.timings["reduce"],
         "same_models": same,
         "rerun_identify_s": rerun.timings["identify"],
         "rerun_reused": rerun.summary()["reused"],

@@ -93,6 +93,20 @@ def test_validation_fits_equal_an_independent_simulation(run2, demo2):
     assert run2.validation.median_fit == pytest.approx(np.median(list(run2.validation.fit.values())))
 
 
+def test_one_step_fits_of_arx_units_equal_their_own_predictor(run2, demo2):
+    # The unit fit uses the innovations form (A - K C) in the plant's realization; ARX.compare(horizon=1)
+    # predicts with the difference equation directly, an independent implementation.
+    plant = run2.plant
+    validation = read_experiment(demo2["validation"], plant)
+    arx_units = [n for n, u in run2.units.items() if u.settings.method == "arx"]
+    assert arx_units
+    for name in arx_units:
+        local = boundary_data(plant, validation, name)
+        expected = run2.units[name].model.compare(local, horizon=1)
+        (got,) = run2.units[name].fit_one_step.values()
+        assert got == pytest.approx(expected, abs=1e-6), name
+
+
 def _peak_sigma(sys, omega) -> float:
     A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
     z = np.exp(1j * omega)[:, None, None]

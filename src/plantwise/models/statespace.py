@@ -748,12 +748,14 @@ class StateSpace:
                 f"frequency omega = {float(omega[singular[0, 0]])!r} rad/s is a pole of the model "
                 "(e.g. omega = 0 for an integrator); leave that frequency out."
             )
-        # Row i of (zI - T) X = Z^H B: (z - T_ii) X_i - sum_{j>i} T_ij X_j = (Z^H B)_i.
-        X = np.empty((F, n, m), dtype=complex)
+        # Row i of (zI - T) X = Z^H B: (z - T_ii) X_i - sum_{j>i} T_ij X_j = (Z^H B)_i. X is kept
+        # state-major, (n, F, m), so each row's sum over j is one matrix-vector product over all
+        # frequencies and inputs at once.
+        X = np.empty((n, F, m), dtype=complex)
         for i in range(n - 1, -1, -1):
-            rhs = ZB[i][None, :] + T[i, i + 1 :] @ X[:, i + 1 :, :]
-            X[:, i, :] = rhs / pivots[:, i, None]
-        return CZ @ X + D
+            rhs = ZB[i][None, :] + np.tensordot(T[i, i + 1 :], X[i + 1 :], axes=1)
+            X[i] = rhs / pivots[:, i, None]
+        return (CZ @ X.reshape(n, F * m)).reshape(p, F, m).transpose(1, 0, 2) + D
 
     # ------------------------------------------------------------------ structure
     def poles(self) -> np.ndarray:

@@ -60,12 +60,13 @@ def _identification(report: Report, run: RunResult) -> None:
     rows = []
     for name, u in run.units.items():
         rows.append({"unit": name, "method": u.settings.method, "experiments": len(u.individual),
-                     "states": u.n_states, "validation fit %": next(iter(u.fit.values()), np.nan),
+                     "states": u.n_states, "simulation fit %": next(iter(u.fit.values()), np.nan),
+                     "one-step fit %": next(iter(u.fit_one_step.values()), np.nan),
                      "merge p-value": None if u.consistency is None else u.consistency["p_value"],
                      "innovation std": None if u.noise is None else float(np.sqrt(u.noise[1][0, 0])),
                      "store version": u.store_version, "reused": u.reused})
-    report.table(rows, caption="Submodels: method, experiments, states, simulation fit on the validation data's "
-                               "boundary signals")
+    report.table(rows, caption="Submodels: method, experiments, states, simulation and one-step-ahead fit on the "
+                               "validation data's boundary signals")
     params = [r for name, u in run.units.items() if isinstance(u.model, PolynomialModel)
               for r in _parameter_rows(name, u.model)]
     if params:

@@ -114,14 +114,15 @@ class RunResult:
         alarms: dict[str, int] = {}
         for a in (self.monitoring.result.alarms if self.monitoring is not None else []):
             alarms[a.group] = alarms.get(a.group, 0) + 1
-        lines = [f"{'submodel':<14} {'method':<9} {'exp':>3} {'states':>6} {'fit %':>7} {'merge p':>8} "
-                 f"{'alarms':>6}  stored"]
+        lines = [f"{'submodel':<14} {'method':<9} {'exp':>3} {'states':>6} {'sim fit %':>9} {'1-step %':>8} "
+                 f"{'merge p':>8} {'alarms':>6}  stored"]
         for name, u in self.units.items():
             fit = next(iter(u.fit.values()), float("nan"))
+            one = next(iter(u.fit_one_step.values()), float("nan"))
             p = "" if u.consistency is None else f"{u.consistency['p_value']:.3f}"
             stored = "" if u.store_version is None else f"v{u.store_version}" + (" (reused)" if u.reused else "")
-            lines.append(f"{name:<14} {u.settings.method:<9} {len(u.individual):>3} {u.n_states:>6} {fit:7.2f} "
-                         f"{p:>8} {alarms.get(name, 0):>6}  {stored}")
+            lines.append(f"{name:<14} {u.settings.method:<9} {len(u.individual):>3} {u.n_states:>6} {fit:9.2f} "
+                         f"{one:8.2f} {p:>8} {alarms.get(name, 0):>6}  {stored}")
         if self.reductions:
             lines.append("")
             lines.append(f"{'group':<8} {'units on':<44} {'states':>11} {'Hinf error':>11} {'relative':>9}")
@@ -379,7 +380,8 @@ def run_workflow(
                                           f"{len(uncertainty.uncertain_units)} uncertain units"))
 
     t = time.perf_counter()
-    reductions = reduce_groups(identified, settings.reduction, client) if settings.reduction.groups else []
+    reductions = (reduce_groups(identified, settings.reduction, client, progress)
+                  if settings.reduction.groups else [])
     timings["reduce"] = time.perf_counter() - t
     say(f"reduced {len(settings.reduction.groups)} groups in {len(reductions)} configurations "
         f"({timings['reduce']:.1f} s)")

@@ -28,6 +28,7 @@ from scipy import optimize
 
 from plantwise.combine import merge
 from plantwise.data import IOData
+from plantwise.data.sources import progress_bar
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
 from plantwise.errors import DataError, FileFormatError, PlantwiseWarning, StabilityError
@@ -149,6 +150,9 @@ class UnitResult:
         Merging's chi-square test (statistic, dof, p_value, consistent).
     fit : dict
         Output -> simulation fit in % on the validation data's boundary signals (filled by validate).
+    fit_one_step : dict
+        Output -> one-step-ahead prediction fit in % there, with the noise model (filled by validate;
+        the telling figure for near-integrating units, whose simulation drifts).
     noise : (K, Sigma) or None
         Innovations form x+ = A x + B u + K e, y = C x + D u + e, Cov(e) = Sigma, in the
         coordinates of the model's realization in the plant (for fault detection).
@@ -164,6 +168,7 @@ class UnitResult:
     singular_values: np.ndarray | None = None
     consistency: dict[str, Any] | None = None
     fit: dict[str, float] = field(default_factory=dict)
+    fit_one_step: dict[str, float] = field(default_factory=dict)
     noise: tuple[np.ndarray, np.ndarray] | None = None
     reused: bool = False
     store_version: int | None = None
@@ -367,7 +372,8 @@ def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Seq
                                   hinf_norm(full), stable, full, reduced)
 
 
-def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None) -> list[ConfigurationReduction]:
+def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None, progress: bool = False
+                  ) -> list[ConfigurationReduction]:
     """Reduce each group of parallel units with respect to the plant, in every configuration.
 
     For each group and each on/off subset of its units (all subsets with at least one
@@ -376,7 +382,8 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None)
     ``order`` states (seed Sec. 2.7, :func:`plantwise.reduce.structured_reduction`);
     every other unit keeps its physical states. With ``settings.outputs`` the plant is
     reduced for those outputs only (the others are dropped from the models compared).
-    With a Dask ``client`` the configurations are reduced as tasks (same results).
+    With a Dask ``client`` the configurations are reduced as tasks (same results);
+    ``progress`` shows a bar over the configurations.
     """
     if settings.outputs is not None:
         plant = plant.copy()
@@ -386,12 +393,21 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None)
     for group, units in settings.groups.items():
         sizes = range(len(units), 0, -1) if settings.configurations == "all" else [len(units)]
         jobs += [(group, units, on) for size in sizes for on in itertools.combinations(units, size)]
-    if client is None:
-        return [reduce_configuration(plant, group, units, on, settings) for group, units, on in jobs]
-    shared = client.scatter(plant, broadcast=True)
-    futures = [client.submit(reduce_configuration, shared, group, units, on, settings, pure=False)
-               for group, units, on in jobs]
-    return client.gather(futures)
+    with progress_bar(len(jobs), progress, unit="configurations") as bar:
+        if client is None:
+            out = []
+            for group, units, on in jobs:
+                out.append(reduce_configuration(plant, group, units, on, settings))
+                bar.update(1)
+            return out
+        from dask.distributed import as_completed
+
+        shared = client.scatter(plant, broadcast=True)
+        futures = [client.submit(reduce_configuration, shared, group, units, on, settings, pure=False)
+                   for group, units, on in jobs]
+        for _ in as_completed(futures):
+            bar.update(1)
+        return client.gather(futures)
 
 
 # ----------------------------------------------------------------------------- validation
@@ -437,7 +453,19 @@ def validate(plant: Plant, data: IOData, units: Mapping[str, UnitResult] | None 
         sys = result.model.to_statespace() if isinstance(result.model, PolynomialModel) else result.model
         y_hat = sys.simulate(local.u)
         result.fit = {o: nrmse_fit(local.y[:, k], y_hat[:, k]) for k, o in enumerate(local.output_names)}
+        if result.noise is not None:
+            y_one = _one_step(sys, result.noise[0], local)
+            result.fit_one_step = {o: nrmse_fit(local.y[:, k], y_one[:, k]) for k, o in enumerate(local.output_names)}
     return Validation(data.name, data.time, measured, simulated, fit)
+
+
+def _one_step(model: StateSpace, K: np.ndarray, data: IOData) -> np.ndarray:
+    """One-step-ahead predictions of the innovations form (A, B, C, D, K) from measured u and y."""
+    A, B, C, D = (np.asarray(M.toarray() if hasattr(M, "toarray") else M) for M in (model.A, model.B, model.C,
+                                                                                  model.D))
+    l = C.shape[0]
+    predictor = StateSpace(A - K @ C, np.hstack([B - K @ D, K]), C, np.hstack([D, np.zeros((l, l))]), Ts=model.Ts)
+    return predictor.simulate(np.hstack([data.u, data.y]))
 
 
 # ----------------------------------------------------------------------------- detection
