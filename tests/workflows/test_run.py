@@ -69,6 +69,14 @@ def test_summary_agrees_with_the_parts(run2):
     assert len(run2.table().splitlines()) == 1 + 11 + 2 + 14 + 2 + 1
 
 
+def test_every_reduced_configuration_is_stored_with_its_error(run2):
+    store = ModelStore(run2.output_dir.parent / "models.db", create=False)
+    for r in run2.reductions:
+        name = f"{r.group}[{'+'.join(r.units_on)}] order {r.order}"
+        _assert_same_model(store.get(name), r.reduced, exact=False)
+        assert f"H-inf error {r.hinf_error:.4g}" in store.versions(name)[-1].note
+
+
 def test_rerun_reuses_every_stored_unit_with_identical_parameters(run2, demo2):
     folder = run2.output_dir.parent
     again = _run(demo2, folder)

@@ -140,7 +140,7 @@ def run(plant_file: Path, data: tuple[Path, ...], validation: Path | None, monit
 @click.option("--seed", default=0, show_default=True, type=int, help="Random seed of the plant and its data.")
 @click.option("--quick", is_flag=True, help="A reduced run: 2 houses, 1500 samples.")
 @_PARALLEL
-@click.option("--progress/--no-progress", default=False, show_default=True, help="Progress bars.")
+@click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bars.")
 def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, parallel: bool, progress: bool) -> None:
     """Simulate the bundled steam network, then run the whole workflow on it and write the report.
 
@@ -321,6 +321,7 @@ def reduce(plant_file: Path, store: str, order: int | None, nominal: bool) -> No
     import dataclasses
 
     from plantwise.store import ModelStore
+    from plantwise.workflows.run import store_reduction
     from plantwise.workflows.steps import reduce_groups
 
     identified, settings, _ = _stored_plant(plant_file, store)
@@ -334,8 +335,7 @@ def reduce(plant_file: Path, store: str, order: int | None, nominal: bool) -> No
     click.echo(f"{'group':<8} {'units on':<44} {'states':>11} {'Hinf error':>11} {'relative':>9}  stored")
     rows = []
     for r in results:
-        name = f"{r.group}[{'+'.join(r.units_on)}] order {r.order}"
-        version = models.put(name, r.reduced, note=f"structured reduction of {r.group}, units on: {r.units_on}")
+        version = store_reduction(models, r)
         click.echo(f"{r.group:<8} {', '.join(r.units_on):<44} {r.states_full:>4} -> {r.states_reduced:<4} "
                    f"{r.hinf_error:11.4g} {r.relative_error:9.4f}  v{version}")
         rows.append({"group": r.group, "units_on": r.units_on, "states_full": r.states_full,

@@ -55,8 +55,8 @@ from plantwise.workflows.steps import (
     validate,
 )
 
-__all__ = ["RunResult", "run_workflow", "unit_key", "store_unit", "check_writable", "RECORD_FILE", "REPORT_FILE",
-           "SUMMARY_FILE"]
+__all__ = ["RunResult", "run_workflow", "unit_key", "store_unit", "store_reduction", "check_writable", "RECORD_FILE",
+           "REPORT_FILE", "SUMMARY_FILE"]
 
 RECORD_FILE = "run.json"
 REPORT_FILE = "report.html"
@@ -264,6 +264,14 @@ def store_unit(store: ModelStore, result: UnitResult, key: str) -> dict[str, int
     return versions
 
 
+def store_reduction(store: ModelStore, reduction: ConfigurationReduction) -> int:
+    """Store a reduced plant-wide model as ``group[unit+unit] order r``; returns its version."""
+    name = f"{reduction.group}[{'+'.join(reduction.units_on)}] order {reduction.order}"
+    return store.put(name, reduction.reduced, note=f"structured reduction of {reduction.group}, units on "
+                                                   f"{', '.join(reduction.units_on)}; H-inf error "
+                                                   f"{reduction.hinf_error:.4g}")
+
+
 # ----------------------------------------------------------------------------- the job
 def run_workflow(
     plant_file: str | Path,
@@ -382,6 +390,9 @@ def run_workflow(
     t = time.perf_counter()
     reductions = (reduce_groups(identified, settings.reduction, client, progress)
                   if settings.reduction.groups else [])
+    if model_store is not None:
+        for r in reductions:
+            store_reduction(model_store, r)
     timings["reduce"] = time.perf_counter() - t
     say(f"reduced {len(settings.reduction.groups)} groups in {len(reductions)} configurations "
         f"({timings['reduce']:.1f} s)")
