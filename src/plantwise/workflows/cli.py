@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -89,7 +90,8 @@ def _workflow(plant_file: Path, data: Sequence[Path], validation: Path | None, m
     _check_store(store)
     with _dask(parallel, scheduler) as client:
         return run_workflow(plant_file, data, validation=validation, monitoring=monitor, store=store,
-                            output_dir=output, client=client, progress=progress, report=write_report,
+                            output_dir=output, client=client, progress=progress and sys.stderr.isatty(),
+                            report=write_report,
                             echo=lambda line: click.echo(f"- {line}", err=True))
 
 
@@ -115,7 +117,8 @@ _RUN_KEYS = ("submodels", "states_full", "configurations", "report", "median_fit
               show_default=True, help="Folder for report.html, summary.json and the run record.")
 @_PARALLEL
 @_SCHEDULER
-@click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bars.")
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Progress bars (shown only when standard error is a terminal).")
 @click.option("--no-report", is_flag=True, help="Skip the HTML report.")
 def run(plant_file: Path, data: tuple[Path, ...], validation: Path | None, monitor: Path | None, store: str,
         output: Path, parallel: bool, scheduler: str | None, progress: bool, no_report: bool) -> None:
@@ -140,7 +143,8 @@ def run(plant_file: Path, data: tuple[Path, ...], validation: Path | None, monit
 @click.option("--seed", default=0, show_default=True, type=int, help="Random seed of the plant and its data.")
 @click.option("--quick", is_flag=True, help="A reduced run: 2 houses, 1500 samples.")
 @_PARALLEL
-@click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bars.")
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Progress bars (shown only when standard error is a terminal).")
 def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, parallel: bool, progress: bool) -> None:
     """Simulate the bundled steam network, then run the whole workflow on it and write the report.
 
