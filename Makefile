@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/plant_assembly.py --quick
 	$(BIN)/python benchmarks/propagate.py --quick
 	$(BIN)/python benchmarks/greybox.py --quick
+	$(BIN)/python benchmarks/workflow.py --quick
 
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet

@@ -207,3 +207,17 @@ def test_fault_is_detected_quickly_in_the_leaking_boiler_with_few_false_alarms(r
     m = start - 50
     k = stats.binom.isf(1e-4, m, monitoring.false_alarm_rate)
     assert early.size <= k, (early.size, k, m)
+
+
+def test_parquet_and_csv_files_of_one_experiment_read_the_same(demo1, tmp_path):
+    from plantwise.workflows import write_demo
+
+    parquet = write_demo(tmp_path, houses=1, seed=0, n_samples=1200, fmt="parquet")
+    plant = read_plant(demo1["plant"])
+    for role in ("step_test", "monitoring"):
+        a, b = read_experiment(demo1[role], plant), read_experiment(parquet[role], plant)
+        assert parquet[role].suffix == ".parquet"
+        assert (a.input_names, a.output_names, a.Ts) == (b.input_names, b.output_names, b.Ts)
+        # CSV keeps 17 significant digits, so the two agree to the last bit of float64
+        np.testing.assert_array_equal(a.u, b.u)
+        np.testing.assert_array_equal(a.y, b.y)
