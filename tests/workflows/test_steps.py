@@ -21,8 +21,6 @@ from plantwise.workflows.steps import (
     identify_unit,
     plant_uncertainty,
     read_experiment,
-    reduce_groups,
-    validate,
 )
 
 sn = importlib.import_module("plantwise.workflows.steam_network")  # the package exports a function of that name

@@ -65,7 +65,7 @@ class MPC:
 
     def control(self, x: np.ndarray, r: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
         """First move of the QP solution at state ``x``, reference ``r``, previous input."""
-        n, m, H = self.A.shape[0], self.B.shape[1], self.horizon
+        m, H = self.B.shape[1], self.horizon
         rhs_move = np.zeros(H * m)
         rhs_move[:m] = np.sqrt(self.rho) * u_prev
         rhs = np.concatenate([np.tile(r, H) - self._phi @ x, rhs_move])

@@ -51,7 +51,6 @@ from plantwise.errors import (
     ExcitationError,
     InsufficientDataError,
     ModelError,
-    NumericalError,
     PlantwiseWarning,
     StabilityError,
 )
