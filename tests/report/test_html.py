@@ -155,3 +155,12 @@ def test_write_into_a_missing_folder_names_the_folder(tmp_path):
 def test_write_returns_the_path_readable_by_others(tmp_path):
     path = Report("t").write(str(tmp_path / "r.html"))
     assert isinstance(path, Path) and path.stat().st_mode & 0o044 == 0o044
+
+
+def test_figures_are_also_written_as_the_same_png_files(tmp_path):
+    report = _report()
+    page = _parse(report.to_html())
+    paths = report.write_figures(tmp_path / "figures")
+    assert [p.name for p in paths] == ["01-order-evidence.png", "02-second.png"]
+    embedded = [base64.b64decode(img["src"].split(",", 1)[1]) for img in page.of("img")]
+    assert [p.read_bytes() for p in paths] == embedded

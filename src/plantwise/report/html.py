@@ -102,7 +102,7 @@ class Report:
         self.subtitle = None if subtitle is None else str(subtitle)
         self._preamble: list[str] = []
         self._sections: list[tuple[str, str, list[str]]] = []
-        self._n_figures = 0
+        self._images: list[tuple[str, bytes]] = []
 
     def _body(self) -> list[str]:
         return self._sections[-1][2] if self._sections else self._preamble
@@ -177,9 +177,9 @@ class Report:
         pyplot = sys.modules.get("matplotlib.pyplot")
         if pyplot is not None:  # a figure made with pyplot stays in its registry until closed
             pyplot.close(fig)
-        self._n_figures += 1
+        text = alt or caption or f"Figure {len(self._images) + 1}"
+        self._images.append((f"{len(self._images) + 1:02d}-{_slug(text)[:60]}.png", buffer.getvalue()))
         uri = "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
-        text = alt or caption or f"Figure {self._n_figures}"
         cap = "" if caption is None else f"<figcaption>{html.escape(str(caption))}</figcaption>"
         self._body().append(f'<figure><img src="{uri}" alt="{html.escape(str(text))}">{cap}</figure>')
 
@@ -200,6 +200,16 @@ class Report:
             "<main>\n" + "\n".join(self._preamble) + f"\n{sections}\n</main>\n"
             f"<footer>Written by plantwise {__version__}.</footer>\n</body>\n</html>\n"
         )
+
+    def write_figures(self, folder: str | os.PathLike[str]) -> list[Path]:
+        """Write every figure of the page as its own PNG file (``01-<alt text>.png``, ...) into ``folder``."""
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for name, png in self._images:
+            (out / name).write_bytes(png)
+            paths.append(out / name)
+        return paths
 
     def write(self, path: str | os.PathLike[str]) -> Path:
         """Write the page to ``path`` atomically and return the path.

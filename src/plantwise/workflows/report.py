@@ -89,7 +89,9 @@ def _identification(report: Report, run: RunResult) -> None:
             report.figure(figures.singular_values(u.singular_values, order=u.n_states, title=name),
                           caption=f"{name}: subspace singular values, order {u.n_states} chosen",
                           alt=f"singular values of {name}")
-    merged = [n for n, u in run.units.items() if len(u.individual) > 1][:MAX_UNIT_FIGURES // 2]
+    # merges proper (ARX, with a consistency test) first, then pooled subspace/P4SID estimates
+    merged = sorted((n for n, u in run.units.items() if len(u.individual) > 1),
+                    key=lambda n: run.units[n].consistency is None)[:MAX_UNIT_FIGURES // 2]
     if merged:
         report.section("Merged and individual models", "Each experiment's estimate and the model used in the plant.")
         for name in merged:
@@ -174,10 +176,16 @@ def _provenance(report: Report, run: RunResult) -> None:
         report.paragraph(f"Models are stored in {run.store_url} (plantwise store ls --store ...).")
 
 
-def write_report(run: RunResult, path: str | Path) -> Path:
-    """Write the run's report page to ``path`` (atomically) and return the path."""
+def write_report(run: RunResult, path: str | Path, figures_dir: str | Path | None = None) -> Path:
+    """Write the run's report page to ``path`` (atomically) and return the path.
+
+    With ``figures_dir`` every figure of the page is also written there as a PNG file.
+    """
     report = Report(f"plantwise run: {run.identified.name}", subtitle=str(run.plant_file))
     for part in (_summary, _structure, _identification, _uncertainty, _reduction, _validation, _monitoring,
                  _provenance):
         part(report, run)
-    return report.write(path)
+    written = report.write(path)
+    if figures_dir is not None:
+        report.write_figures(figures_dir)
+    return written

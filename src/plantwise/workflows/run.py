@@ -60,6 +60,7 @@ __all__ = ["RunResult", "run_workflow", "unit_key", "store_unit", "store_reducti
 
 RECORD_FILE = "run.json"
 REPORT_FILE = "report.html"
+FIGURES_DIR = "figures"
 SUMMARY_FILE = "summary.json"
 _RECORD_VERSION = 1
 
@@ -305,7 +306,8 @@ def run_workflow(
     store : path or URL, optional
         Model store (SQLite file or SQLAlchemy URL); None stores nothing and reuses nothing.
     output_dir : path
-        Folder for ``run.json``, ``summary.json`` and ``report.html``.
+        Folder for ``run.json``, ``summary.json``, ``report.html`` and its figures as PNG
+        files in ``figures/``.
     client : dask.distributed.Client, optional
         Identify the units and reduce the configurations as Dask tasks (same models as the
         serial run).
@@ -422,7 +424,7 @@ def run_workflow(
         from plantwise.workflows.report import write_report
 
         t = time.perf_counter()
-        result.report = write_report(result, out / REPORT_FILE)
+        result.report = write_report(result, out / REPORT_FILE, figures_dir=out / FIGURES_DIR)
         timings["report"] = time.perf_counter() - t
         say(f"report written to {result.report}")
     _write_json(out / SUMMARY_FILE, {**result.summary(), "python": platform.python_version()})
