@@ -5,34 +5,19 @@ Skipped when Playwright or Chromium is missing, unless PLANTWISE_REQUIRE_BROWSER
 
 from __future__ import annotations
 
-import importlib.util
-import os
-
 import numpy as np
 import pytest
+from support.browser import PNG_SIGNATURE, require_browser
 
 from plantwise.errors import MissingDependencyError
 from plantwise.models import StateSpace
-from plantwise.report import Report, figures, find_chromium, render_check
+from plantwise.report import Report, figures, render_check
 from plantwise.workflows import boiler_house
-
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture
 def browser() -> None:
-    reason = None
-    if importlib.util.find_spec("playwright") is None:
-        reason = "playwright is not installed (pip install 'plantwise[test]')"
-    else:
-        try:
-            find_chromium()
-        except MissingDependencyError as exc:
-            reason = str(exc)
-    if reason is not None:
-        if os.environ.get("PLANTWISE_REQUIRE_BROWSER") == "1":
-            pytest.fail(f"PLANTWISE_REQUIRE_BROWSER=1 but {reason}")
-        pytest.skip(reason)
+    require_browser()
 
 
 def test_report_renders_every_image_without_console_errors(browser, tmp_path):

@@ -5,36 +5,20 @@ Skipped when Playwright or Chromium is missing, unless PLANTWISE_REQUIRE_BROWSER
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import os
 import re
 
 import pytest
 from click.testing import CliRunner
-
-from plantwise.cli import cli
-from plantwise.errors import MissingDependencyError
-from plantwise.report import find_chromium
+from support.browser import PNG_SIGNATURE, require_browser
 from support.workflow_demo import copy_demo
 
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+from plantwise.cli import cli
 
 
 @pytest.fixture
 def browser() -> None:
-    reason = None
-    if importlib.util.find_spec("playwright") is None:
-        reason = "playwright is not installed (pip install 'plantwise[test]')"
-    else:
-        try:
-            find_chromium()
-        except MissingDependencyError as exc:
-            reason = str(exc)
-    if reason is not None:
-        if os.environ.get("PLANTWISE_REQUIRE_BROWSER") == "1":
-            pytest.fail(f"PLANTWISE_REQUIRE_BROWSER=1 but {reason}")
-        pytest.skip(reason)
+    require_browser()
 
 
 def test_report_command_renders_every_figure_without_console_errors(browser, demo1, tmp_path):
