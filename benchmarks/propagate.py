@@ -154,7 +154,9 @@ def conditioning(plant: Plant, prop) -> dict:
     """DC gain N(1)/D(1) of the mean (simple) coefficients against the state-space global model.
 
     A degree-40 polynomial with clustered poles loses most float64 digits near z = 1 when it is
-    held as coefficients: this measures that loss (it does not affect the moments themselves).
+    held as coefficients: this measures that loss (it does not affect the moments themselves),
+    beside ``UncertainTransferFunction.dcgain()``, which takes N(1), D(1) from the factors
+    evaluated at z = 1 and keeps the digits.
     """
     reference = np.asarray(plant.global_model().dcgain(), dtype=float)
     outputs, inputs = list(plant.outputs), list(plant.inputs)
@@ -163,8 +165,10 @@ def conditioning(plant: Plant, prop) -> dict:
         tf = prop.simple[key]
         exact = float(reference[outputs.index(key[1]), inputs.index(key[0])])
         from_coefficients = float(tf.num.sum() / tf.den.sum())
+        at_one = float(tf.at_one[0][0] / tf.at_one[0][1])
         out["/".join(key)] = {"dcgain_state_space": exact, "dcgain_from_coefficients": from_coefficients,
                               "rel_error": abs(from_coefficients - exact) / abs(exact),
+                              "dcgain_at_one": at_one, "rel_error_at_one": abs(at_one - exact) / abs(exact),
                               "max_abs_den_coefficient": float(np.max(np.abs(tf.den))),
                               "den_at_1": float(tf.den.sum())}
     return out
@@ -262,7 +266,8 @@ def main(argv: list[str] | None = None) -> dict:
     for key, c in cond.items():
         print(f"  {key}: DC gain from the mean coefficients {c['dcgain_from_coefficients']:.6g} vs state space "
               f"{c['dcgain_state_space']:.6g} (rel. error {c['rel_error']:.1e}; max |den coef| "
-              f"{c['max_abs_den_coefficient']:.3g}, D(1) = {c['den_at_1']:.3g})")
+              f"{c['max_abs_den_coefficient']:.3g}, D(1) = {c['den_at_1']:.3g}); from the factors at z = 1 "
+              f"{c['dcgain_at_one']:.6g} (rel. error {c['rel_error_at_one']:.1e})")
     print(f"  wrote {path} and {figure}")
     print(json.dumps(result))
     return result

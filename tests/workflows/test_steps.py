@@ -4,7 +4,6 @@ plant uncertainty and fault detection."""
 from __future__ import annotations
 
 import importlib
-import warnings
 
 import numpy as np
 import pandas as pd
@@ -12,7 +11,6 @@ import pytest
 from scipy import signal, stats
 
 from plantwise.combine import propagate
-from plantwise.errors import PlantwiseWarning
 from plantwise.plant import read_plant
 from plantwise.workflows.settings import UnitSettings
 from plantwise.workflows.steps import (
@@ -175,18 +173,17 @@ def test_monte_carlo_spread_matches_exact_propagation_at_the_nyquist_frequency(s
         assert abs(np.mean(h.real) - mean) < 4 * std / np.sqrt(draws) + 0.01 * abs(mean), (w, z)
 
 
-@pytest.mark.xfail(strict=True, reason="plantwise.combine: UncertainTransferFunction.dcgain() sums coefficients "
-                   "whose covariance is known to ~1e-12 while Var D(1) ~ 3e-16 (D(1) ~ 1.6e-7, |d_k| up to 53): "
-                   "for the one-house plant its std is ~130 against a Monte Carlo 0.46 (FF_h1b1 -> h1_boiler1_SF)")
 def test_monte_carlo_dc_gain_spread_matches_exact_propagation(spread1):
+    # D(1) ~ 1.6e-7 against coefficients up to 53 on FF_h1b1 -> h1_boiler1_SF: the moments of N(1), D(1)
+    # must be taken of the polynomials evaluated at z = 1 (summing the coefficient covariance gave a std
+    # of ~130 against the Monte Carlo 0.46). PlantwiseWarning is an error here: no "lost digits" warning.
     mc, exact = spread1
     for w, z in CHANNELS:
         i, j = mc.outputs.index(z), mc.inputs.index(w)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", PlantwiseWarning)  # "D(1) ... has lost most of its digits"
-            mean, var = exact.proper[(w, z)].dcgain()  # (mean, variance)
+        mean, var = exact.proper[(w, z)].dcgain()  # (mean, variance)
         std = np.sqrt(var)
         assert abs(mc.dcgain_std[i, j] - std) < 4 * std / np.sqrt(2 * (mc.draws - 1)) + 0.02 * std, (w, z)
+        assert abs(mc.dcgain_mean[i, j] - mean) < 4 * std / np.sqrt(mc.draws) + 0.01 * abs(mean), (w, z)
 
 
 def test_fault_is_detected_quickly_in_the_leaking_boiler_with_few_false_alarms(run2, demo2):

@@ -285,6 +285,8 @@ class UncertainTransferFunction:
     Ts: float
     input_name: str = "u"
     output_name: str = "y"
+    at_one: tuple[np.ndarray, np.ndarray] | None = None
+    """Mean (2,) and covariance (2, 2) of (N(1), D(1)) computed as such (see :meth:`dcgain`)."""
 
     @property
     def num_std(self) -> np.ndarray:
@@ -345,14 +347,26 @@ class UncertainTransferFunction:
         return s, np.sqrt(np.maximum(var, 0.0))
 
     def dcgain(self) -> tuple[float, float]:
-        """Mean (second order) and variance (first order) of N(1) / D(1)."""
-        j = np.r_[np.ones(self.num.size), np.zeros(self.den.size)]
-        k = np.r_[np.zeros(self.num.size), np.ones(self.den.size)]
-        mn, md = float(self.num.sum()), float(self.den.sum())
-        var_n, var_d, cov_nd = j @ self.covariance @ j, k @ self.covariance @ k, j @ self.covariance @ k
+        """Mean (second order) and variance (first order) of N(1) / D(1).
+
+        From :func:`propagate` the moments of N(1) and D(1) are those of the polynomials
+        evaluated at z = 1 before taking expectations (``at_one``), which keeps their digits
+        when D(1) is small against the coefficients (slow poles of a high-order channel); sums
+        of the coefficient moments would lose them to cancellation. Otherwise (a transfer
+        function built by hand) the coefficient sums are used, with a warning when D(1) has
+        lost its digits.
+        """
+        if self.at_one is not None:
+            (mn, md), C = self.at_one
+            var_n, var_d, cov_nd = C[0, 0], C[1, 1], C[0, 1]
+        else:
+            j = np.r_[np.ones(self.num.size), np.zeros(self.den.size)]
+            k = np.r_[np.zeros(self.num.size), np.ones(self.den.size)]
+            mn, md = float(self.num.sum()), float(self.den.sum())
+            var_n, var_d, cov_nd = j @ self.covariance @ j, k @ self.covariance @ k, j @ self.covariance @ k
         if md == 0:
             raise ModelError("the mean denominator vanishes at z = 1: the DC gain is infinite (integrator).")
-        if abs(md) < 1e-8 * np.sum(np.abs(self.den)):
+        if self.at_one is None and abs(md) < 1e-8 * np.sum(np.abs(self.den)):
             warnings.warn(
                 f"D(1) = {md:.3g} is the sum of coefficients up to {np.max(np.abs(self.den)):.3g}: the DC gain from "
                 "the coefficients has lost most of its digits (high-order channel); use the plant's state-space "
@@ -519,9 +533,17 @@ def _channel(w: str, z: str, units: list[_Unit], u_index: Mapping[str, int], out
     return _Channel(w, z, tuple(units), num, den, constant if deterministic and constant != 0 else 1.0)
 
 
-def _tf(channel: _Channel, num: np.ndarray, den: np.ndarray, cov: np.ndarray, Ts: float) -> UncertainTransferFunction:
+def _tf(channel: _Channel, num: np.ndarray, den: np.ndarray, cov: np.ndarray, Ts: float,
+        at_one: tuple[np.ndarray, np.ndarray]) -> UncertainTransferFunction:
     s = channel.scale
-    return UncertainTransferFunction(num / s, den / s, cov / s**2, Ts, channel.input, channel.output)
+    return UncertainTransferFunction(num / s, den / s, cov / s**2, Ts, channel.input, channel.output,
+                                     (at_one[0] / s, at_one[1] / s**2))
+
+
+def _at_one(poly: _Polynomial) -> _Polynomial:
+    """The polynomial evaluated at q^-1 = 1: every affine factor replaced by the sum of its coefficients."""
+    entries = tuple({c: T.sum(axis=0, keepdims=True) for c, T in row.items()} for row in poly.entries)
+    return _Polynomial(poly.kappa, poly.factors, entries)
 
 
 def propagate(plant: Any, cross_covariances: Mapping[tuple[str, str], Any] | None = None) -> Propagation:
@@ -565,15 +587,21 @@ def propagate(plant: Any, cross_covariances: Mapping[tuple[str, str], Any] | Non
                            [cross.T, _second_moment(ch.den, ch.den, joint)]])
         mean = np.r_[m_num, m_den]
         cov = second - np.outer(mean, mean)
-        proper[(ch.input, ch.output)] = _tf(ch, m_num, m_den, (cov + cov.T) / 2, spec.Ts)
+        n1, d1 = _at_one(ch.num), _at_one(ch.den)
+        mean_1 = np.r_[_mean(n1, joint), _mean(d1, joint)]
+        second_1 = np.array([[_second_moment(a, b, joint)[0, 0] for b in (n1, d1)] for a in (n1, d1)])
+        proper[(ch.input, ch.output)] = _tf(ch, m_num, m_den, (cov + cov.T) / 2, spec.Ts,
+                                            (mean_1, second_1 - np.outer(mean_1, mean_1)))
         x = [np.r_[1.0, u.mean][None, :] for u in ch.units]
         s_num, s_den = _evaluate(ch.num, x)[0], _evaluate(ch.den, x)[0]
         J = np.vstack([_jacobian(ch.num, ch.units), _jacobian(ch.den, ch.units)])
+        J1 = np.vstack([_jacobian(n1, ch.units), _jacobian(d1, ch.units)])
         units = ch.units
         sub = np.block([[_block(spec.covariances, a.name, b.name, a.mean.size, b.mean.size) for b in units]
                         for a in units]) if units else np.zeros((0, 0))
         lin = J @ sub @ J.T
-        simple[(ch.input, ch.output)] = _tf(ch, s_num, s_den, (lin + lin.T) / 2, spec.Ts)
+        simple[(ch.input, ch.output)] = _tf(ch, s_num, s_den, (lin + lin.T) / 2, spec.Ts,
+                                            (np.r_[_evaluate(n1, x)[0], _evaluate(d1, x)[0]], J1 @ sub @ J1.T))
     return Propagation(proper, simple, tuple((c.input, c.output) for c in spec.channels))
 
 
