@@ -245,7 +245,7 @@ def print_table(rows: list[dict]) -> None:
 
 
 def print_r1(rows: list[dict]) -> None:
-    print(f"r = 1 diagnostics: d SF_total/d p at DC of the reduced group (0 for the full boilers), slowest pole")
+    print("r = 1 diagnostics: d SF_total/d p at DC of the reduced group (0 for the full boilers), slowest pole")
     print(f"{'boilers on':<11}{'full pole':>10}  " + "".join(f"{LABELS[m]:>30}" for m in METHODS[:-1]))
     for row in rows:
         if row["r"] != 1:

@@ -146,7 +146,7 @@ def test_interrupted_run_keeps_exactly_the_finished_units_and_the_next_run_reuse
     for name in store.names():
         store.get(name)
     record = json.loads((tmp_path / "out" / "run.json").read_text())
-    assert record["version"] == 1 and list(record["units"]) == done
+    assert record["version"] == 2 and list(record["units"]) == done
     assert not (tmp_path / "out" / "report.html").exists() and not (tmp_path / "out" / "summary.json").exists()
     assert not list((tmp_path / "out").glob(".*tmp"))
 

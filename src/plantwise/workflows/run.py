@@ -9,11 +9,12 @@ detection on a monitoring segment, stores every model with provenance in a
 :class:`plantwise.store.ModelStore`, and writes the HTML report.
 
 Reruns reuse a unit's stored models when its boundary data (fingerprints) and
-settings are unchanged: the run record ``run.json`` in the output folder keeps,
-per unit, that key, the store versions and the figures that are not models
-(merge test, noise model, singular values). The record is rewritten atomically
-after each unit, and every store write is a transaction, so an interrupted run
-(Ctrl-C) leaves both consistent and the next run continues where it stopped.
+settings are unchanged: the store's version notes carry that key, and the run
+record ``run.json`` in the output folder keeps, per unit and key, the figures
+that are not models (merge test, noise model, singular values). The record is
+rewritten atomically after each unit, and every store write is a transaction,
+so an interrupted run (Ctrl-C) leaves both consistent and the next run
+continues where it stopped.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ RECORD_FILE = "run.json"
 REPORT_FILE = "report.html"
 FIGURES_DIR = "figures"
 SUMMARY_FILE = "summary.json"
-_RECORD_VERSION = 1
+_RECORD_VERSION = 2
 
 
 @dataclass
@@ -179,7 +180,12 @@ def _write_json(path: Path, doc: Any) -> None:
 
 
 class _Record:
-    """The run record: per unit the reuse key, store versions and non-model figures."""
+    """The run record: per unit and reuse key, the figures the store does not keep.
+
+    The models themselves are found in the store by the key in their version notes
+    (:func:`store_unit`); the record spares recomputing the merge test and the noise model
+    and keeps the subspace singular values. A missing or unreadable record costs only that.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -190,82 +196,80 @@ class _Record:
                 if doc.get("version") == _RECORD_VERSION:
                     self.units = dict(doc.get("units", {}))
             except (OSError, ValueError, AttributeError):
-                self.units = {}  # an unreadable record only costs the reuse
+                self.units = {}
 
-    def save(self) -> None:
-        _write_json(self.path, {"version": _RECORD_VERSION, "units": self.units})
-
-    def reuse(self, store: ModelStore | None, name: str, key: str, settings: Any) -> UnitResult | None:
+    def figures(self, name: str, key: str) -> dict[str, Any] | None:
         entry = self.units.get(name)
-        if store is None or entry is None or entry.get("key") != key:
-            return None
-        try:
-            model = store.get(name, entry["version"])
-            individual = {exp: store.get(f"{name}@{exp}", v) for exp, v in entry["individual"].items()}
-        except (StoreError, KeyError):
-            return None
-        noise = None if entry.get("noise") is None else (np.array(entry["noise"][0]), np.array(entry["noise"][1]))
-        sv = None if entry.get("singular_values") is None else np.array(entry["singular_values"])
-        return UnitResult(name, settings, model, individual, sv, entry.get("consistency"), noise=noise,
-                          reused=True, store_version=entry["version"])
+        return entry if entry is not None and entry.get("key") == key else None
 
-    def keep(self, name: str, key: str, result: UnitResult, individual_versions: Mapping[str, int]) -> None:
+    def keep(self, name: str, key: str, result: UnitResult) -> None:
         self.units[name] = {
             "key": key,
-            "version": result.store_version,
-            "individual": dict(individual_versions),
             "consistency": result.consistency,
             "noise": None if result.noise is None else [result.noise[0].tolist(), result.noise[1].tolist()],
             "singular_values": None if result.singular_values is None else result.singular_values.tolist(),
         }
-        self.save()
+        _write_json(self.path, {"version": _RECORD_VERSION, "units": self.units})
 
 
-def _from_store(store: ModelStore | None, name: str, key: str, settings: Any, local: Sequence[IOData]
-                ) -> tuple[UnitResult, dict[str, int]] | None:
-    """A unit that ``plantwise identify`` stored under the same key (in its version notes), without a run record.
+def _stored_versions(store: ModelStore, name: str, key: str, experiments: Sequence[str]
+                     ) -> tuple[int, dict[str, int]] | None:
+    """Latest versions of ``name`` and of every ``name@experiment`` stored under ``key``, or None."""
+    prefix = f"plantwise run {key}: "
+    names = set(store.names())
+    wanted = {exp: f"{prefix}experiment {exp}" for exp in experiments}
+    found = {exp: [v.version for v in store.versions(f"{name}@{exp}") if v.note == note]
+             for exp, note in wanted.items() if f"{name}@{exp}" in names}
+    mine = [v.version for v in store.versions(name) if v.note.startswith(prefix)] if name in names else []
+    if not mine or len(found) < len(wanted) or not all(found.values()):
+        return None
+    return mine[-1], {exp: v[-1] for exp, v in found.items()}
 
-    The figures the store does not keep are recomputed: the noise model, and the merge test
-    of ARX units (:func:`plantwise.combine.merge` is deterministic); subspace singular values are lost.
+
+def _reuse(store: ModelStore | None, record: _Record, name: str, key: str, settings: Any,
+           local: Sequence[IOData]) -> UnitResult | None:
+    """The unit as stored under ``key`` (by a run or by ``plantwise identify``), or None.
+
+    Figures missing from the record are recomputed: the merge test of ARX units
+    (:func:`plantwise.combine.merge` is deterministic) and the noise model; subspace
+    singular values are then lost.
     """
     if store is None:
         return None
-    prefix = f"plantwise run {key}: "
     try:
-        names = set(store.names())
-        if name not in names:
+        versions = _stored_versions(store, name, key, [d.name for d in local])
+        if versions is None:
             return None
-        mine = [v.version for v in store.versions(name) if v.note.startswith(prefix)]
-        individual, versions = {}, {}
-        for data in local:
-            exp = f"{name}@{data.name}"
-            found = [v.version for v in store.versions(exp) if v.note == f"{prefix}experiment {data.name}"] \
-                if exp in names else []
-            if not found:
-                return None
-            versions[data.name] = found[-1]
-            individual[data.name] = store.get(exp, found[-1])
-        if not mine:
-            return None
-        model = store.get(name, mine[-1])
-    except (StoreError, KeyError):
+        model = store.get(name, versions[0])
+        individual = {exp: store.get(f"{name}@{exp}", v) for exp, v in versions[1].items()}
+    except StoreError:
         return None
-    consistency = None
-    if settings.method == "arx" and len(individual) > 1:
-        consistency = merge_estimates(list(individual.values()))[1]
-    result = UnitResult(name, settings, model, individual, None, consistency, noise=noise_model(model, local),
-                        reused=True, store_version=mine[-1])
-    return result, versions
+    cached = record.figures(name, key)
+    if cached is not None:
+        noise = None if cached["noise"] is None else (np.array(cached["noise"][0]), np.array(cached["noise"][1]))
+        sv = None if cached["singular_values"] is None else np.array(cached["singular_values"])
+        consistency = cached["consistency"]
+    else:
+        noise, sv = noise_model(model, local), None
+        consistency = merge_estimates(list(individual.values()))[1] \
+            if settings.method == "arx" and len(individual) > 1 else None
+    result = UnitResult(name, settings, model, individual, sv, consistency, noise=noise, reused=True,
+                        store_version=versions[0])
+    if cached is None:
+        record.keep(name, key, result)
+    return result
 
 
-def store_unit(store: ModelStore, result: UnitResult, key: str) -> dict[str, int]:
-    """Store a unit's per-experiment models as ``unit@experiment`` and its plant model as ``unit``."""
-    versions = {exp: store.put(f"{result.name}@{exp}", model, note=f"plantwise run {key}: experiment {exp}")
-                for exp, model in result.individual.items()}
+def store_unit(store: ModelStore, result: UnitResult, key: str) -> None:
+    """Store a unit's per-experiment models as ``unit@experiment`` and its plant model as ``unit``.
+
+    The notes carry the reuse key (:func:`unit_key`), by which a later run finds them.
+    """
+    for exp, model in result.individual.items():
+        store.put(f"{result.name}@{exp}", model, note=f"plantwise run {key}: experiment {exp}")
     how = "merged" if len(result.individual) > 1 else "identified"
     result.store_version = store.put(result.name, result.model,
                                      note=f"plantwise run {key}: {how} from {', '.join(result.individual)}")
-    return versions
 
 
 def store_reduction(store: ModelStore, reduction: ConfigurationReduction) -> int:
@@ -361,12 +365,7 @@ def run_workflow(
     for name, unit_settings in settings.identification.items():
         local = [boundary_data(plant, d, name) for d in experiments.values()]
         key = unit_key(name, unit_settings, local)
-        reused = record.reuse(model_store, name, key, unit_settings)
-        if reused is None:  # stored by `plantwise identify` (no run record yet)
-            found = _from_store(model_store, name, key, unit_settings, local)
-            if found is not None:
-                reused = found[0]
-                record.keep(name, key, reused, found[1])
+        reused = _reuse(model_store, record, name, key, unit_settings, local)
         if reused is not None:
             units[name] = reused
         else:
@@ -374,8 +373,8 @@ def run_workflow(
     with progress_bar(len(todo), progress, unit="units") as bar:
         for name, result in _identify(todo, client, bar):
             if model_store is not None:
-                versions = store_unit(model_store, result, todo[name][2])
-                record.keep(name, todo[name][2], result, versions)
+                store_unit(model_store, result, todo[name][2])
+                record.keep(name, todo[name][2], result)
             units[name] = result
     units = {name: units[name] for name in settings.identification}
     timings["identify"] = time.perf_counter() - t

@@ -234,9 +234,10 @@ def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, 
 
     def residuals(k: np.ndarray) -> np.ndarray:
         K = k.reshape(n, l)
-        predictor = StateSpace(A - K @ C, K, -C, np.eye(l), Ts=model.Ts)
-        if np.max(np.abs(np.linalg.eigvals(A - K @ C)), initial=0.0) >= 1.0:
+        F = A - K @ C
+        if np.max(np.abs(np.linalg.eigvals(F)), initial=0.0) >= 1.0:  # an unstable predictor: reject
             return np.concatenate([np.full(v.size, 1e6) for v in errors])
+        predictor = StateSpace(F, K, -C, np.eye(l), Ts=model.Ts)
         return np.concatenate([predictor.simulate(v).ravel() for v in errors])
 
     if n == 0:
@@ -280,8 +281,8 @@ def assemble(plant: Plant, units: Mapping[str, UnitResult]) -> Plant:
 class PlantUncertainty:
     """Monte Carlo spread of the plant-wide model from the units' parameter covariances.
 
-    ``dcgain_mean``/``dcgain_std``: (outputs x inputs); ``omega`` and ``response`` (draws,
-    n_omega, outputs, inputs) of the channels in ``channels`` for confidence bands;
+    ``dcgain_mean``/``dcgain_std``: (outputs x inputs); ``omega`` and ``response`` (stable draws,
+    n_omega, outputs, inputs) of every channel, for confidence bands;
     ``stable_fraction``: draws whose plant-wide model is stable; ``uncertain_units``: the
     units drawn (the others have no covariance and stay at their estimate).
     """
