@@ -9,10 +9,13 @@ Both passes read any chunk source of :mod:`plantwise.data.sources` and run seria
 on a Dask cluster (``client=``, ``scheduler=``, ``parallel=True``).
 """
 
+from plantwise.linalg.execution import Execution, as_execution
 from plantwise.linalg.gram import GramResult, block_toeplitz, hankel_edge_terms, hankel_gram, lagged_correlations
 from plantwise.linalg.tsqr import hankel_r_factor
 
 __all__ = [
+    "Execution",
+    "as_execution",
     "GramResult",
     "hankel_gram",
     "hankel_r_factor",

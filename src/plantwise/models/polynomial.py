@@ -418,6 +418,10 @@ class PolynomialModel:
             provenance=provenance,
         )
 
+    def with_provenance(self, provenance: Provenance | None) -> PolynomialModel:
+        """Return a copy that records ``provenance`` (how the model was estimated)."""
+        return self._rebuild(provenance=provenance)
+
     def with_names(self, input_names: Sequence[str] | None = None, output_name: str | None = None) -> PolynomialModel:
         """Return the model with new signal names."""
         return self._rebuild(

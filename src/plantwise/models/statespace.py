@@ -398,6 +398,10 @@ class StateSpace:
             name=self._name if name is _KEEP else name,
         )
 
+    def with_provenance(self, provenance: Provenance | None) -> StateSpace:
+        """Return a copy that records ``provenance`` (how the model was estimated)."""
+        return self._replace(provenance=provenance)
+
     def _replace(self, **changes: Any) -> StateSpace:
         kwargs: dict[str, Any] = {
             "A": self._A, "B": self._B, "C": self._C, "D": self._D, "Ts": self._Ts,
