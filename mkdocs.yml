@@ -34,6 +34,7 @@ nav:
   - Home: index.md
   - Workflow: workflow.md
   - Command line: cli.md
+  - Architecture: architecture.md
   - Capabilities:
       - "Foundation: data, models, least squares": foundation.md
       - Subspace identification at plant scale: subspace.md

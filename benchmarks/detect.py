@@ -15,8 +15,9 @@ per 10^4 samples. The plant-wide Kalman filter is left out (a dense 2000-state f
 costs 4 x 10^6 flops a sample; it is timed on the boiler house in the example).
 
 Writes ``<output>/detect.json`` (default ``benchmarks/results``; ``detect_quick.json``
-with ``--quick``) and a bar chart under ``<output>/detect/``; the last line printed is
-one JSON object with ``units``, ``samples``, ``setup_s``, ``run_s``,
+with ``--quick``) and a bar chart under ``<output>/detect/``.
+
+Last line printed: one JSON object with ``units``, ``samples``, ``setup_s``, ``run_s``,
 ``samples_per_second``, ``residual_samples_per_second`` and ``alarms_per_1e4``.
 
 Usage::
@@ -27,22 +28,20 @@ Usage::
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import platform
+import time
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from plantwise.detect import ChiSquareTest, CusumTest, Detector, GLRVarianceTest, unit_residuals  # noqa: E402
-from plantwise.models import StateSpace  # noqa: E402
-from plantwise.plant import Plant  # noqa: E402
+from plantwise.detect import ChiSquareTest, CusumTest, Detector, GLRVarianceTest, unit_residuals
+from plantwise.models import StateSpace
+from plantwise.plant import Plant
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 NOISE = 0.01
 RATE = 1e-3
@@ -69,11 +68,9 @@ def record(plant: Plant, samples: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^4 samples")
+    parser = ScriptParser(__doc__, __file__, quick="10^4 samples")
     parser.add_argument("--units", type=int, default=1000)
     parser.add_argument("--samples", type=int, default=None)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results")
     args = parser.parse_args()
     samples = args.samples or (10_000 if args.quick else 100_000)
     rng = np.random.default_rng(0)
@@ -116,30 +113,23 @@ def main() -> None:
         "python": platform.python_version(),
         "machine": platform.machine(),
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     name = "detect_quick.json" if args.quick else "detect.json"
     (args.output / name).write_text(json.dumps(record_doc, indent=1) + "\n", encoding="utf-8")
     try:
-        import matplotlib
+        plt = pyplot()
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        folder = args.output / "detect"
-        folder.mkdir(exist_ok=True)
         fig, ax = plt.subplots(figsize=(5, 3))
         ax.bar(["residuals only", "residuals + tests"], [filter_rate, samples / run])
         ax.set_ylabel("samples / s")
         ax.set_title(f"{args.units} submodels")
         fig.tight_layout()
-        fig.savefig(folder / ("throughput_quick.png" if args.quick else "throughput.png"), dpi=120)
-        plt.close(fig)
+        save_figure(fig, args.output / "detect" / ("throughput_quick.png" if args.quick else "throughput.png"))
     except ImportError:
         pass
     print(f"{args.units} submodels, {samples} samples: set-up {setup:.2f} s, run {run:.2f} s "
           f"({samples / run:.0f} samples/s; residual filter alone {filter_rate:.0f} samples/s), "
           f"{alarms} alarms ({summary['alarms_per_1e4']} per 10^4, requested {1e4 * RATE:g})")
-    print(json.dumps(summary))
+    print_headline(summary)
 
 
 if __name__ == "__main__":

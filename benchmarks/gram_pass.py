@@ -9,9 +9,11 @@ GEMM (q x N) (N x 2iq). The "BLAS floor" is the time of one square GEMM
 ``ratio`` = gram time / floor. Each time is the best of a few repeats; the
 1-minute load average is recorded, since other work on the machine slows both.
 
-Writes ``<output>/gram_pass.json`` (``gram_pass_quick.json`` with ``--quick``) and
-prints, as its last line, one JSON object with the keys ``n``, ``gram_s``,
-``blas_floor_s`` and ``ratio``.
+Writes ``<output>/gram_pass.json`` (``gram_pass_quick.json`` with ``--quick``).
+
+Last line printed: one JSON object with ``n``, ``gram_s``, ``blas_floor_s``, ``ratio``,
+``n_inputs``, ``n_outputs``, ``horizon``, ``flops``, ``gram_gflops``, ``floor_gemm_side``,
+``load_average_1min``, ``machine`` and ``cpus``.
 
 Usage::
 
@@ -21,17 +23,17 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
+from plantwise.data import as_chunk_source
 from plantwise.linalg import hankel_gram
+from plantwise.scripting import ScriptParser, print_headline
 
 N_INPUTS = N_OUTPUTS = 10
 HORIZON = 20
@@ -48,10 +50,8 @@ def best_time(run: Callable[[], object], repeats: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="N = 10^5 instead of 10^6")
+    parser = ScriptParser(__doc__, __file__, quick="N = 10^5 instead of 10^6")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results")
     args = parser.parse_args()
 
     n = 10**5 if args.quick else 10**6
@@ -63,8 +63,8 @@ def main() -> None:
     side = round((flops / 2) ** (1 / 3))
     a, b = rng.standard_normal((side, side)), rng.standard_normal((side, side))
 
-    hankel_gram((y[:1000], u[:1000]), HORIZON)  # warm-up: imports, BLAS threads
-    gram_s = best_time(lambda: hankel_gram((y, u), HORIZON), args.repeats)
+    hankel_gram(as_chunk_source((y[:1000], u[:1000])), HORIZON)  # warm-up: imports, BLAS threads
+    gram_s = best_time(lambda: hankel_gram(as_chunk_source((y, u)), HORIZON), args.repeats)
     floor_s = best_time(lambda: a @ b, args.repeats) * flops / (2.0 * side**3)
     result = {
         "n": n,
@@ -81,10 +81,9 @@ def main() -> None:
         "machine": platform.machine(),
         "cpus": os.cpu_count(),
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     name = "gram_pass_quick.json" if args.quick else "gram_pass.json"
     (args.output / name).write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("n", "gram_s", "blas_floor_s", "ratio")} | result))
+    print_headline({k: result[k] for k in ("n", "gram_s", "blas_floor_s", "ratio")} | result)
 
 
 if __name__ == "__main__":

@@ -13,9 +13,10 @@ N the fit with scipy's finite-difference Jacobian ("2-point") for comparison.
 BLAS is single-threaded (``OPENBLAS_NUM_THREADS=1`` unless set).
 
 Writes ``<output>/greybox.json`` (``greybox_quick.json`` with ``--quick``: N = 10^4 and
-3 * 10^4) and a bar chart under ``<output>/greybox/``. The last line printed is a JSON
-object with ``n``, ``seconds_per_fit`` (best, per N), ``nfev``, ``njev`` and
-``fd_jacobian_seconds``.
+3 * 10^4) and a bar chart under ``<output>/greybox/``.
+
+Last line printed: one JSON object with ``n``, ``seconds_per_fit`` (best, per N), ``nfev``,
+``njev`` and ``fd_jacobian_seconds``.
 
 Usage::
 
@@ -25,23 +26,23 @@ Usage::
 
 from __future__ import annotations
 
+from plantwise.scripting import single_threaded_blas
+
+single_threaded_blas()
+
+import importlib.util
+import json
 import os
+import platform
+import time
+from pathlib import Path
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+import numpy as np
+import scipy
+from scipy import optimize
 
-import argparse  # noqa: E402
-import importlib.util  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-import scipy  # noqa: E402
-from scipy import optimize  # noqa: E402
-
-from plantwise.identify.greybox import _Criterion, greyest  # noqa: E402
+from plantwise.identify.greybox import _Criterion, greyest
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 MIX, HORIZON = 0.5, 10
 
@@ -93,11 +94,8 @@ def finite_difference_fit(data, model) -> tuple[float, int]:
     return time.perf_counter() - start, int(report.nfev)
 
 
-def save_figure(rows: list[dict], folder: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def time_figure(rows: list[dict], folder: Path) -> Path:
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
     labels = [f"N = {r['n']:,}" for r in rows]
@@ -109,19 +107,12 @@ def save_figure(rows: list[dict], folder: Path) -> Path:
     ax.set_title(f"greyest, boiler, w = {MIX}, k = {HORIZON}")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "greybox_time_per_fit.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / "greybox_time_per_fit.png")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="N = 10^4 and 3 * 10^4 instead of 10^4 and 10^5")
+    parser = ScriptParser(__doc__, __file__, quick="N = 10^4 and 3 * 10^4 instead of 10^4 and 10^5")
     parser.add_argument("--repeats", type=int, default=3, help="timed fits per N (best and median kept)")
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "results",
-                        help="directory for greybox.json and the figure folder greybox/ (default benchmarks/results)")
     args = parser.parse_args(argv)
     sizes = (10**4, 3 * 10**4) if args.quick else (10**4, 10**5)
 
@@ -129,18 +120,20 @@ def main(argv: list[str] | None = None) -> dict:
     plant, model = ex.true_plant(), ex.greybox_model()
     warm, _ = ex.experiment(plant, 500, np.random.default_rng(0))
     start = time.perf_counter()
-    greyest(warm, model, mix=MIX, horizon=HORIZON)
+    greyest(warm, model, mix=MIX, prediction_horizon=HORIZON)
     warmup_s = time.perf_counter() - start
 
     rows = []
     for n in sizes:
         data, _ = ex.experiment(plant, n, np.random.default_rng(n))
-        best_s, median_s, fit = best_and_median(lambda: greyest(data, model, mix=MIX, horizon=HORIZON), args.repeats)
+        best_s, median_s, fit = best_and_median(lambda: greyest(data, model, mix=MIX, prediction_horizon=HORIZON),
+                                              args.repeats)
         residual_s, jacobian_s = evaluation_times(data, model)
+        optimizer = fit.diagnostics["optimizer"]
         fd_s, fd_nfev = finite_difference_fit(data, model) if n == sizes[0] else (None, None)
         rows.append({
-            "n": n, "best_s": best_s, "median_s": median_s, "nfev": int(fit.report.nfev),
-            "njev": int(fit.report.njev), "rows": int(fit.report.fun.size), "n_params": len(fit.parameter_names),
+            "n": n, "best_s": best_s, "median_s": median_s, "nfev": int(optimizer.nfev),
+            "njev": int(optimizer.njev), "rows": int(optimizer.fun.size), "n_params": len(fit.parameter_names),
             "residual_eval_s": residual_s, "jacobian_eval_s": jacobian_s,
             "fd_jacobian_s": fd_s, "fd_jacobian_nfev": fd_nfev,
             "estimate": {k: fit.parameters[k] for k in ("T", "V", "K")},
@@ -165,10 +158,9 @@ def main(argv: list[str] | None = None) -> dict:
         "versions": {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__},
         "machine": platform.platform(),
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     path = args.output / ("greybox_quick.json" if args.quick else "greybox.json")
     path.write_text(json.dumps(record, indent=2) + "\n")
-    figure = save_figure(rows, args.output / "greybox")
+    figure = time_figure(rows, args.output / "greybox")
 
     print(f"greyest on the boiler example: w = {MIX}, k = {HORIZON}, {rows[0]['n_params']} parameters "
           f"(warm-up {warmup_s:.2f} s excluded)")
@@ -179,7 +171,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{r['n']:>8} {r['best_s']:8.3f} {r['median_s']:9.3f} {r['nfev']:>5} {r['njev']:>5} "
               f"{r['residual_eval_s']:11.4f} {r['jacobian_eval_s']:11.4f} {fd}")
     print(f"wrote {path} and {figure}")
-    print(json.dumps(result))
+    print_headline(result)
     return result
 
 

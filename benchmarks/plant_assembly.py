@@ -39,9 +39,12 @@ and a size predicted (power law through the last two sizes) to need more than
 twice the budget is not started.
 
 Writes ``benchmarks/results/plant_assembly.json`` (``plant_assembly_quick.json``
-with ``--quick``) and a log-log figure under ``benchmarks/results/plant_assembly/``,
-and prints as its last line one JSON object with ``assemble_10000_s``,
-``rss_10000_mb``, ``speedup_vs_interconnect_200`` and more.
+with ``--quick``) and a log-log figure under ``benchmarks/results/plant_assembly/``.
+
+Last line printed: one JSON object with ``assemble_10000_s``, ``rss_10000_mb``,
+``speedup_vs_interconnect_200``, ``build_10000_s``, ``assembly_rss_10000_mb``,
+``tracemalloc_10000_mb``, ``plantwise_200_s``, ``interconnect_200_s``,
+``largest_interconnect_size``, ``max_freqresp_rel_diff`` and ``targets_met`` (target -> bool).
 
 Usage::
 
@@ -62,6 +65,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 PLANTWISE_SIZES = (10, 100, 200, 1000, 10000)
 CONTROL_SIZES = (10, 100, 200, 500, 1000, 2000, 5000, 10000)
@@ -231,7 +236,7 @@ def worker_control(n_units: int) -> dict[str, Any]:
     system = control.interconnect(blocks, inplist=["w"], outlist=["h", f"y{n_units - 1}"])
     interconnect_s = time.perf_counter() - start
     reference = plantwise_plant(n_units).global_model()
-    g_pw = reference.freqresp(OMEGA)
+    g_pw = reference.freqresp(OMEGA).response
     g_ct = np.moveaxis(np.asarray(system(np.exp(1j * OMEGA * 1.0))), -1, 0)
     scale = float(np.max(np.abs(g_ct)))
     return {
@@ -300,11 +305,8 @@ def run_control(sizes: tuple[int, ...], budget: float) -> tuple[dict[int, dict[s
     return results, skipped
 
 
-def save_figure(pw: dict[int, dict[str, Any]], ct: dict[int, dict[str, Any]], folder: Path, quick: bool) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def assembly_figure(pw: dict[int, dict[str, Any]], ct: dict[int, dict[str, Any]], folder: Path, quick: bool) -> Path:
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6, 4))
     sizes = sorted(pw)
@@ -322,19 +324,12 @@ def save_figure(pw: dict[int, dict[str, Any]], ct: dict[int, dict[str, Any]], fo
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / ("plant_assembly_quick.png" if quick else "plant_assembly.png")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / ("plant_assembly_quick.png" if quick else "plant_assembly.png"))
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true",
-                        help=f"interconnect budget {QUICK_BUDGET_S:.0f} s instead of {FULL_BUDGET_S:.0f} s, fewer repeats")
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "results",
-                        help="directory for the JSON and the figure folder plant_assembly/")
+    parser = ScriptParser(__doc__, __file__, quick=f"interconnect budget {QUICK_BUDGET_S:.0f} s instead of "
+                                                   f"{FULL_BUDGET_S:.0f} s, fewer repeats")
     parser.add_argument("--worker", choices=["plantwise", "control"], help=argparse.SUPPRESS)
     parser.add_argument("--size", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--repeats", type=int, default=3, help=argparse.SUPPRESS)
@@ -398,14 +393,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         },
         "machine": platform.platform(),
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     path = args.output / ("plant_assembly_quick.json" if args.quick else "plant_assembly.json")
     path.write_text(json.dumps(record, indent=2) + "\n")
-    figure = save_figure(pw, ct, args.output / "plant_assembly", args.quick)
+    figure = assembly_figure(pw, ct, args.output / "plant_assembly", args.quick)
     for n, s in speedups.items():
         print(f"  speedup of global_model() over interconnect at N={n}: x{s:,.0f}")
     print(f"  wrote {path} and {figure} in {record['total_runtime_s']:.0f} s")
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

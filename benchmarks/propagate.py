@@ -37,8 +37,10 @@ measure of how many digits the degree-40 coefficient representation keeps near z
 BLAS is single-threaded (``OPENBLAS_NUM_THREADS=1`` unless set).
 
 Writes ``<output>/propagate.json`` (``propagate_quick.json`` with ``--quick``) and a bar chart
-under ``<output>/propagate/``, and prints as its last line one JSON object with ``n_required``,
-``n_measured``, ``propagate_s``, ``mc_measured_s``, ``mc_extrapolated_s``, ``speedup_vs_mc``,
+under ``<output>/propagate/``.
+
+Last line printed: one JSON object with ``n_units``, ``n_required``, ``n_measured``,
+``propagate_s``, ``mc_measured_s``, ``mc_extrapolated_s``, ``speedup_vs_mc``,
 ``max_abs_z_mean_proper`` and ``max_abs_z_std_proper``.
 
 Usage::
@@ -49,24 +51,24 @@ Usage::
 
 from __future__ import annotations
 
+from plantwise.scripting import single_threaded_blas
+
+single_threaded_blas()
+
+import json
+import math
 import os
+import platform
+import time
+from pathlib import Path
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+import numpy as np
+import scipy
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import platform  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-import scipy  # noqa: E402
-
-from plantwise.combine import monte_carlo, propagate  # noqa: E402
-from plantwise.models import ARX  # noqa: E402
-from plantwise.plant import Plant  # noqa: E402
+from plantwise.combine import monte_carlo, propagate
+from plantwise.models import ARX
+from plantwise.plant import Plant
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 N_UNITS = 20
 SEED = 0
@@ -117,7 +119,7 @@ def build_plant(seed: int = SEED) -> tuple[Plant, dict[tuple[str, str], np.ndarr
     for name, (a, b) in models.items():
         sd = stds[name]
         plant.add_submodel(name, ARX(a=a, b=[b], nk=1, Ts=1.0, covariance=np.outer(sd, sd) * CORR,
-                                     noise_variance=1.0, input_names=["u"], output_name="y"))
+                                     noise_variance=1.0, input_names=["u"], output_names=["y"]))
     for target, expression in CONNECTIONS.items():
         plant.connect(target, expression)
     for name, expression in OUTPUTS.items():
@@ -174,11 +176,8 @@ def conditioning(plant: Plant, prop) -> dict:
     return out
 
 
-def save_figure(result: dict, folder: Path, suffix: str) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def time_figure(result: dict, folder: Path, suffix: str) -> Path:
+    plt = pyplot()
 
     labels = ["propagate", f"monte_carlo\nmeasured n={result['n_measured']:,}",
               f"monte_carlo\nextrapolated n={result['n_required']:,}"]
@@ -191,19 +190,11 @@ def save_figure(result: dict, folder: Path, suffix: str) -> Path:
     ax.set_title(f"{N_UNITS} uncertain ARX units: exact moments vs Monte Carlo "
                  f"(x{result['speedup_vs_mc']:.0f})", fontsize=9)
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"propagate{suffix}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / f"propagate{suffix}.png")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="measure Monte Carlo on 2 * 10^4 draws instead of 10^5")
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "results",
-                        help="directory for propagate.json and the figure folder propagate/ "
-                             "(default: benchmarks/results)")
+    parser = ScriptParser(__doc__, __file__, quick="measure Monte Carlo on 2 * 10^4 draws instead of 10^5")
     parser.add_argument("--mc-draws", type=int, default=None,
                         help="Monte Carlo draws actually run (default 10^5, --quick 2 * 10^4)")
     parser.add_argument("--repeats", type=int, default=5, help="propagate timing repeats (best is kept)")
@@ -250,10 +241,9 @@ def main(argv: list[str] | None = None) -> dict:
         "machine": platform.platform(),
     }
     suffix = "_quick" if args.quick else ""
-    args.output.mkdir(parents=True, exist_ok=True)
     path = args.output / f"propagate{suffix}.json"
     path.write_text(json.dumps(record, indent=2) + "\n")
-    figure = save_figure(result, args.output / "propagate", suffix)
+    figure = time_figure(result, args.output / "propagate", suffix)
 
     sizes = ", ".join(f"{k}: num {v['num']}, den {v['den']}" for k, v in check["coefficients"].items())
     print(f"propagate vs monte_carlo: {N_UNITS} second-order ARX units, 2 loops, pairs {PAIRS}; {sizes}")
@@ -269,7 +259,7 @@ def main(argv: list[str] | None = None) -> dict:
               f"{c['max_abs_den_coefficient']:.3g}, D(1) = {c['den_at_1']:.3g}); from the factors at z = 1 "
               f"{c['dcgain_at_one']:.6g} (rel. error {c['rel_error_at_one']:.1e})")
     print(f"  wrote {path} and {figure}")
-    print(json.dumps(result))
+    print_headline(result)
     return result
 
 

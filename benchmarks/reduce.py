@@ -21,7 +21,7 @@ Every house's three boilers form one group (N groups, 6 states each), all reduce
 leaves 4 N states. Measured per size:
 
 - ``gramians="lowrank"``: low-rank factors of the global Gramians
-  (``plantwise.reduce.lyapunov.lyapunov_factor``, method "auto": LR-ADI for a sparse model of
+  (``plantwise.linalg.lyapunov.lyapunov_factor``, method "auto": LR-ADI for a sparse model of
   more than 1,500 states, else the dense factor; the method it took, the rank, the residual
   and the ADI steps are reported from a separate call with the same arguments);
 - ``gramians="global"``: the dense Gramians (Bartels-Stewart, O(n^3) time, O(n^2) memory),
@@ -50,9 +50,13 @@ error itself, sup over the same grid of ||G - G_r|| for the full model, is repor
 (``--quick`` and 10,000 states: 61 frequencies).
 
 Writes ``<output>/reduce.json`` (``reduce_quick.json`` with ``--quick``) and a figure under
-``<output>/reduce/``, and prints as its last line one JSON object with ``n_states``,
-``time_lowrank_s``, ``time_dense_s``, ``peak_mb_lowrank``, ``peak_mb_dense``,
-``max_rel_diff_hsv`` (lists per size; null where not run) and a few more figures.
+``<output>/reduce/``.
+
+Last line printed: one JSON object with ``n_states``, ``time_lowrank_s``, ``time_dense_s``,
+``peak_mb_lowrank``, ``peak_mb_dense``, ``traced_peak_mb_lowrank``, ``traced_peak_mb_dense``
+(lists per size; null where not run), ``max_rel_diff_hsv``, ``max_rel_diff_hsv_leading``,
+``rel_freq_diff`` (at the largest size with both paths), ``hinf_full_vs_lowrank_grid`` and
+``lyapunov_method`` (per size), ``dense_extrapolated_s`` and ``total_s``.
 
 Usage::
 
@@ -62,30 +66,30 @@ Usage::
 
 from __future__ import annotations
 
+from plantwise.scripting import single_threaded_blas
+
+single_threaded_blas()
+
+import gc
+import json
+import multiprocessing as mp
 import os
+import platform
+import resource
+import time
+import tracemalloc
+from pathlib import Path
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+import numpy as np
+import scipy
+import scipy.sparse as sp
 
-import argparse  # noqa: E402
-import gc  # noqa: E402
-import json  # noqa: E402
-import multiprocessing as mp  # noqa: E402
-import platform  # noqa: E402
-import resource  # noqa: E402
-import time  # noqa: E402
-import tracemalloc  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-import scipy  # noqa: E402
-import scipy.sparse as sp  # noqa: E402
-
-from plantwise.models import StateSpace  # noqa: E402
-from plantwise.plant import Plant  # noqa: E402
-from plantwise.reduce import structured_reduction  # noqa: E402
-from plantwise.workflows.boiler_house import header_unit  # noqa: E402
-from plantwise.workflows.demo import boiler_unit  # noqa: E402
+from plantwise.models import StateSpace
+from plantwise.plant import Plant
+from plantwise.reduce import structured_reduction
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
+from plantwise.workflows.boiler_house import header_unit
+from plantwise.workflows.demo import boiler_unit
 
 SEED = 0
 STATES_PER_HOUSE = 8
@@ -152,7 +156,7 @@ def measure(n_states: int, gramians: str, trace: bool, repeats: int = 1) -> dict
     plant = build_plant(n_houses)
     build_s = time.perf_counter() - start
     groups = groups_of(n_houses)
-    import plantwise.reduce.lyapunov  # noqa: F401  (imported lazily by the lowrank path: keep imports out of the call)
+    import plantwise.linalg.lyapunov  # noqa: F401  (imported lazily by the lowrank path: keep imports out of the call)
 
     gc.collect()
     rss_before = _rss_kb()
@@ -176,12 +180,12 @@ def measure(n_states: int, gramians: str, trace: bool, repeats: int = 1) -> dict
     out["hsv"] = {g: np.asarray(s) for g, s in result.hsv.items()}
     del result, m
     if gramians == "lowrank":
-        from plantwise.reduce.lyapunov import lyapunov_factor
+        from plantwise.linalg.lyapunov import lyapunov_factor
 
         full = plant.global_model(sparse=None)
         start = time.perf_counter()
-        fp = lyapunov_factor(full.A, full.B, full.is_discrete)
-        fq = lyapunov_factor(full.A.T, full.C.T, full.is_discrete)
+        fp = lyapunov_factor(full.A, full.B, discrete=full.is_discrete)
+        fq = lyapunov_factor(full.A.T, full.C.T, discrete=full.is_discrete)
         out["lyapunov"] = {"seconds_both": time.perf_counter() - start,
                            **{f"{k}_{name}": v for name, f in (("P", fp), ("Q", fq)) for k, v in
                               (("method", f.method), ("rank", f.rank), ("residual", float(f.residual)),
@@ -209,7 +213,7 @@ def as_model(d: dict) -> StateSpace:
 
 
 def sup_sigma(model: StateSpace, grid: np.ndarray) -> tuple[float, np.ndarray]:
-    H = model.freqresp(grid)
+    H = model.freqresp(grid).response
     return float(np.linalg.svd(H, compute_uv=False)[:, 0].max()), H
 
 
@@ -232,11 +236,8 @@ def hsv_difference(dense: dict, lowrank: dict) -> dict:
             "max_diff_hsv_normwise": normwise}
 
 
-def save_figure(record: dict, folder: Path, suffix: str) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def reduction_figure(record: dict, folder: Path, suffix: str) -> Path:
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for key, label, marker in (("lowrank", "gramians='lowrank'", "o"), ("dense", "gramians='global' (dense)", "s")):
@@ -258,18 +259,11 @@ def save_figure(record: dict, folder: Path, suffix: str) -> Path:
         ax.legend(fontsize=8)
     fig.suptitle("structured reduction of N boiler houses (N groups of 6 states -> 2)", fontsize=10)
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"reduce{suffix}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / f"reduce{suffix}.png")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="1,600 and 2,000 states, dense at 1,600")
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "results",
-                        help="directory for reduce.json and the figure folder reduce/ (default: benchmarks/results)")
+    parser = ScriptParser(__doc__, __file__, quick="1,600 and 2,000 states, dense at 1,600")
     parser.add_argument("--repeats", type=int, default=3, help="timed low-rank calls per size (best is kept; "
                                                                      "the dense path is timed once)")
     args = parser.parse_args(argv)
@@ -388,12 +382,11 @@ def main(argv: list[str] | None = None) -> dict:
         "versions": {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__},
         "machine": platform.platform(),
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     path = args.output / f"reduce{suffix}.json"
     path.write_text(json.dumps(record, indent=2) + "\n")
-    figure = save_figure(record, args.output / "reduce", suffix)
+    figure = reduction_figure(record, args.output / "reduce", suffix)
     print(f"  wrote {path} and {figure}")
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

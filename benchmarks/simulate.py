@@ -7,8 +7,10 @@ warmed up on a short input first, so its one-off numba compilation (or loading
 of the cached machine code) is excluded from the timing and reported
 separately. The outputs are compared (max absolute difference).
 
-Writes ``<output>/simulate.json`` and prints, as its last line, one JSON object
-with the keys ``n``, ``plantwise_s``, ``scipy_dlsim_s``, ``control_s``,
+Writes ``<output>/simulate.json`` (``simulate_quick.json`` with ``--quick``) and a bar chart
+under ``<output>/simulate/``.
+
+Last line printed: one JSON object with ``n``, ``plantwise_s``, ``scipy_dlsim_s``, ``control_s``,
 ``speedup_vs_dlsim``, ``speedup_vs_control`` and ``max_abs_diff``.
 
 Usage::
@@ -19,7 +21,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import time
@@ -31,6 +32,7 @@ import scipy
 import scipy.signal as signal
 
 from plantwise.models import StateSpace
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 N_STATES, N_INPUTS, N_OUTPUTS = 20, 5, 3
 SPECTRAL_RADIUS = 0.95
@@ -57,12 +59,9 @@ def best_time(run: Callable[[], np.ndarray], repeats: int) -> tuple[float, np.nd
     return best, out
 
 
-def save_figure(result: dict, folder: Path) -> Path:
+def time_figure(result: dict, folder: Path) -> Path:
     """Bar chart of the three timings (log scale) in ``folder``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     labels = ["plantwise", "scipy dlsim", "control"]
     times = [result["plantwise_s"], result["scipy_dlsim_s"], result["control_s"]]
@@ -73,22 +72,11 @@ def save_figure(result: dict, folder: Path) -> Path:
     ax.set_ylabel("wall time (s), best of repeats")
     ax.set_title(f"simulate {N_STATES} states, {N_INPUTS} inputs, N = {result['n']:,}")
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"simulate_n{result['n']}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / f"simulate_n{result['n']}.png")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="N = 10^5 instead of 10^6")
-    parser.add_argument(
-        "--output",
-        type=Path,
-        default=Path(__file__).resolve().parent / "results",
-        help="directory for simulate.json and the figure folder simulate/ (default: benchmarks/results)",
-    )
+    parser = ScriptParser(__doc__, __file__, quick="N = 10^5 instead of 10^6")
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (best is kept)")
     args = parser.parse_args(argv)
 
@@ -155,10 +143,9 @@ def main(argv: list[str] | None = None) -> dict:
         "machine": platform.platform(),
     }
 
-    args.output.mkdir(parents=True, exist_ok=True)
     path = args.output / ("simulate_quick.json" if args.quick else "simulate.json")
     path.write_text(json.dumps(record, indent=2) + "\n")
-    figure = save_figure(result, args.output / "simulate")
+    figure = time_figure(result, args.output / "simulate")
 
     def fmt(seconds: float | None) -> str:
         return "   n/a" if seconds is None else f"{seconds:8.4f} s"
@@ -172,7 +159,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"  max |y_plantwise - y_ref| = {result['max_abs_diff']:.3g} "
           f"(max |y| = {record['max_abs_output']:.3g})")
     print(f"  wrote {path} and {figure}")
-    print(json.dumps(result))
+    print_headline(result)
     return result
 
 

@@ -51,8 +51,9 @@ linear from one, and at least the size of the explicit Hankel or N x N factors a
 a run predicted above the limits is skipped with the prediction as the reason.
 
 Writes ``<output>/subspace_scaling.json`` (``subspace_scaling_quick.json`` with ``--quick``) and
-``<output>/subspace_scaling/subspace_scaling[_quick].png``, prints a table, and prints as its
-last line one JSON object with the keys ``n_max``, ``time_s_n_max``, ``rss_mb_n_max``,
+``<output>/subspace_scaling/subspace_scaling[_quick].png``, and prints a table.
+
+Last line printed: one JSON object with ``n_max``, ``time_s_n_max``, ``rss_mb_n_max``,
 ``ratio_to_blas_floor``, ``rss_growth_1e5_to_n_max``, ``best_peer``, ``n_common``,
 ``speedup_vs_best_peer`` and ``dask_speedup_2_vs_1``.
 
@@ -79,7 +80,8 @@ from typing import Any
 
 import numpy as np
 
-from plantwise.data.sources import ExperimentSource
+from plantwise.linalg.chunks import ExperimentSource, SignalLayout
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 N_STATES, N_INPUTS, N_OUTPUTS = 10, 10, 10
 Q = N_INPUTS + N_OUTPUTS
@@ -181,7 +183,11 @@ class NpyFileSource(ExperimentSource):
 
     def __init__(self, folder: str, n: int) -> None:
         self._folder = folder
-        super().__init__(N_INPUTS, N_OUTPUTS, n, None, None, "benchmark data")
+        super().__init__(SignalLayout.of(N_INPUTS, N_OUTPUTS), n, "benchmark data")
+
+    def fingerprint(self) -> None:
+        """No provenance digest: the benchmark measures time and memory, not models."""
+        return None
 
     def _read_raw(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
         return read_rows(f"{self._folder}/u.npy", start, stop), read_rows(f"{self._folder}/y.npy", start, stop)
@@ -228,7 +234,7 @@ def _run_in_memory(method: str, path: str, n: int) -> dict[str, Any]:
         iodata = IOData(y, u)
         base = _rss_mb()
         start = time.perf_counter()
-        fit = subspace_id(iodata, ORDER, HORIZON, "moesp", "hankel", stochastic=False)
+        fit = subspace_id(iodata, ORDER, horizon=HORIZON, method="hankel", stochastic=False)
         elapsed = time.perf_counter() - start
         m = fit.model
         return {"time_s": elapsed, "base_rss_mb": base, "abcd": [np.asarray(M) for M in (m.A, m.B, m.C, m.D)]}
@@ -260,9 +266,10 @@ def _run_in_memory(method: str, path: str, n: int) -> dict[str, Any]:
 
 def _run_streaming(method: str, path: str, n: int, source_kind: str) -> dict[str, Any]:
     from plantwise.identify import subspace_id
+    from plantwise.linalg import Execution
 
     source = NpyFileSource(path, n) if source_kind == "file" else memmap_source(path, n)
-    options: dict[str, Any] = {"method": "tsqr" if method == "tsqr" else "gram", "chunk_size": READ_CHUNK}
+    execution: dict[str, Any] = {"chunk_size": READ_CHUNK}
     cluster = client = None
     if method.startswith("dask"):
         from dask.distributed import Client, LocalCluster
@@ -270,11 +277,12 @@ def _run_streaming(method: str, path: str, n: int, source_kind: str) -> dict[str
         cluster = LocalCluster(n_workers=int(method[-1]), threads_per_worker=1, processes=True,
                                dashboard_address=None)
         client = Client(cluster)
-        options["client"] = client
+        execution["client"] = client
     try:
         base = _rss_mb()
         start = time.perf_counter()
-        fit = subspace_id(source, ORDER, HORIZON, "moesp", stochastic=False, **options)
+        fit = subspace_id(source, ORDER, horizon=HORIZON, method="tsqr" if method == "tsqr" else "gram",
+                          stochastic=False, execution=Execution(**execution))
         elapsed = time.perf_counter() - start
         out: dict[str, Any] = {"time_s": elapsed, "base_rss_mb": base}
         if client is not None:
@@ -468,12 +476,9 @@ def print_table(results: dict[str, dict[int, dict[str, Any]]], sizes: list[int])
                   f"{r['base_rss_mb']:>10.0f} {fit:>8s}  {note}")
 
 
-def save_figure(results: dict[str, dict[int, dict[str, Any]]], folder: Path, name: str) -> Path:
+def scaling_figure(results: dict[str, dict[int, dict[str, Any]]], folder: Path, name: str) -> Path:
     """Time and peak RSS against N, log-log, one line per method."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(11, 4.2))
     for method in METHODS:
@@ -494,17 +499,11 @@ def save_figure(results: dict[str, dict[int, dict[str, Any]]], folder: Path, nam
     ax_t.legend(fontsize=7, loc="upper left")
     ax_m.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / f"{name}.png")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="N up to 10^6, under 3 minutes")
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "results")
+    parser = ScriptParser(__doc__, __file__, quick="N up to 10^6, under 3 minutes")
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=METHODS)
     parser.add_argument("--source", choices=["file", "memmap"], default="file",
                         help="how the streaming paths read the data: plain reads (default) or memmaps")
@@ -558,9 +557,8 @@ def main() -> None:
         "platform": {"python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
                      "cpus": os.cpu_count()},
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     (args.output / f"{name}.json").write_text(json.dumps(result, indent=2))
-    figure = save_figure(results, args.output / "subspace_scaling", name)
+    figure = scaling_figure(results, args.output / "subspace_scaling", name)
     print()
     print_table(results, sizes)
     print()
@@ -568,7 +566,7 @@ def main() -> None:
         print(f"fit at N = {row['n']:.0e}: gram {row['fit_gram']:.4f} vs {row['method']} {row['fit_other']:.4f} "
               f"({row['difference_percent_points']:+.2f} points, within 1%: {row['within_1_percent']})")
     print(f"total {total:.0f} s; figure {figure}")
-    print(json.dumps(result["summary"]))
+    print_headline(result["summary"])
 
 
 if __name__ == "__main__":

@@ -12,10 +12,12 @@ the machine is shared), whether the Dask models equal the serial ones, and the t
 rerun saves.
 
 Writes ``<output>/workflow.json`` (``workflow_quick.json`` with ``--quick``) and a
-bar chart under ``<output>/workflow/``; the last line printed is one JSON object with
-``submodels``, ``samples``, ``serial_identify_s``, ``dask_identify_s``,
-``dask_speedup``, ``serial_reduce_s``, ``dask_reduce_s``, ``dask_reduce_speedup``,
-``same_models``, ``rerun_identify_s``, ``median_fit`` and ``total_serial_s``.
+bar chart under ``<output>/workflow/``.
+
+Last line printed: one JSON object with ``submodels``, ``samples``, ``serial_identify_s``,
+``dask_identify_s``, ``dask_speedup``, ``serial_reduce_s``, ``dask_reduce_s``,
+``dask_reduce_speedup``, ``same_models``, ``rerun_identify_s``, ``rerun_reused`` (units the
+rerun took from the store), ``median_fit`` and ``total_serial_s``.
 
 Usage::
 
@@ -25,21 +27,21 @@ Usage::
 
 from __future__ import annotations
 
+from plantwise.scripting import single_threaded_blas
+
+single_threaded_blas()
+
+import json
 import os
+import platform
+import tempfile
+from pathlib import Path
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+import numpy as np
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import tempfile  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from plantwise.models.polynomial import PolynomialModel  # noqa: E402
-from plantwise.workflows import run_workflow, write_demo  # noqa: E402
+from plantwise.models.polynomial import PolynomialModel
+from plantwise.scripting import ScriptParser, print_headline, save_figure
+from plantwise.workflows import run_workflow, write_demo
 
 
 def _parameters(model: object) -> np.ndarray:
@@ -55,11 +57,9 @@ def _run(paths: dict[str, Path], folder: Path, client: object = None) -> object:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="3 houses, 3,000 samples")
+    parser = ScriptParser(__doc__, __file__, quick="3 houses, 3,000 samples")
     parser.add_argument("--houses", type=int, default=None)
     parser.add_argument("--samples", type=int, default=None)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results")
     args = parser.parse_args()
     houses = args.houses or (3 if args.quick else 10)
     samples = args.samples or (3000 if args.quick else 20000)
@@ -94,7 +94,6 @@ def main() -> None:
     record = {"summary": summary, "serial_timings": serial.timings, "dask_timings": parallel.timings,
               "rerun_timings": rerun.timings, "machine": {"python": platform.python_version(),
                                                           "cpus": os.cpu_count()}}
-    args.output.mkdir(parents=True, exist_ok=True)
     name = "workflow_quick.json" if args.quick else "workflow.json"
     (args.output / name).write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
     try:
@@ -114,13 +113,11 @@ def main() -> None:
         ax.set_ylabel("seconds")
         ax.set_title(f"steam network, {summary['submodels']} submodels, {samples} samples per experiment")
         ax.legend()
-        folder = args.output / "workflow"
-        folder.mkdir(exist_ok=True)
-        fig.savefig(folder / ("steps_quick.png" if args.quick else "steps.png"), dpi=120)
+        save_figure(fig, args.output / "workflow" / ("steps_quick.png" if args.quick else "steps.png"))
     for step in serial.timings:
         print(f"{step:<10} serial {serial.timings[step]:8.2f} s   dask {parallel.timings[step]:8.2f} s   "
               f"rerun {rerun.timings[step]:8.2f} s")
-    print(json.dumps(summary))
+    print_headline(summary)
 
 
 if __name__ == "__main__":

@@ -25,33 +25,34 @@ N4SID and MOESP of order 2 (horizon 20) and ARX with na = 2, nb = (2, 2), nk = (
 ``--runs`` Monte Carlo runs (100; ``--quick`` 20).
 
 Writes ``step_responses.png`` (seed Figure 12) and ``boiler_prior.json`` under
-``examples/output/boiler_prior/``. The last line printed is a JSON object with ``runs``,
-``p4sid_frac_gain_within_1pct``, ``unconstrained_median_gain_err`` (the smallest median relative
-gain error among the methods without prior), ``p4sid_median_fit`` and ``best_other_median_fit``.
+``examples/output/boiler_prior/``.
+
+Last line printed: one JSON object with ``runs``, ``p4sid_frac_gain_within_1pct``,
+``unconstrained_median_gain_err`` (the smallest median relative gain error among the methods
+without prior), ``p4sid_median_fit`` and ``best_other_median_fit``.
 
 Usage: ``python examples/boiler_prior.py [--quick] [--runs N] [--output DIR]``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import warnings  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import warnings
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-from scipy import signal  # noqa: E402
+import numpy as np
+from scipy import signal
 
-from plantwise.data import IOData  # noqa: E402
-from plantwise.errors import PlantwiseWarning  # noqa: E402
-from plantwise.identify import arx, moesp, n4sid, p4sid  # noqa: E402
-from plantwise.identify import priors as P  # noqa: E402
-from plantwise.models import StateSpace, nrmse_fit  # noqa: E402
+from plantwise.data import IOData
+from plantwise.errors import PlantwiseWarning
+from plantwise.identify import arx, moesp, n4sid, p4sid
+from plantwise.identify import priors as P
+from plantwise.models import StateSpace, nrmse_fit
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 TS, T_F, T_P, RATIO = 4.0, 40.0, 8.0, 12.08
 N, HORIZON, PAST = 1000, 60, 10
@@ -91,13 +92,13 @@ def relative_gain(model: StateSpace) -> float:
 
 
 def arx_as_statespace(data: IOData) -> StateSpace:
-    return arx(data, na=2, nb=[2, 2], nk=[1, 1]).to_statespace()
+    return arx(data, (2, [2, 2], [1, 1])).model.to_statespace()
 
 
 METHODS = {
-    "P4SID": (2, lambda d: p4sid(d, 2, HORIZON, prior=PRIOR, past=PAST).model),
-    "N4SID": (2, lambda d: n4sid(d, 2, 20).model),
-    "MOESP": (2, lambda d: moesp(d, 2, 20).model),
+    "P4SID": (2, lambda d: p4sid(d, 2, future=HORIZON, prior=PRIOR, past=PAST).model),
+    "N4SID": (2, lambda d: n4sid(d, 2, horizon=20).model),
+    "MOESP": (2, lambda d: moesp(d, 2, horizon=20).model),
     "ARX": ("[2 2 2 1 1]", arx_as_statespace),
 }
 
@@ -122,10 +123,7 @@ def one_run(seed: int) -> tuple[dict, dict[str, StateSpace], float]:
 
 
 def figure(models: dict[str, StateSpace], folder: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     n = 80
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
@@ -140,18 +138,12 @@ def figure(models: dict[str, StateSpace], folder: Path) -> Path:
     axes[0].legend(fontsize=8)
     fig.suptitle("Oil-fired boiler: step responses of the identified models (seed Fig. 12), run 0")
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "step_responses.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / "step_responses.png")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="20 runs instead of 100")
+    parser = ScriptParser(__doc__, __file__, quick="20 runs instead of 100")
     parser.add_argument("--runs", type=int, default=None)
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "output" / "boiler_prior")
     args = parser.parse_args(argv)
     runs = args.runs or (20 if args.quick else 100)
 
@@ -182,10 +174,9 @@ def main(argv: list[str] | None = None) -> dict:
         "p4sid_median_fit": table["P4SID"]["median_fit"],
         "best_other_median_fit": max(table[name]["median_fit"] for name in others),
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "boiler_prior.json").write_text(json.dumps({"summary": summary, "table": table}, indent=2))
     print(f"figure: {path}")
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

@@ -11,32 +11,31 @@ baseline (G2 from G1-filtered u), H-infinity model matching (seed eq. (2), G2 re
 and SIMO PO-MOESP of order 4 (no structure; its "G2" is the ratio G_y2 / G_y1 of its frequency
 responses). Method 2 does not apply (n2 = 2; seed: first-order subsystems only).
 
-Writes ``g2_bode.png`` (seed Fig. 3) and ``cascade.json`` under ``examples/output/cascade/``. The
-last line printed is a JSON object with ``runs``, ``method1_g2_mean_rel_err`` (relative RMS over
+Writes ``g2_bode.png`` (seed Fig. 3) and ``cascade.json`` under ``examples/output/cascade/``.
+
+Last line printed: one JSON object with ``runs``, ``method1_g2_mean_rel_err`` (relative RMS over
 frequency of the Monte Carlo mean response against the true G2), ``method1_v_ratio_to_simo``
-(mean V of Method 1 / mean V of SIMO), ``method2_g2_mean_rel_err`` (null: not applicable) and the
-same figures for the other methods.
+(mean V of Method 1 / mean V of SIMO), ``method2_g2_mean_rel_err`` (null: not applicable), the
+same figures for Method 1 + PEM (``method1_pem_g2_mean_rel_err``, ``method1_pem_v_ratio_to_simo``),
+``two_step_g2_mean_rel_err``, ``hinf_g2_mean_rel_err`` and ``simo_v_mean``.
 
 Usage: ``python examples/cascade.py [--quick] [--runs N] [--output DIR]``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import warnings  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import warnings
 
-import numpy as np  # noqa: E402
-from scipy import signal  # noqa: E402
+import numpy as np
+from scipy import signal
 
-from plantwise.data import IOData  # noqa: E402
-from plantwise.identify.cascade import (  # noqa: E402
+from plantwise.data import IOData
+from plantwise.identify.cascade import (
     cascade_criterion,
     cascade_hinf,
     cascade_method1,
@@ -44,6 +43,7 @@ from plantwise.identify.cascade import (  # noqa: E402
     cascade_two_step,
     refine_cascade,
 )
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 N = 500
 G1 = ([0.0, 1.0, -0.1], list(np.polymul([1, 0.6], [1, -0.8])))
@@ -63,13 +63,10 @@ def rel_err(G: np.ndarray, G0: np.ndarray) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10 runs (about a minute)")
+    parser = ScriptParser(__doc__, __file__, quick="10 runs (about a minute)")
     parser.add_argument("--runs", type=int, default=None)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "output" / "cascade")
     args = parser.parse_args()
     runs = args.runs or (10 if args.quick else 100)
-    args.output.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(2010)
     z = np.exp(1j * OMEGA)
     G2_true = np.polyval(G2[0], z) / np.polyval(G2[1], z)
@@ -78,16 +75,16 @@ def main() -> None:
     V: dict[str, list[float]] = {k: [] for k in names}
     for _ in range(runs):
         est, val = simulate(rng), simulate(rng)
-        m1 = cascade_method1(est, 2, 4, rng=rng)
+        m1 = cascade_method1(est, (2, 4), rng=rng)
         models = {"method1": m1, "method1_pem": refine_cascade(m1, est),
-                  "two_step": cascade_two_step(est, 2, 2), "hinf": cascade_hinf(est, 2, 4)}
+                  "two_step": cascade_two_step(est, (2, 2)), "hinf": cascade_hinf(est, (2, 4))}
         for k, m in models.items():
-            resp[k].append(m.g2.freqresp(OMEGA)[:, 0, 0])
+            resp[k].append(m.model.g2.freqresp(OMEGA).response[:, 0, 0])
             V[k].append(cascade_criterion(m, val))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             simo = cascade_simo(est, 4)
-        F = simo.freqresp(OMEGA)[:, :, 0]
+        F = simo.model.realization().freqresp(OMEGA).response[:, :, 0]
         resp["simo"].append(F[:, 1] / F[:, 0])
         V["simo"].append(cascade_criterion(simo, val))
     table = {}
@@ -103,10 +100,7 @@ def main() -> None:
         print(f"{k:<13}{t['g2_mean_rel_err']:>22.4f}{t['g2_median_run_rel_err']:>20.4f}"
               f"{f'[{q1:.3f}, {q3:.3f}]':>18}{t['v_mean']:>10.4f}{t['v_std']:>8.4f}")
     print("method2: not applicable (n2 = 2; Method 2 needs a first-order second subsystem)")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for r in resp["method1"]:
@@ -119,7 +113,7 @@ def main() -> None:
     ax.set_title(f"G2 estimates, {runs} Monte Carlo runs (grey: Method 1 runs)")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(args.output / "g2_bode.png", dpi=120)
+    save_figure(fig, args.output / "g2_bode.png")
     headline = {
         "runs": runs,
         "method1_g2_mean_rel_err": table["method1"]["g2_mean_rel_err"],
@@ -132,7 +126,7 @@ def main() -> None:
         "simo_v_mean": table["simo"]["v_mean"],
     }
     (args.output / "cascade.json").write_text(json.dumps({"table": table, "headline": headline}, indent=2))
-    print(json.dumps(headline))
+    print_headline(headline)
 
 
 if __name__ == "__main__":

@@ -17,44 +17,42 @@ unknown initial state (long for slow or lightly damped plants), the predictor
 only a short one (its poles are those of A - K C). No samples are discarded.
 Unstable estimates and errors are reported as such, not dropped.
 
-Writes figures and ``table.md`` under ``examples/output/daisy_subspace/``; the
-full run also writes ``docs/subspace_daisy.md``. The last printed line is one
-JSON object with the headline figures.
+Writes figures and ``table.md`` under ``examples/output/daisy_subspace/`` (or ``--output``);
+the full run also writes ``docs/subspace_daisy.md``.
+
+Last line printed: one JSON object with ``method``, ``fraction_estimation``, ``seconds_total``,
+``default_order`` (set -> weighting -> fits, order, horizon), ``failures`` and ``fixed_order``
+(full run only).
 
 Usage::
 
     python examples/daisy_subspace.py --quick
-    python examples/daisy_subspace.py
+    python examples/daisy_subspace.py [--sets NAME ...] [--output DIR]
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-# Single-threaded BLAS unless the environment says otherwise: the matrices here are small, and on a
-# shared two-core machine threaded OpenBLAS made the calls many times slower.
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-import warnings  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
+import math
+import sys
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from plantwise.data import IOData  # noqa: E402
-from plantwise.data.daisy import DAISY_SETS, load_daisy  # noqa: E402
-from plantwise.errors import PlantwiseError, PlantwiseWarning  # noqa: E402
-from plantwise.identify import subspace_id  # noqa: E402
-from plantwise.models import nrmse_fit  # noqa: E402
+from plantwise.data import IOData
+from plantwise.data.daisy import DAISY_SETS, load_daisy
+from plantwise.errors import PlantwiseError, PlantwiseWarning
+from plantwise.identify import subspace_id
+from plantwise.models import nrmse_fit
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 REPOSITORY = Path(__file__).resolve().parents[1]
-OUTPUT = REPOSITORY / "examples" / "output" / "daisy_subspace"
 DOC = REPOSITORY / "docs" / "subspace_daisy.md"
 WEIGHTINGS = ("moesp", "n4sid", "cva")
 MAX_HORIZON = 10
@@ -166,12 +164,9 @@ def run_set(name: str, order_of: dict[str, int] | None, method: str) -> tuple[li
     return [p[0] for p in pairs], [p[1] for p in pairs], val
 
 
-def save_figure(name: str, results: list[object], val: IOData, suffix: str) -> Path:
+def set_figure(name: str, results: list[object], val: IOData, path: Path) -> Path:
     """Singular values of the three weightings, and the first output: measured, predicted, simulated."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (ax_s, ax_y) = plt.subplots(1, 2, figsize=(12, 4.2))
     t = val.time
@@ -197,10 +192,7 @@ def save_figure(name: str, results: list[object], val: IOData, suffix: str) -> P
     ax_y.set_title(f"{name}: validation, first output (zero initial state)")
     ax_y.legend(fontsize=8)
     fig.tight_layout()
-    path = OUTPUT / f"{name}{suffix}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 HEADER = ("| data set | N | m | l | method | order | horizon | prediction fit % | simulation fit % | notes |\n"
@@ -225,7 +217,7 @@ def document(auto_rows: list[Row], fixed_rows: list[Row], method: str, command: 
         "horizon the estimation data allow, `j >= 2 i (m + l)` Hankel columns) and the default order "
         "criterion (Bauer's SVC on the canonical correlations). Fits are NRMSE % "
         "(`plantwise.models.nrmse_fit`) per output on the validation data, averaged over the outputs: "
-        "the one-step Kalman prediction (`SubspaceResult.predict`) and the simulation from the inputs "
+        "the one-step Kalman prediction (`SubspaceEstimate.predict`) and the simulation from the inputs "
         "alone. Both start from a zero state and no samples are discarded, so the simulation fit "
         "includes the transient of the unknown initial state (the predictor's transient is short). "
         "Unstable estimates and errors stay in the table, marked in the notes column.",
@@ -274,12 +266,9 @@ def _version() -> str:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true",
-                        help="default-criterion table only; no docs/subspace_daisy.md")
+    parser = ScriptParser(__doc__, __file__, quick="default-criterion table only; no docs/subspace_daisy.md")
     parser.add_argument("--sets", nargs="*", default=list(DAISY_SETS), choices=list(DAISY_SETS))
     args = parser.parse_args(argv)
-    OUTPUT.mkdir(parents=True, exist_ok=True)
     method = "gram" if gram_available() else "hankel"
     if method != "gram":
         print("note: plantwise.linalg.hankel_gram is not available yet; using method='hankel'", file=sys.stderr)
@@ -288,14 +277,14 @@ def main(argv: list[str] | None = None) -> dict:
     for name in args.sets:
         rows, results, val = run_set(name, None, method)
         auto_rows += rows
-        save_figure(name, results, val, "")
+        set_figure(name, results, val, args.output / f"{name}.png")
         if not args.quick:
             rows, results, val = run_set(name, FIXED_ORDERS, method)
             fixed_rows += rows
-            save_figure(name, results, val, "_fixed_order")
+            set_figure(name, results, val, args.output / f"{name}_fixed_order.png")
     command = "python examples/daisy_subspace.py" + (" --quick" if args.quick else "")
     text = document(auto_rows, fixed_rows, method, command)
-    (OUTPUT / "table.md").write_text(text)
+    (args.output / "table.md").write_text(text)
     if not args.quick:
         DOC.write_text(text)
     print(table(auto_rows))
@@ -313,7 +302,7 @@ def main(argv: list[str] | None = None) -> dict:
     if fixed_rows:
         summary["fixed_order"] = {n: {r.weighting: r.summary() for r in fixed_rows if r.name == n}
                                   for n in args.sets}
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

@@ -35,8 +35,9 @@ both pumps are PRBS-excited, so tank 1 also receives gamma1 k1 u1 directly (a tw
 not the single-input cascade), and the record is 120 s long (< 300 samples at Ts = 1 s). The
 Cascaded Tanks benchmark measures the lower level only.
 
-Writes ``g2_bode.png`` and ``double_tank.json`` under ``examples/output/double_tank/``. The last
-line printed is a JSON object with ``runs``, ``v_method1``, ``v_method2``, ``v_simo`` (mean V),
+Writes ``g2_bode.png`` and ``double_tank.json`` under ``examples/output/double_tank/``.
+
+Last line printed: one JSON object with ``runs``, ``v_method1``, ``v_method2``, ``v_simo`` (mean V),
 ``g2_err_method1``, ``g2_err_method2``, ``g2_err_simo`` (mean over runs of the relative RMS error
 of G2 against the linearized model, over the runs where the method succeeded), ``g2_ref_mismatch``,
 ``failed_runs`` (per method: Method 1 raises NumericalError when the G3 fit from (u, y2) returns a
@@ -47,28 +48,27 @@ Usage: ``python examples/double_tank.py [--quick] [--runs N] [--output DIR]`` (5
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import warnings  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import warnings
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-from scipy import signal  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
+import numpy as np
+from scipy import signal
+from scipy.integrate import solve_ivp
 
-from plantwise.data import IOData  # noqa: E402
-from plantwise.errors import PlantwiseError  # noqa: E402
-from plantwise.identify.cascade import (  # noqa: E402
+from plantwise.data import IOData
+from plantwise.errors import PlantwiseError
+from plantwise.identify.cascade import (
     cascade_criterion,
     cascade_method1,
     cascade_method2,
     cascade_simo,
 )
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 # ---------------------------------------------------------------- physical parameters (Johansson 2000, P-)
 A1 = A3 = 28.0  # cm^2
@@ -145,13 +145,10 @@ def measured_data_status() -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10 runs (well under a minute)")
+    parser = ScriptParser(__doc__, __file__, quick="10 runs (well under a minute)")
     parser.add_argument("--runs", type=int, default=None)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "output" / "double_tank")
     args = parser.parse_args()
     runs = args.runs or (10 if args.quick else 50)
-    args.output.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(2000)
     lin = linearized()
     g2_lin = lin["g2"]
@@ -170,8 +167,8 @@ def main() -> None:
         min_level = min(min_level, low)
         est = IOData(data.y[:N_EST], data.u[:N_EST], Ts=TS)
         val = IOData(data.y[N_EST:], data.u[N_EST:], Ts=TS)
-        fits = {"method1": lambda: cascade_method1(est, N1, N3, rng=rng),
-                "method2": lambda: cascade_method2(est, N1, N3), "simo": lambda: cascade_simo(est, N3)}
+        fits = {"method1": lambda: cascade_method1(est, (N1, N3), rng=rng),
+                "method2": lambda: cascade_method2(est, (N1, N3)), "simo": lambda: cascade_simo(est, N3)}
         models = {}
         for k, fit in fits.items():
             try:
@@ -180,12 +177,13 @@ def main() -> None:
                     models[k] = fit()
             except PlantwiseError as exc:  # e.g. Method 1: complex pole pair of G3 (close tank poles)
                 failures[k].append(f"{type(exc).__name__}: {exc}")
-        for k, m in models.items():
+        for k, estimate in models.items():
+            m = estimate.model
             if k == "simo":
-                F = m.freqresp(OMEGA)[:, :, 0]
+                F = m.realization().freqresp(OMEGA).response[:, :, 0]
                 resp[k].append(F[:, 1] / F[:, 0])
             else:
-                resp[k].append(m.g2.freqresp(OMEGA)[:, 0, 0])
+                resp[k].append(m.g2.freqresp(OMEGA).response[:, 0, 0])
             yhat = m.simulate(data.u)[N_EST:]
             V[k].append(float(np.sum((val.y - yhat) ** 2) / val.n_samples))
             V0s[k].append(cascade_criterion(m, val))
@@ -207,10 +205,7 @@ def main() -> None:
           f"lowest level in all runs {min_level:.3f} cm")
     reason = measured_data_status()
     print(f"measured data: {reason}")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (ax, axp) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
     for r in resp["method2"]:
@@ -229,7 +224,7 @@ def main() -> None:
     ax.set_title(f"Double tank: G2 estimates, {runs} runs (grey: Method 2 runs)")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(args.output / "g2_bode.png", dpi=120)
+    save_figure(fig, args.output / "g2_bode.png")
     headline = {
         "runs": runs,
         "v_method1": table["method1"]["v_mean"],
@@ -248,7 +243,7 @@ def main() -> None:
              "noise_std": NOISE_STD, "n1": N1, "n3": N3, "min_level": min_level}
     (args.output / "double_tank.json").write_text(json.dumps({"setup": setup, "table": table, "headline": headline},
                                                              indent=2))
-    print(json.dumps(headline))
+    print_headline(headline)
 
 
 if __name__ == "__main__":

@@ -30,31 +30,31 @@ pre-fault parts of the faulty runs, after a 50-sample start-up), the ratio of th
 observed to the requested rate, and the correct isolation rate.
 
 Writes ``residuals.png`` and ``fault_detection.json`` under
-``examples/output/fault_detection/``. The last line printed is a JSON object with
-``runs``, ``detection_rate_min``, ``median_delay_samples`` (fault -> delay),
-``false_alarm_ratio`` and ``isolation_rate_min``.
+``examples/output/fault_detection/``.
+
+Last line printed: one JSON object with ``runs``, ``detection_rate_min``,
+``median_delay_samples`` (fault -> delay), ``false_alarm_ratio`` and ``isolation_rate_min``.
 
 Usage: ``python examples/fault_detection.py [--quick] [--runs N] [--output DIR]``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from plantwise.detect import ChiSquareTest, CusumTest, Detector, plant_innovations, unit_residuals  # noqa: E402
-from plantwise.models import StateSpace  # noqa: E402
-from plantwise.plant import Plant  # noqa: E402
-from plantwise.workflows.boiler_house import BOILERS, boiler_house  # noqa: E402
-from plantwise.workflows.demo import boiler_unit  # noqa: E402
+from plantwise.detect import ChiSquareTest, CusumTest, Detector, plant_innovations, unit_residuals
+from plantwise.models import StateSpace
+from plantwise.plant import Plant
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
+from plantwise.workflows.boiler_house import BOILERS, boiler_house
+from plantwise.workflows.demo import boiler_unit
 
 TS, N, FAULT_AT, WARMUP = 0.2, 1000, 500, 50
 RATE = 1e-3
@@ -165,12 +165,9 @@ def evaluate(runs: int, seed: int = 2026) -> dict:
     }
 
 
-def save_figure(summary: dict, folder: Path) -> Path | None:
+def residual_figure(summary: dict, folder: Path) -> Path | None:
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
     except ImportError:
         return None
     names = summary["_residual_names"]
@@ -187,22 +184,16 @@ def save_figure(summary: dict, folder: Path) -> Path | None:
     axes[0].legend(ncol=4, fontsize=8)
     axes[-1].set_xlabel("sample")
     fig.tight_layout()
-    path = folder / "residuals.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / "residuals.png")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="20 runs per fault")
+    parser = ScriptParser(__doc__, __file__, quick="20 runs per fault")
     parser.add_argument("--runs", type=int, default=None)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "output" / "fault_detection")
     args = parser.parse_args()
     runs = args.runs or (20 if args.quick else 100)
     summary = evaluate(runs)
-    args.output.mkdir(parents=True, exist_ok=True)
-    figure = save_figure(summary, args.output)
+    figure = residual_figure(summary, args.output)
     print(f"boiler house, {runs} Monte Carlo runs per fault; requested false-alarm rate {RATE:g} per sample")
     print(f"{'fault':<15}{'detected':>10}{'median delay':>14}{'isolated':>10}")
     for fault, row in summary["table"].items():
@@ -214,13 +205,13 @@ def main() -> None:
     if figure is not None:
         print(f"figure: {figure}")
     table = summary["table"]
-    print(json.dumps({
+    print_headline({
         "runs": runs,
         "detection_rate_min": min(r["detection_rate"] for r in table.values()),
         "median_delay_samples": {f: r["median_delay_samples"] for f, r in table.items()},
         "false_alarm_ratio": round(summary["false_alarm_ratio"], 3),
         "isolation_rate_min": min(r["isolation_rate"] for r in table.values()),
-    }))
+    })
 
 
 if __name__ == "__main__":

@@ -33,31 +33,31 @@ Usage::
     python examples/greybox_boiler.py --quick
     python examples/greybox_boiler.py [--runs N] [--coverage-runs M] [--output DIR]
 
-The last line printed is a JSON object with ``coverage_95``, ``best_mix``, ``fit_sim_by_mix``
-(w -> median validation simulation fit, %) and ``kstep_err_by_mix`` (w -> median 10-step RMS error),
-and a few more figures.
+Last line printed: one JSON object with ``coverage_95``, ``best_mix`` (the winner on the 10-step
+error), ``best_mix_criterion`` (that criterion, in words), ``fit_sim_by_mix`` (w -> median
+validation simulation fit, %), ``kstep_err_by_mix`` (w -> median 10-step RMS error),
+``fit_pred1_by_mix`` (w -> median one-step fit, %), ``best_mix_sim`` and ``best_mix_pred1`` (the
+winners on those two fits), ``runs`` and ``coverage_runs``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-# Single-threaded BLAS unless the environment says otherwise (small matrices, shared machine).
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-from scipy import signal  # noqa: E402
+import numpy as np
+from scipy import signal
 
-from plantwise.data import IOData, idinput  # noqa: E402
-from plantwise.identify.greybox import GreyBoxModel, GreyBoxResult, greyest  # noqa: E402
-from plantwise.models import StateSpace  # noqa: E402
-from plantwise.workflows.demo import boiler_unit  # noqa: E402
+from plantwise.data import IOData, idinput
+from plantwise.identify.greybox import GreyBoxEstimate, GreyBoxModel, greyest
+from plantwise.models import StateSpace
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
+from plantwise.workflows.demo import boiler_unit
 
 TS = 1.0
 TRUE = {"T": 5.0, "V": 300.0, "K": 100.0}
@@ -99,7 +99,7 @@ def experiment(plant: StateSpace, n: int, rng: np.random.Generator) -> tuple[IOD
     return IOData(clean + v[:, None], u, Ts=TS, **NAMES), clean
 
 
-def scores(fit: GreyBoxResult, val: IOData) -> dict:
+def scores(fit: GreyBoxEstimate, val: IOData) -> dict:
     return {
         "fit_sim": float(fit.compare(val)[0]),
         "fit_pred1": float(fit.compare(val, 1)[0]),
@@ -120,7 +120,7 @@ def sweep(runs: int, plant: StateSpace, model: GreyBoxModel) -> tuple[dict, dict
         val, val_clean = experiment(plant, N_VAL, rng)
         for label, w, k in configs:
             start = time.perf_counter()
-            fit = greyest(est, model, mix=w, horizon=k)
+            fit = greyest(est, model, mix=w, prediction_horizon=k)
             seconds.append(time.perf_counter() - start)
             table[label].append(scores(fit, val))
             if run == 0:
@@ -148,12 +148,8 @@ def coverage(runs: int, model: GreyBoxModel) -> tuple[float, list[float]]:
 
 
 def figures(keep: dict, medians: dict, quartiles: dict, best: str, folder: Path) -> list[Path]:
-    import matplotlib
+    plt = pyplot()
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    folder.mkdir(parents=True, exist_ok=True)
     val, clean = keep["validation"]
     window = slice(0, 200)
     t = np.arange(val.y.shape[0])[window] * TS
@@ -172,9 +168,7 @@ def figures(keep: dict, medians: dict, quartiles: dict, best: str, folder: Path)
     ax_err.set_xlabel("time (s)")
     ax_err.legend(fontsize=7, ncol=3)
     fig.tight_layout()
-    paths = [folder / "validation.png"]
-    fig.savefig(paths[0], dpi=120)
-    plt.close(fig)
+    paths = [save_figure(fig, folder / "validation.png")]
 
     w = np.array(MIXES)
     labels = [f"{x:g}" for x in MIXES]
@@ -189,19 +183,14 @@ def figures(keep: dict, medians: dict, quartiles: dict, best: str, folder: Path)
     axes[0].legend(fontsize=7)
     fig.suptitle("Validation criteria against the weight of the simulation term")
     fig.tight_layout()
-    paths.append(folder / "criteria_vs_mix.png")
-    fig.savefig(paths[1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, folder / "criteria_vs_mix.png"))
     return paths
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="5 realizations and 30 coverage runs")
+    parser = ScriptParser(__doc__, __file__, quick="5 realizations and 30 coverage runs")
     parser.add_argument("--runs", type=int, default=None, help="data realizations of the sweep (default 20)")
     parser.add_argument("--coverage-runs", type=int, default=None, help="recovery runs (default 100)")
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "output" / "greybox_boiler",
-                        help="directory for the figures and the JSON (default examples/output/greybox_boiler)")
     args = parser.parse_args(argv)
     runs = args.runs or (5 if args.quick else 20)
     coverage_runs = args.coverage_runs or (30 if args.quick else 100)
@@ -270,11 +259,10 @@ def main(argv: list[str] | None = None) -> dict:
         "figures": [str(p) for p in paths],
         "wall_seconds": time.perf_counter() - started,
     }
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / ("greybox_boiler_quick.json" if args.quick else "greybox_boiler.json")
     path.write_text(json.dumps(record, indent=2) + "\n")
     print(f"wrote {path} and {', '.join(str(p) for p in paths)}")
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

@@ -41,28 +41,28 @@ Usage::
     python examples/interconnected_uncertainty.py --quick
     python examples/interconnected_uncertainty.py [--draws N] [--progress] [--output DIR]
 
-The last line printed is a JSON object with ``mc_draws``, ``max_abs_z_mean_proper``,
-``max_abs_z_std_proper`` and ``max_abs_z_mean_simple`` (and a few more figures).
+Last line printed: one JSON object with ``mc_draws``, ``max_abs_z_mean_proper``,
+``max_abs_z_std_proper``, ``max_abs_z_mean_simple``, ``max_abs_z_std_simple``,
+``max_abs_rel_bias_simple``, ``stable_fraction_kept`` (of the kept Monte Carlo draws),
+``propagate_s`` and ``monte_carlo_s``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-# Single-threaded BLAS unless the environment says otherwise (small matrices, shared machine).
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from plantwise.combine import monte_carlo, propagate  # noqa: E402
-from plantwise.models import ARX  # noqa: E402
-from plantwise.plant import Plant  # noqa: E402
+from plantwise.combine import monte_carlo, propagate
+from plantwise.models import ARX
+from plantwise.plant import Plant
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 TS = 1.0
 CHANNEL = ("w", "z")
@@ -102,7 +102,7 @@ def build_plant() -> tuple[Plant, dict[tuple[str, str], np.ndarray]]:
         sd = _std(name)
         corr = CORR_2 if len(a) == 3 else CORR_1
         plant.add_submodel(name, ARX(a=a, b=[b], nk=1, Ts=TS, covariance=np.outer(sd, sd) * corr,
-                                     noise_variance=1.0, input_names=["u"], output_name="y"))
+                                     noise_variance=1.0, input_names=["u"], output_names=["y"]))
     plant.connect("M1.u", "w")
     plant.connect("M2.u", "M1.y")
     plant.connect("M3.u", "M1.y")
@@ -165,12 +165,8 @@ def print_table(rows: list[dict]) -> None:
 
 
 def figures(prop, mc, folder: Path, suffix: str) -> list[Path]:
-    import matplotlib
+    plt = pyplot()
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    folder.mkdir(parents=True, exist_ok=True)
     proper, simple = prop.proper[CHANNEL], prop.simple[CHANNEL]
     n_num, _ = mc.sizes[CHANNEL]
     cloud = np.concatenate([_roots(d) for d in mc.samples[CHANNEL][:, n_num:]])
@@ -200,9 +196,7 @@ def figures(prop, mc, folder: Path, suffix: str) -> list[Path]:
             ax.set_title("global poles of G_wz (seed Fig. 7)")
             ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
-    poles = folder / f"poles{suffix}.png"
-    fig.savefig(poles, dpi=130)
-    plt.close(fig)
+    poles = save_figure(fig, folder / f"poles{suffix}.png", dpi=130)
 
     mc_mean, mc_std = mc.mean[CHANNEL], mc.std(CHANNEL)
     se_mean, se_std = mc.se_mean[CHANNEL], mc.se_std[CHANNEL]
@@ -242,20 +236,15 @@ def figures(prop, mc, folder: Path, suffix: str) -> list[Path]:
     axes[2, 0].legend(fontsize=7)
     fig.suptitle(f"coefficients of G_wz (seed Fig. 8), Monte Carlo n = {mc.n:,}")
     fig.tight_layout()
-    coefficients = folder / f"coefficients{suffix}.png"
-    fig.savefig(coefficients, dpi=130)
-    plt.close(fig)
+    coefficients = save_figure(fig, folder / f"coefficients{suffix}.png", dpi=130)
     return [poles, coefficients]
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="2 * 10^5 Monte Carlo draws instead of 10^6")
+    parser = ScriptParser(__doc__, __file__, quick="2 * 10^5 Monte Carlo draws instead of 10^6")
     parser.add_argument("--draws", type=int, default=None, help="Monte Carlo draws (overrides --quick)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--progress", action="store_true", help="Monte Carlo progress bar (tqdm)")
-    parser.add_argument("--output", type=Path,
-                        default=Path(__file__).resolve().parent / "output" / "interconnected_uncertainty")
     args = parser.parse_args(argv)
     draws = args.draws or (QUICK_DRAWS if args.quick else DRAWS)
     suffix = "_quick" if args.quick and args.draws is None else ""
@@ -305,11 +294,10 @@ def main(argv: list[str] | None = None) -> dict:
                          "cross_M2_M3": CROSS_CORR_23.tolist()},
         "seed": args.seed, "keep": KEEP, "batch_size": BATCH,
     }
-    args.output.mkdir(parents=True, exist_ok=True)
     path = args.output / f"interconnected_uncertainty{suffix}.json"
     path.write_text(json.dumps(record, indent=2) + "\n")
     print(f"wrote {path}, " + ", ".join(str(p) for p in paths))
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

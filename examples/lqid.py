@@ -18,29 +18,32 @@ error, rho = 0.1 on the input deviation; horizon h = 5.
     the run minus the plain-LQ run with the same noise) is reported for every method.
 
 Writes ``figure20.png``, ``figure21.png`` and ``lqid.json`` under ``examples/output/lqid/``.
-The last line printed is a JSON object with ``runs``, ``median_cov_trace_ratio`` (best LQID
-variant / LQ + dither at equal extra cost, median over the k grid of the per-k median of paired
-ratios), ``max_cov_trace_ratio`` (worst k), ``k0_max_abs_diff`` and ``max_constraint_violation``.
+
+Last line printed: one JSON object with ``runs``, ``best_variant`` (the LQID objective with the
+smaller ratio below), ``median_cov_trace_ratio`` (best LQID variant / LQ + dither at equal extra
+cost, median over the k grid of the per-k median of paired ratios), ``max_cov_trace_ratio`` (worst
+k), ``discrimination_median_ratio`` and ``information_median_ratio`` (the same median for each
+objective), ``k0_max_abs_diff`` and ``max_constraint_violation``.
 
 Usage: ``python examples/lqid.py [--quick] [--runs N] [--output DIR]``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-from concurrent.futures import ProcessPoolExecutor  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-from scipy import signal  # noqa: E402
+import numpy as np
+from scipy import signal
 
-from plantwise.design import RecursiveARX, RelaxedLQ, arx_state_space, simulate_lqid  # noqa: E402
+from plantwise.design import RecursiveARX, RelaxedLQ, simulate_lqid
+from plantwise.models import ARX
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 OMEGA, TS, NOISE, Q, RHO, H = 0.2 * np.pi, 1.0, 0.05, 1.0, 0.1, 5
 N = 300
@@ -48,9 +51,10 @@ PRIOR_STD = 0.3
 K_GRID = (0.02, 0.05, 0.1)
 
 
-def arx_of(xi: float) -> np.ndarray:
+def arx_of(xi: float, covariance: np.ndarray | None = None) -> ARX:
+    """The ZOH-sampled plant with damping xi as ARX(2, 2) with white equation noise (std NOISE)."""
     num, den, _ = signal.cont2discrete(([OMEGA**2], [1, 2 * OMEGA * xi, OMEGA**2]), TS, "zoh")
-    return np.concatenate([den[1:], np.ravel(num)[1:]])
+    return ARX(a=den, b=[np.ravel(num)[1:]], nk=1, Ts=TS, noise_variance=NOISE**2, covariance=covariance)
 
 
 S1, S2 = arx_of(1.0), arx_of(0.05)
@@ -58,16 +62,16 @@ STEP = np.where(np.arange(N) >= 200, 1.0, 0.0)
 
 
 def estimator() -> RecursiveARX:
-    return RecursiveARX(2, 2, arx_of(0.5), np.eye(4) * PRIOR_STD**2 / NOISE**2, s2=NOISE**2)
+    return RecursiveARX(arx_of(0.5, covariance=np.eye(4) * PRIOR_STD**2 / NOISE**2))
 
 
 def run(objective: str, seed: int, k: float = 0.0, dither: float = 0.0):
     est = estimator()
-    res = simulate_lqid(S1, 2, 2, N, objective=objective, h=H, k=k, q=Q, rho=RHO, noise_std=NOISE,
+    res = simulate_lqid(S1, N, objective=objective, h=H, k=k, q=Q, rho=RHO,
                         reference=STEP, estimator=est, dither_std=dither, rng=seed)
     return {
-        "trace": float(np.trace(res.final_cov)),
-        "mse": float(np.sum((est.theta - S1) ** 2)),
+        "trace": float(np.trace(res.estimate.covariance)),
+        "mse": float(np.sum((est.parameters - S1.parameters) ** 2)),
         "cost": res.cost,
         "energy": res.extra_input_energy,
         "violation": res.max_constraint_violation,
@@ -80,9 +84,9 @@ def phase1(seed: int) -> dict:
         for obj in ("discrimination", "information"):
             out[f"{obj}@{k}"] = run(obj, seed, k)
     out["k0"] = float(np.max(np.abs(
-        simulate_lqid(S1, 2, 2, N, objective="information", h=H, k=0.0, q=Q, rho=RHO, noise_std=NOISE,
+        simulate_lqid(S1, N, objective="information", h=H, k=0.0, q=Q, rho=RHO,
                       reference=STEP, estimator=estimator(), rng=seed).u
-        - simulate_lqid(S1, 2, 2, N, objective="lq", h=H, q=Q, rho=RHO, noise_std=NOISE,
+        - simulate_lqid(S1, N, objective="lq", h=H, q=Q, rho=RHO,
                         reference=STEP, estimator=estimator(), rng=seed).u)))
     return out
 
@@ -93,15 +97,11 @@ def phase2(args: tuple[int, dict[str, float]]) -> dict:
 
 
 def figure20(outdir: Path) -> dict:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     k = np.where(np.arange(N) < 150, 0.02, 0.2)
-    lqid = simulate_lqid(S1, 2, 2, N, objective="discrimination", h=H, k=k, q=Q, rho=RHO, noise_std=NOISE,
-                         models=(S1, S2), rng=1)
-    lq = simulate_lqid(S1, 2, 2, N, objective="lq", h=H, q=Q, rho=RHO, noise_std=NOISE, rng=1)
+    lqid = simulate_lqid(S1, N, objective="discrimination", h=H, k=k, q=Q, rho=RHO, models=(S1, S2), rng=1)
+    lq = simulate_lqid(S1, N, objective="lq", h=H, q=Q, rho=RHO, rng=1)
     t = np.arange(N)
     fig, ax = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
     ax[0].plot(t, lq.y[1:], label="LQ")
@@ -115,8 +115,7 @@ def figure20(outdir: Path) -> dict:
     ax[1].set_xlabel("t [s]")
     fig.suptitle("LQID with a fixed model pair; k raised from 0.02 to 0.2 at t = 150 (seed Fig. 20)")
     fig.tight_layout()
-    fig.savefig(outdir / "figure20.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, outdir / "figure20.png")
     du = lqid.u - lq.u
     return {"perturbation_energy_before_150": float(np.sum(du[:150] ** 2)),
             "perturbation_energy_after_150": float(np.sum(du[150:] ** 2)),
@@ -124,16 +123,13 @@ def figure20(outdir: Path) -> dict:
 
 
 def figure21(outdir: Path) -> dict:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     k = np.where(np.arange(N) < 160, 0.2, 0.02)
     runs = {}
     for name, obj in (("LQ", "lq"), ("LQID", "discrimination")):
         est = estimator()
-        runs[name] = simulate_lqid(S1, 2, 2, N, objective=obj, h=H, k=k, q=Q, rho=RHO, noise_std=NOISE,
+        runs[name] = simulate_lqid(S1, N, objective=obj, h=H, k=k, q=Q, rho=RHO,
                                    reference=STEP, estimator=est, rng=2)
     t = np.arange(N)
     fig, ax = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
@@ -151,28 +147,23 @@ def figure21(outdir: Path) -> dict:
         a.axvline(160, color="k", ls=":")
     fig.suptitle("LQID identification vs LQ, RLS each step; k lowered at t = 160, step at t = 200 (seed Fig. 21)")
     fig.tight_layout()
-    fig.savefig(outdir / "figure21.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, outdir / "figure21.png")
     return {name: {"final_cov_trace": float(res.cov_trace[-1]),
                    "tracking_rms_after_200": float(np.sqrt(np.mean((res.y[201:] - STEP[200:]) ** 2)))}
             for name, res in runs.items()}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="12 Monte Carlo runs")
+    parser = ScriptParser(__doc__, __file__, quick="12 Monte Carlo runs")
     parser.add_argument("--runs", type=int, default=None)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "output" / "lqid")
     args = parser.parse_args()
     runs = args.runs or (12 if args.quick else 50)
     outdir = args.output
-    outdir.mkdir(parents=True, exist_ok=True)
 
     fig20 = figure20(outdir)
     fig21 = figure21(outdir)
-    A, B = arx_state_space(S1, 2, 2)
-    rb = float(RelaxedLQ(A, B, np.diag([Q, 0.0, 0.0]), [[RHO]]).Rb[0, 0])
+    rb = float(RelaxedLQ(S1.to_nonminimal_statespace(), np.diag([Q, 0.0, 0.0]), [[RHO]]).Rb[0, 0])
     seeds = list(range(1000, 1000 + runs))
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         p1 = list(pool.map(phase1, seeds))
@@ -228,7 +219,7 @@ def main() -> None:
         {"summary": summary, "table": table, "figure20": fig20, "figure21": fig21,
          "settings": {"h": H, "q": Q, "rho": RHO, "noise_std": NOISE, "N": N, "k_grid": K_GRID,
                       "prior_std": PRIOR_STD}}, indent=2))
-    print(json.dumps(summary))
+    print_headline(summary)
 
 
 if __name__ == "__main__":

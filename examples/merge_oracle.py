@@ -9,31 +9,34 @@ by least squares. Its figures bound what the issue's construction can reach at a
 equivalent-data length: at length 50 it merges worse than the spectral record of
 :func:`plantwise.combine.merge`.
 
-Usage: ``python examples/merge_oracle.py [--quick] [--runs N] [--length L] [--equal-weights]``.
-The last line printed is a JSON object with ``runs``, ``length``, ``frac_runs_better_than_each``
-and ``median_ratio_to_pooled``.
+Writes ``merge_oracle.json`` under ``examples/output/merge_oracle/``.
+
+Last line printed: one JSON object with ``runs``, ``length``, ``equal_weights``,
+``frac_runs_better_than_each`` and ``median_ratio_to_pooled``.
+
+Usage: ``python examples/merge_oracle.py [--quick] [--runs N] [--length L] [--equal-weights] [--output DIR]``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import sys
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import merge_three_models as example  # noqa: E402
+import merge_three_models as example
 
-from plantwise.data import IOData  # noqa: E402
-from plantwise.identify import arx  # noqa: E402
-from plantwise.identify.arx import arx_regressor  # noqa: E402
-from plantwise.models import ARX  # noqa: E402
+from plantwise.data import IOData
+from plantwise.identify import arx
+from plantwise.identify.arx import arx_regressor
+from plantwise.models import ARX
+from plantwise.scripting import ScriptParser, print_headline
 
 WARM_UP = 20
 
@@ -56,8 +59,7 @@ def oracle_merge(models: list, bands: list, length: int, rng: np.random.Generato
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="20 runs instead of 100")
+    parser = ScriptParser(__doc__, __file__, quick="20 runs instead of 100")
     parser.add_argument("--runs", type=int, default=None)
     parser.add_argument("--length", type=int, default=example.LENGTH)
     parser.add_argument("--equal-weights", action="store_true", help="weights 1 instead of 1/s_i^2")
@@ -70,8 +72,8 @@ def main(argv: list[str] | None = None) -> dict:
     for seed in range(runs):
         rng = np.random.default_rng(seed)
         data = [example.experiment(true, band, rng, "equation") for band in bands]
-        models = [arx(d, na=n, nb=n, nk=1) for d, n in zip(data, example.ORDERS)]
-        pooled = arx(IOData.merge(*data), na=4, nb=4, nk=1)
+        models = [arx(d, (n, n, 1)).model for d, n in zip(data, example.ORDERS)]
+        pooled = arx(IOData.merge(*data), (4, 4, 1)).model
         merged = oracle_merge(models, bands, args.length, np.random.default_rng(1000 + seed), args.equal_weights)
         results.append({"merged": example.fr_error(merged, true, omega), "pooled": example.fr_error(pooled, true, omega),
                         "sources": [example.fr_error(m, true, omega) for m in models], "fd": 1.0, "coverage": 1.0})
@@ -82,7 +84,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"oracle merge, narrow bands, equation-error noise, length {args.length}: better than each source in "
           f"{summary['frac_runs_better_than_each']:.2f} of {runs} runs, median {summary['median_ratio_to_pooled']:.2f}x "
           "the pooled ARX(4)")
-    print(json.dumps(summary))
+    (args.output / "merge_oracle.json").write_text(json.dumps(summary, indent=2))
+    print_headline(summary)
     return summary
 
 

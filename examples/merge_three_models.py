@@ -8,13 +8,20 @@ of orders 2, 3 and 1. They are merged into order 4 with equivalent data (time do
 for comparison, in the frequency domain; the reference is an ARX(4) fitted to the pooled
 raw data of all three experiments. Monte Carlo over ``--runs`` repetitions.
 
-Usage: ``python examples/merge_three_models.py [--quick] [--runs N] [--output DIR]``.
-The last line printed is a JSON object with the headline figures.
+Writes ``merge_three_models.png`` and ``merge_three_models.json`` under
+``examples/output/merge_three_models/``.
+
+Last line printed: one JSON object with ``runs`` and, for narrow bands with equation-error noise,
+``frac_runs_better_than_each`` (runs where the merged model beats every source),
+``median_ratio_to_pooled`` (frequency-response error of the merged model / of the pooled ARX(4)),
+``median_ratio_fd_to_pooled`` (the same for the frequency-domain merge), ``band_coverage_median``,
+and ``same_structure_max_diff`` (merge against the weighted mean of parameters, one structure).
+
+Usage: ``python examples/merge_three_models.py [--quick] [--runs N] [--length L] [--output DIR]``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import warnings
 from pathlib import Path
@@ -27,6 +34,7 @@ from plantwise.data import IOData
 from plantwise.errors import PlantwiseWarning
 from plantwise.identify import arx
 from plantwise.models import ARX, StateSpace
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 TS = 0.2
 W1, W2, XI1, XI2 = 2.0, 5.0, 0.3, 0.1
@@ -75,8 +83,8 @@ def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int =
     rng = np.random.default_rng(seed)
     true = true_system()
     data = [experiment(true, band, rng, noise) for band in bands]
-    models = [arx(d, na=n, nb=n, nk=1) for d, n in zip(data, ORDERS)]
-    pooled = arx(IOData.merge(*data), na=4, nb=4, nk=1)
+    models = [arx(d, (n, n, 1)).model for d, n in zip(data, ORDERS)]
+    pooled = arx(IOData.merge(*data), (4, 4, 1)).model
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)
         result = merge(models, structure=(4, 4, 1), length=length, rng=seed)
@@ -97,7 +105,7 @@ def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int =
 def same_structure_check(seed: int) -> float:
     rng = np.random.default_rng(seed)
     true = true_system()
-    models = [arx(experiment(true, band, rng, "equation"), na=4, nb=4, nk=1) for band in BANDS["wide"]]
+    models = [arx(experiment(true, band, rng, "equation"), (4, 4, 1)).model for band in BANDS["wide"]]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)
         merged = merge(models).model
@@ -106,15 +114,12 @@ def same_structure_check(seed: int) -> float:
 
 
 def figure(seed: int, folder: Path, omega: np.ndarray) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     rng = np.random.default_rng(seed)
     true = true_system()
     data = [experiment(true, band, rng, "equation") for band in BANDS["narrow"]]
-    models = [arx(d, na=n, nb=n, nk=1) for d, n in zip(data, ORDERS)]
+    models = [arx(d, (n, n, 1)).model for d, n in zip(data, ORDERS)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)
         result = merge(models, structure=(4, 4, 1), rng=seed)
@@ -131,11 +136,7 @@ def figure(seed: int, folder: Path, omega: np.ndarray) -> Path:
     ax_m.legend(fontsize=7)
     ax_m.set_title("Merging three models by equivalent data (seed Fig. 5)")
     fig.tight_layout()
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "merge_three_models.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, folder / "merge_three_models.png")
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -154,11 +155,9 @@ def summarize(runs: list[dict]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="20 runs instead of 100")
+    parser = ScriptParser(__doc__, __file__, quick="20 runs instead of 100")
     parser.add_argument("--runs", type=int, default=None)
     parser.add_argument("--length", type=int, default=LENGTH, help="equivalent-data length (seed: 50)")
-    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / "output" / "merge_three_models")
     args = parser.parse_args(argv)
     runs = args.runs or (20 if args.quick else 100)
 
@@ -173,7 +172,6 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{case:<18}{row['frac_runs_better_than_each']:>18.2f}{row['median_ratio_to_pooled']:>15.2f}"
               f"{row['median_ratio_fd_to_pooled']:>11.2f}{row['band_coverage_median']:>10.2f}")
     path = figure(0, args.output, omega)
-    args.output.mkdir(parents=True, exist_ok=True)
     head = table["narrow/equation"]
     summary = {
         "runs": runs,
@@ -185,7 +183,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     (args.output / "merge_three_models.json").write_text(json.dumps({"summary": summary, "table": table}, indent=2))
     print(f"figure: {path}")
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

@@ -56,33 +56,36 @@ Usage::
     python examples/parallel_boilers.py --quick
     python examples/parallel_boilers.py [--output DIR]
 
-The last line printed is a JSON object with ``hinf_full_vs_structured_r2``,
+Last line printed: one JSON object with ``hinf_full_vs_structured_r2``,
+``hinf_full_vs_structured_spa_r2``, ``hinf_full_vs_stability_preserving_r2``,
 ``hinf_full_vs_naive_r2``, ``hinf_full_vs_global_r2`` (all boilers on, r = 2),
 ``structured_below_naive_r_ge_2``, ``structured_truncation_below_naive_r_ge_2``,
-``structured_spa_below_naive_r_ge_2``, ``stability_preserving_all_stable``, ``configurations``
-and ``integrating_case_handled`` (and a few more figures).
+``structured_spa_below_naive_r_ge_2``, ``stability_preserving_below_naive_r_ge_2``,
+``structured_below_naive_r1``, ``stability_preserving_all_stable``,
+``stability_preserving_all_stable_T_spread``, ``lmi_bound_holds``, ``configurations``,
+``T_spreads``, ``failures_T_spread`` (spread -> method -> count), the scan of random spreads
+(``scan_unstable_structured_truncation``, ``scan_unstable_structured_spa``,
+``scan_reductions_per_method``, ``scan_lmi_stable``), ``integrating_case_handled``,
+``integrating_spa_stable_only_accepted``, ``self_check_by_hand_vs_library`` and ``runtime_s``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-# Single-threaded BLAS unless the environment says otherwise (small matrices, shared machine).
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-from scipy import linalg  # noqa: E402
+import numpy as np
+from scipy import linalg
 
-from plantwise.errors import ModelError, StabilityError  # noqa: E402
-from plantwise.models import StateSpace  # noqa: E402
-from plantwise.plant import Plant  # noqa: E402
-from plantwise.reduce import (  # noqa: E402
+from plantwise.errors import ModelError, StabilityError
+from plantwise.models import StateSpace
+from plantwise.plant import Plant
+from plantwise.reduce import (
     balanced_truncation,
     global_reduction,
     gramians,
@@ -92,9 +95,10 @@ from plantwise.reduce import (  # noqa: E402
     stable_part,
     structured_reduction,
 )
-from plantwise.reduce.balanced import balance_factors, project, psd_factor, residualize  # noqa: E402
-from plantwise.workflows.boiler_house import BOILERS, boiler_house, header_unit  # noqa: E402
-from plantwise.workflows.demo import boiler_unit  # noqa: E402
+from plantwise.reduce.balanced import balance_factors, project, psd_factor, residualize
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
+from plantwise.workflows.boiler_house import BOILERS, boiler_house, header_unit
+from plantwise.workflows.demo import boiler_unit
 
 K_L = 100.0
 SEED_T = (5.0, 8.0, 12.0)
@@ -315,7 +319,7 @@ def integrating_error(full: StateSpace, reduced: StateSpace) -> dict:
     stable_err = hinf_norm(StateSpace(As, Bs, Cs, fD - rD, Ts=None))
     dR = float(np.linalg.norm(fR - rR, 2))
     matched = dR <= 1e-8 * max(1.0, float(np.linalg.norm(fR, 2))) and rA < 1e-8
-    grid = float(np.max(np.linalg.svd(full.freqresp(GRID) - reduced.freqresp(GRID), compute_uv=False)[:, 0]))
+    grid = float(np.max(np.linalg.svd(full.freqresp(GRID).response - reduced.freqresp(GRID).response, compute_uv=False)[:, 0]))
     return {"hinf_stable_part_error": stable_err, "residue_mismatch": dR, "residue_full": fR.tolist(),
             "residue_reduced": rR.tolist(), "hinf": stable_err if matched else float("inf"),
             "grid_sup_1e-3_to_1e3": grid}
@@ -431,12 +435,8 @@ def stability_scan(n_draws: int, seed: int = SCAN_SEED) -> dict:
 
 # ---------------------------------------------------------------- figures
 def figures(seed_rows: list[dict], spread: dict, folder: Path, suffix: str) -> list[Path]:
-    import matplotlib
+    plt = pyplot()
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    folder.mkdir(parents=True, exist_ok=True)
     paths = []
     plant = house(SEED_T)
     full = plant.global_model(sparse=False)
@@ -464,10 +464,7 @@ def figures(seed_rows: list[dict], spread: dict, folder: Path, suffix: str) -> l
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"boiler house (k_L = {K_L:g}, T = {SEED_T}): 6 boiler states reduced to 2 (seed Fig. 19)")
     fig.tight_layout()
-    path = folder / f"step_responses{suffix}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, folder / f"step_responses{suffix}.png"))
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     allon = [r for r in seed_rows if len(r["on"]) == 3]
@@ -498,10 +495,7 @@ def figures(seed_rows: list[dict], spread: dict, folder: Path, suffix: str) -> l
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
-    path = folder / f"errors{suffix}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, folder / f"errors{suffix}.png"))
 
     p0 = house(SEED_T, consumer_gain=0.0)
     full0 = p0.global_model(sparse=False)
@@ -526,19 +520,13 @@ def figures(seed_rows: list[dict], spread: dict, folder: Path, suffix: str) -> l
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    path = folder / f"integrating{suffix}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, folder / f"integrating{suffix}.png"))
     return paths
 
 
 # ---------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="two T spreads instead of five")
-    parser.add_argument("--output", type=Path,
-                        default=Path(__file__).resolve().parent / "output" / "parallel_boilers")
+    parser = ScriptParser(__doc__, __file__, quick="two T spreads instead of five")
     args = parser.parse_args(argv)
     suffix = "_quick" if args.quick else ""
     start = time.perf_counter()
@@ -637,11 +625,10 @@ def main(argv: list[str] | None = None) -> dict:
                            f"naive when its error <= max(naive, {EXACT_RTOL:g} ||G||_inf)",
                   "global": "balanced truncation of the whole global model to r + 1 states (the header's)",
                   "integrating_hinf": "G = G_s + D + R/s; finite iff R_r = R, then ||G_s - G_r,s + D - D_r||_inf"}}
-    args.output.mkdir(parents=True, exist_ok=True)
     path = args.output / f"parallel_boilers{suffix}.json"
     path.write_text(json.dumps(record, indent=2, default=float) + "\n")
     print(f"wrote {path}, " + ", ".join(str(p) for p in paths))
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

@@ -37,32 +37,35 @@ y = T + e, and the MPC run with the estimate; the fraction with ``V_app <= 1/gam
 compared with p.
 
 Writes ``spectrum_blocks.png`` (seed Fig. 5: |Phi_u(w)| of the upper-left 4x4 block for
-M = 0, 1, 2) and ``railcar_design.json`` under ``examples/output/railcar_design/``. The last
-line printed is a JSON object with ``power_white``, ``power_fir_m0``, ``power_fir_m1``,
-``power_fir_m2``, ``mc_runs``, ``mc_fraction_in_app_set`` and ``promised_fraction``.
+M = 0, 1, 2) and ``railcar_design.json`` under ``examples/output/railcar_design/``.
+
+Last line printed: one JSON object with ``power_white``, ``power_fir_m0``, ``power_fir_m1``,
+``power_fir_m2``, ``mc_runs``, ``mc_fraction_in_app_set`` (M = 2 design), ``promised_fraction``,
+``mc_fraction_white``, ``scenarios`` (spectrum -> count), ``epsilon``, ``beta``, ``gamma``,
+``n_samples``, ``theta0``, ``median_v_app_m2`` and ``seconds``.
 
 Usage: ``python examples/railcar_design.py [--quick] [--output DIR]``.
 """
 
 from __future__ import annotations
 
-import os
+from plantwise.scripting import single_threaded_blas
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+single_threaded_blas()
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-from scipy import optimize  # noqa: E402
+import numpy as np
+from scipy import optimize
 
-from plantwise.design.information import state_space_information  # noqa: E402
-from plantwise.design.input_design import design_input, scenario_count  # noqa: E402
-from plantwise.design.mpc import MPC, application_hessian, closed_loop  # noqa: E402
-from plantwise.design.spectrum import FIRSpectrum, WhiteSpectrum  # noqa: E402
+from plantwise.design.information import state_space_information
+from plantwise.design.input_design import design_input, scenario_count
+from plantwise.design.mpc import MPC, application_cost, application_hessian, closed_loop
+from plantwise.design.spectrum import FIRSpectrum, WhiteSpectrum
+from plantwise.models import StateSpace
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 THETA0 = np.array([0.10, 0.15, 0.05, 0.02])
 N_COL, HEAT_GAIN, NOISE_VAR = 8, 0.1, 0.05
@@ -102,11 +105,8 @@ def railcar() -> tuple[list[np.ndarray], np.ndarray]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer scenarios and Monte Carlo runs (< 3 min)")
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "output" / "railcar_design")
+    parser = ScriptParser(__doc__, __file__, quick="fewer scenarios and Monte Carlo runs (< 3 min)")
     args = parser.parse_args()
-    args.output.mkdir(parents=True, exist_ok=True)
     epsilon, beta, mc_runs = (0.3, 0.01, 40) if args.quick else (0.1, 0.01, 100)
     rng = np.random.default_rng(2011)
     start = time.perf_counter()
@@ -117,17 +117,21 @@ def main() -> None:
     def A_of(theta: np.ndarray) -> np.ndarray:
         return np.eye(n) + sum(t * s for t, s in zip(theta, S))
 
+    def G(theta: np.ndarray) -> StateSpace:
+        """The railcar at theta: y = T (every compartment temperature measured, seed eq. (16))."""
+        return StateSpace(A_of(theta), B, np.eye(n))
+
     reference = np.tile(np.r_[0.5, np.ones(n - 2), 0.5], (T_RUN, 1))
-    A0 = A_of(THETA0)
-    ideal = closed_loop(A0, B, MPC(A0, B, **MPC_OPTIONS), reference)
+    plant = G(THETA0)
+    A0 = plant.A
+    ideal = closed_loop(plant, MPC(plant, **MPC_OPTIONS), reference)
 
     def v_app(theta: np.ndarray) -> float:
-        y = closed_loop(A0, B, MPC(A_of(theta), B, **MPC_OPTIONS), reference)
-        return float(np.sum((ideal - y) ** 2))
+        return application_cost(G(theta), plant, reference, ideal, **MPC_OPTIONS)
 
     hessian = application_hessian(v_app, THETA0, 1e-3)
     weight = (hessian + hessian.T) / 4
-    model = state_space_information(A0, S, B, NOISE_VAR, THETA0)
+    model = state_space_information(plant, S, THETA0, NOISE_VAR)
     print(f"railcar: {n} states, {B.shape[1]} inputs, rho(A0) = {max(abs(np.linalg.eigvals(A0))):.4f}; "
           f"eig(V_app''/2) = {np.array2string(np.linalg.eigvalsh(weight), precision=3)}")
 
@@ -194,14 +198,11 @@ def main() -> None:
         "median_v_app_m2": float(np.median(costs_m2)), "seconds": time.perf_counter() - start,
     }
     (args.output / "railcar_design.json").write_text(json.dumps(result, indent=2))
-    print(json.dumps(result))
+    print_headline(result)
 
 
 def _figure(designs: dict, output: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     w = np.linspace(0, np.pi, 200)
     fig, axes = plt.subplots(4, 4, figsize=(10, 8), sharex=True)
@@ -215,8 +216,7 @@ def _figure(designs: dict, output: Path) -> None:
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("|Phi_u(omega)|, upper-left 4x4 block (heaters 1-4), seed Fig. 5")
     fig.tight_layout()
-    fig.savefig(output / "spectrum_blocks.png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, output / "spectrum_blocks.png")
 
 
 if __name__ == "__main__":

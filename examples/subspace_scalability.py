@@ -30,40 +30,40 @@ an element.
 The dotted line is the one-pass Gram cost N q^2 2i FLAM that the seed's count
 leaves out.
 
-Saves the figures under ``examples/output/subspace_scalability/`` and prints, as
-its last line, one JSON object with the measurements.
+Saves the figures under ``examples/output/subspace_scalability/`` (or ``--output``).
+
+Last line printed: one JSON object with ``methods``, ``gram_available``, ``order``, ``horizon``,
+``blas_threads``, ``figures`` (file names in the output folder), ``by_channels`` and
+``by_samples`` (per point: m, l, N, P, seconds and MiB per method) and ``largest`` (the largest N:
+seconds, peak MiB, speedup and memory ratio).
 
 Usage::
 
     python examples/subspace_scalability.py --quick
-    python examples/subspace_scalability.py
+    python examples/subspace_scalability.py [--output DIR]
 """
 
 from __future__ import annotations
 
+from plantwise.scripting import single_threaded_blas
+
+single_threaded_blas()
+
 import os
+import time
+import tracemalloc
+import warnings
+from collections.abc import Callable
+from pathlib import Path
 
-# Both methods run with single-threaded BLAS unless the environment says otherwise: on a shared
-# two-core machine multi-threaded OpenBLAS made the same call 10-100 times slower, and erratically.
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+import numpy as np
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import time  # noqa: E402
-import tracemalloc  # noqa: E402
-import warnings  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from pathlib import Path  # noqa: E402
+from plantwise.data import IOData
+from plantwise.errors import PlantwiseWarning
+from plantwise.identify import subspace_id
+from plantwise.models import StateSpace
+from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
-import numpy as np  # noqa: E402
-
-from plantwise.data import IOData  # noqa: E402
-from plantwise.errors import PlantwiseWarning  # noqa: E402
-from plantwise.identify import subspace_id  # noqa: E402
-from plantwise.models import StateSpace  # noqa: E402
-
-OUTPUT = Path(__file__).resolve().parents[1] / "examples" / "output" / "subspace_scalability"
 ORDER, HORIZON = 10, 12
 SPECTRAL_RADIUS, NOISE = 0.9, 0.1
 METHODS = ("hankel", "gram")
@@ -211,12 +211,9 @@ def _plot_panel(ax_t, ax_m, x: list[float], points: list[dict], methods: tuple[s
     ax_m.legend(fontsize=7, loc="upper left")
 
 
-def save_figure(points: list[dict], x: list[float], methods: tuple[str, ...], xlabel: str, title: str,
-                log_x: bool, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def complexity_figure(points: list[dict], x: list[float], methods: tuple[str, ...], xlabel: str, title: str,
+                      log_x: bool, path: Path) -> Path:
+    plt = pyplot()
 
     fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(13, 4.8))
     _plot_panel(ax_t, ax_m, x, points, methods, xlabel, log_x)
@@ -224,16 +221,12 @@ def save_figure(points: list[dict], x: list[float], methods: tuple[str, ...], xl
     ax_m.set_title("memory")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer points, N up to 3e4, best of 2")
+    parser = ScriptParser(__doc__, __file__, quick="fewer points, N up to 3e4, best of 2")
     args = parser.parse_args(argv)
-    OUTPUT.mkdir(parents=True, exist_ok=True)
     methods = METHODS if gram_available() else ("hankel",)
     sizes = (1, 2, 4, 6, 8, 10) if args.quick else (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
     lengths = (1000, 3000, 10_000, 30_000) if args.quick else (1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000)
@@ -243,12 +236,12 @@ def main(argv: list[str] | None = None) -> dict:
     by_size = [run_point(k, k, 10_000, methods, repeats) for k in sizes]
     by_length = [run_point(10, 10, n, methods, repeats) for n in lengths]
     figures = [
-        save_figure(by_size, [2 * k for k in sizes], methods, "number of inputs + outputs m + l (m = l)",
-                    "Seed Fig. 13 measured: 10th-order system, N = 10^4, horizon i = 12", False,
-                    OUTPUT / "complexity_memory_vs_channels.png"),
-        save_figure(by_length, list(lengths), methods, "number of samples N",
-                    "Seed Fig. 14 measured: 10th-order system, 10 inputs, 10 outputs, horizon i = 12", True,
-                    OUTPUT / "complexity_memory_vs_samples.png"),
+        complexity_figure(by_size, [2 * k for k in sizes], methods, "number of inputs + outputs m + l (m = l)",
+                          "Seed Fig. 13 measured: 10th-order system, N = 10^4, horizon i = 12", False,
+                          args.output / "complexity_memory_vs_channels.png"),
+        complexity_figure(by_length, list(lengths), methods, "number of samples N",
+                          "Seed Fig. 14 measured: 10th-order system, 10 inputs, 10 outputs, horizon i = 12", True,
+                          args.output / "complexity_memory_vs_samples.png"),
     ]
     largest = by_length[-1]
     summary = {
@@ -257,7 +250,7 @@ def main(argv: list[str] | None = None) -> dict:
         "order": ORDER,
         "horizon": HORIZON,
         "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
-        "figures": [str(f.relative_to(OUTPUT.parents[2])) for f in figures],
+        "figures": [f.name for f in figures],
         "by_channels": [_compact(p, methods) for p in by_size],
         "by_samples": [_compact(p, methods) for p in by_length],
         "largest": {"N": largest["N"], "m": 10, "l": 10, "P": largest["P"]}
@@ -267,7 +260,7 @@ def main(argv: list[str] | None = None) -> dict:
     if "gram" in methods:
         summary["largest"]["speedup"] = round(largest["hankel"]["seconds"] / largest["gram"]["seconds"], 2)
         summary["largest"]["memory_ratio"] = round(largest["hankel"]["peak_bytes"] / largest["gram"]["peak_bytes"], 1)
-    print(json.dumps(summary))
+    print_headline(summary)
     return summary
 
 

@@ -48,7 +48,7 @@ CASES = {
     "statespace_b_rows": (lambda tmp: StateSpace([[0.5]], [[1.0], [2.0]], [[1.0]]), ModelError, "B"),
     "simulate_channel_count": (lambda tmp: STABLE.simulate(U[:, :1]), DataError, r"shape \(N, 2\)"),
     "arx_simulate_channel_count": (lambda tmp: MODEL.simulate(U[:, :1]), DataError, "model has 2 inputs"),
-    "arx_orders_per_input": (lambda tmp: arx((Y, U), 1, [1, 1, 1]), StructureError, "one value per input"),
+    "arx_orders_per_input": (lambda tmp: arx((Y, U), (1, [1, 1, 1])), StructureError, "one value per input"),
     # NaN / inf
     "iodata_nan": (lambda tmp: IOData(Y, U_NAN), DataError, "input 'u1' contains NaN or inf at sample 17"),
     "simulate_nan": (lambda tmp: STABLE.simulate(U_NAN), DataError, "NaN"),
@@ -58,12 +58,12 @@ CASES = {
     "iodata_ts": (lambda tmp: IOData(Y, U, Ts=-1.0), DataError, "positive"),
     "discretize_ts": (lambda tmp: StateSpace([[-1.0]], [[1.0]], [[1.0]], Ts=None).discretize(0.0), ModelError, "positive"),
     # too little data for the orders / horizon / split
-    "arx_too_short": (lambda tmp: arx((Y[:6], U[:6]), 3, 2), InsufficientDataError, "more samples than parameters"),
+    "arx_too_short": (lambda tmp: arx((Y[:6], U[:6]), (3, 2)), InsufficientDataError, "more samples than parameters"),
     "predict_horizon_zero": (lambda tmp: MODEL.predict((Y, U), horizon=0), ModelError, "horizon must be >= 1"),
     "split_too_small": (lambda tmp: IOData(Y[:3], U[:3]).split(0.5), InsufficientDataError, "at least 2"),
     # rank-deficient excitation
     "arx_collinear_inputs": (
-        lambda tmp: arx(IOData(Y, np.column_stack([U[:, 0], 2 * U[:, 0]])), 1, [1, 1]),
+        lambda tmp: arx(IOData(Y, np.column_stack([U[:, 0], 2 * U[:, 0]])), (1, [1, 1])),
         ExcitationError, "cannot be told apart",
     ),
     # instability where stability is required

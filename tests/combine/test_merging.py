@@ -20,7 +20,7 @@ def _estimate(seed: int, n: int = 400, na: int = 2, nb: int = 2, system: ARX = T
     rng = np.random.default_rng(seed)
     u = rng.standard_normal(n)
     y = system.simulate(u[:, None], e=noise * rng.standard_normal(n))
-    return arx(IOData(y, u), na=na, nb=nb, nk=1)
+    return arx(IOData(y, u), (na, nb, 1)).model
 
 
 @pytest.mark.parametrize("length", [4, 5, 50])
@@ -78,8 +78,8 @@ def test_short_fir_model_informs_only_its_own_coefficients_in_a_longer_target():
     rng = np.random.default_rng(30)
     u = rng.standard_normal(2000)
     data = IOData(true.simulate(u[:, None], e=0.1 * rng.standard_normal(2000)), u)
-    long = fir(data.samples(0, 600), nb=4, nk=1)
-    short = fir(data.samples(600, 2000), nb=2, nk=1)
+    long = fir(data.samples(0, 600), (4, 1)).model
+    short = fir(data.samples(600, 2000), (2, 1)).model
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)  # the short model is under-modelled
         result = merge([long, short], structure=(0, 4, 1))
@@ -161,9 +161,9 @@ def test_mimo_units_are_merged_output_by_output():
         rng = np.random.default_rng(seed)
         u = rng.standard_normal((500, 2))
         y = np.column_stack([m.simulate(u, e=0.1 * rng.standard_normal(500)) for m in (m1, m2)])
-        experiments.append(arx(IOData(y, u, output_names=["flow", "level"]), na=1, nb=1, nk=1))
+        experiments.append(tuple(e.model for e in arx(IOData(y, u, output_names=["flow", "level"]), (1, 1, 1))))
     results = merge_outputs(experiments)
-    assert [r.model.output_name for r in results] == ["flow", "level"]
+    assert [r.model.output_names[0] for r in results] == ["flow", "level"]
     for k, result in enumerate(results):
         theta, _ = merge_parameters([experiments[0][k], experiments[1][k]])
         np.testing.assert_allclose(result.model.parameters, theta, rtol=1e-8)
@@ -192,3 +192,14 @@ def test_statespace_estimate_converts_to_fir_with_the_mapped_covariance():
         pert = StateSpace(sys.A, dB.reshape(m, n).T, sys.C, dD.reshape(m, l).T)
         J[:, p] = pert.impulse(nb).y[:, out, :].T.ravel()
     np.testing.assert_allclose(model.covariance, J @ cov @ J.T, rtol=1e-10, atol=1e-15)
+
+
+def test_fir_from_a_continuous_time_model_is_refused_with_the_fix():
+    from plantwise.combine import fir_from_statespace
+    from plantwise.models import StateSpace
+
+    sys = StateSpace([[-1.0]], [[1.0]], [[1.0]], Ts=None)
+    with pytest.raises(ModelError, match=r"discretize"):
+        fir_from_statespace(sys, np.eye(2), 3)
+    discrete = fir_from_statespace(sys.discretize(0.2), np.eye(2), 3)
+    assert discrete.Ts == 0.2

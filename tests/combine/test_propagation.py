@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plantwise.combine import UncertainTransferFunction, convolve_pair, monte_carlo, propagate
+from plantwise.combine import convolve_pair, monte_carlo, propagate
 from plantwise.errors import AlgebraicLoopError, ModelError, NumericalError
-from plantwise.models import ARX, FIR
+from plantwise.models import ARX, FIR, UncertainTransferFunction
 from plantwise.plant import Plant
 
 Z_LIMIT = 4.0
@@ -18,7 +18,7 @@ def _arx(a, b, nk=1, std=0.1, inputs=("u",)):
     b = [b] if np.ndim(b[0]) == 0 else b
     d = len(a) - 1 + sum(len(x) for x in b)
     return ARX(a=a, b=b, nk=nk, Ts=1.0, covariance=np.eye(d) * std**2, noise_variance=1.0,
-               input_names=list(inputs), output_name="y")
+               input_names=list(inputs), output_names=["y"])
 
 
 def _five(cross=0.015):
@@ -45,7 +45,7 @@ def _mimo():
     p.add_input("w1", "w2")
     p.add_submodel("G", _arx([1, -0.7], [[0.5, 0.2], [1.0]], nk=[1, 2], inputs=("a", "b")))
     p.add_submodel("F", FIR(b=[[0.3, 0.4, 0.1]], nk=0, Ts=1.0, covariance=0.01 * np.eye(3), noise_variance=1.0,
-                            input_names=["u"], output_name="y"))
+                            input_names=["u"], output_names=["y"]))
     p.add_submodel("H", _arx([1, -0.2, 0.1], [0.4], nk=1))
     p.connect("G.a", "w1 - 0.5*H.y")
     p.connect("G.b", "w2")
@@ -74,7 +74,7 @@ def test_simple_connection_is_the_transfer_function_of_the_assembled_state_space
     for _ in range(3):
         drawn = _with_draw(plant, rng)
         result = propagate(drawn)
-        G = drawn.global_model().freqresp(OMEGA)
+        G = drawn.global_model().freqresp(OMEGA).response
         for k, w in enumerate(drawn.inputs):
             for l, z in enumerate(drawn.outputs):
                 tf = result.simple[(w, z)]
@@ -103,9 +103,9 @@ def test_series_of_two_firs_matches_the_two_vector_formula():
     p.add_input("w")
     c1, c2 = np.array([[0.02, 0.01], [0.01, 0.03]]), np.diag([0.01, 0.02, 0.04])
     p.add_submodel("A", FIR(b=[[1.0, 0.5]], nk=0, Ts=1.0, covariance=c1, noise_variance=1.0, input_names=["u"],
-                               output_name="y"))
+                               output_names=["y"]))
     p.add_submodel("B", FIR(b=[[0.2, -0.4, 0.3]], nk=1, Ts=1.0, covariance=c2, noise_variance=1.0, input_names=["u"],
-                               output_name="y"))
+                               output_names=["y"]))
     p.connect("A.u", "w")
     p.connect("B.u", "A.y")
     p.add_output("z", "B.y")
@@ -164,10 +164,11 @@ def test_derived_quantities_are_first_order_in_the_coefficients():
 
     n = tf.num.size
     J = numeric_jacobian(lambda t: signal.lfilter(t[:n], t[n:], np.ones(30)))
-    s, std = tf.step(30)
+    response = tf.step(30)
+    s, std = response.y[:, 0, 0], response.std[:, 0, 0]
     np.testing.assert_allclose(s, signal.lfilter(tf.num, tf.den, np.ones(30)), rtol=1e-12)
     np.testing.assert_allclose(std, np.sqrt(np.einsum("ti,ij,tj->t", J, tf.covariance, J)), rtol=1e-4, atol=1e-9)
-    mean, var = tf.dcgain()
+    var = tf.dcgain_variance().item()
     g = numeric_jacobian(lambda t: np.array([t[:n].sum() / t[n:].sum()]))
     assert var == pytest.approx((g @ tf.covariance @ g.T).item(), rel=1e-4)
     # The second-order mean removes most of the bias of N(1)/D(1) that a Monte Carlo of the
@@ -178,7 +179,7 @@ def test_derived_quantities_are_first_order_in_the_coefficients():
     se = ratio.std() / np.sqrt(ratio.size)
     first_order_bias = abs(tf.num.sum() / tf.den.sum() - ratio.mean())
     assert first_order_bias > 10 * se
-    assert abs(small.dcgain()[0] - ratio.mean()) < max(0.2 * first_order_bias, 4 * se)
+    assert abs(small.dcgain().item() - ratio.mean()) < max(0.2 * first_order_bias, 4 * se)
     assert tf.pole_samples(50, rng=0).size == 50 * tf.poles().size
 
 
@@ -202,12 +203,12 @@ def test_bad_input_raises_package_errors():
     with pytest.raises(ModelError, match="StateSpace"):
         propagate(ss)
     no_cov = plant.copy()
-    no_cov.replace_submodel("M2", ARX(a=[1, -0.5], b=[[0.5]], nk=1, Ts=1.0, input_names=["u"], output_name="y"))
+    no_cov.replace_submodel("M2", ARX(a=[1, -0.5], b=[[0.5]], nk=1, Ts=1.0, input_names=["u"], output_names=["y"]))
     with pytest.raises(ModelError, match="covariance"):
         propagate(no_cov)
     with pytest.raises(ModelError, match="Ts"):
         plant.replace_submodel("M2", ARX(a=[1, -0.5], b=[[0.5]], nk=1, Ts=0.5, covariance=np.eye(2),
-                                         input_names=["u"], output_name="y"))
+                                         input_names=["u"], output_names=["y"]))
     loop = Plant(Ts=1.0)
     loop.add_input("w")
     loop.add_submodel("P", _arx([1, -0.5], [1.0], nk=0))

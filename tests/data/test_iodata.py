@@ -562,7 +562,7 @@ def test_pandas_round_trip_is_exact():
 )
 def test_pandas_round_trip_recovers_the_exact_sample_time(Ts, tstart):
     data = _random_data(n=1000, Ts=Ts, tstart=tstart)
-    back = IOData.from_pandas(data.to_pandas(), ["y0", "y1"], ["u0", "u1"])
+    back = IOData.from_pandas(data.to_pandas(), outputs=["y0", "y1"], inputs=["u0", "u1"])
     assert (back.Ts, back.tstart) == (Ts, tstart)
 
 

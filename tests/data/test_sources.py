@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import pickle
 
 import numpy as np
@@ -47,7 +48,7 @@ def _hdf5(tmp_path, u=U, y=Y):
     with h5py.File(path, "w") as f:
         f["exp/u"] = u
         f["exp/y"] = y
-    return HDF5Source(path, "exp/u", "exp/y")
+    return HDF5Source(path, u_key="exp/u", y_key="exp/y")
 
 
 def _zarr(tmp_path, u=U, y=Y):
@@ -56,7 +57,7 @@ def _zarr(tmp_path, u=U, y=Y):
     group = zarr.open_group(str(path), mode="w")
     group.create_array("u", data=u, chunks=(8, u.shape[1]))
     group.create_array("y", data=y, chunks=(8, y.shape[1]))
-    return ZarrSource(path, "u", "y")
+    return ZarrSource(path, u_key="u", y_key="y")
 
 
 def _memmaps(tmp_path, u=U, y=Y):
@@ -142,7 +143,7 @@ def test_time_series_sources_have_no_inputs(tmp_path):
     h5py = pytest.importorskip("h5py")
     with h5py.File(tmp_path / "ts.h5", "w") as f:
         f["y"] = Y[:, 0]
-    ts = HDF5Source(tmp_path / "ts.h5", None, "y")
+    ts = HDF5Source(tmp_path / "ts.h5", u_key=None, y_key="y")
     assert (ts.n_inputs, ts.n_outputs) == (0, 1) and ts.read(0, 3).y.shape == (3, 1)
 
 
@@ -243,7 +244,7 @@ def test_unequal_lengths_are_refused(tmp_path):
     with h5py.File(tmp_path / "bad.h5", "w") as f:
         f["u"], f["y"] = U, Y[:20]
     with pytest.raises(DataError, match="23 samples but the outputs have 20"):
-        HDF5Source(tmp_path / "bad.h5", "u", "y")
+        HDF5Source(tmp_path / "bad.h5", u_key="u", y_key="y")
 
 
 def test_stream_with_changing_columns_is_refused():
@@ -311,8 +312,8 @@ def test_experiments_with_other_channels_are_refused(tmp_path):
         (lambda tmp: as_chunk_source({"u": U}), DataError, "cannot read data from a dict"),
         (lambda tmp: as_chunk_source([]), DataError, "empty list"),
         (lambda tmp: ChunkSource([]), DataError, "at least one experiment"),
-        (lambda tmp: ParquetSource(tmp / "missing.parquet", ["a"], ["b"]), FileFormatError, "does not exist"),
-        (lambda tmp: _parquet(tmp).__class__(tmp / "data.parquet", ["in0", "zz"], ["out0"]), FileFormatError,
+        (lambda tmp: ParquetSource(tmp / "missing.parquet", inputs=["a"], outputs=["b"]), FileFormatError, "does not exist"),
+        (lambda tmp: _parquet(tmp).__class__(tmp / "data.parquet", inputs=["in0", "zz"], outputs=["out0"]), FileFormatError,
          r"no column\(s\) \['zz'\]"),
         (lambda tmp: as_chunk_source((Y, U), chunk_size=0), ModelError, "chunk_size must be >= 1"),
         (lambda tmp: ArraySource(u=U, y=Y + 1j), DataError, "real-valued"),
@@ -336,20 +337,90 @@ def test_parquet_non_numeric_column_is_refused(tmp_path):
 def test_hdf5_and_zarr_name_a_missing_array(tmp_path):
     _hdf5(tmp_path)
     with pytest.raises(FileFormatError, match="no HDF5 dataset 'exp/v'"):
-        HDF5Source(tmp_path / "data.h5", "exp/v", "exp/y")
+        HDF5Source(tmp_path / "data.h5", u_key="exp/v", y_key="exp/y")
     _zarr(tmp_path)
     with pytest.raises(FileFormatError, match="no Zarr array 'v'"):
-        ZarrSource(tmp_path / "data.zarr", "v", "y")
+        ZarrSource(tmp_path / "data.zarr", u_key="v", y_key="y")
 
 
 def test_missing_optional_reader_names_the_extra(tmp_path, monkeypatch):
     _hdf5(tmp_path)
     monkeypatch.setitem(__import__("sys").modules, "h5py", None)
     with pytest.raises(MissingDependencyError, match=r"plantwise\[scale\]"):
-        HDF5Source(tmp_path / "data.h5", "exp/u", "exp/y")
+        HDF5Source(tmp_path / "data.h5", u_key="exp/u", y_key="exp/y")
 
 
 def test_chunk_is_a_named_pair():
     chunk = Chunk(U, Y)
     u, y = chunk
     assert u is chunk.u and y is chunk.y
+
+
+# ---------------------------------------------------------------------- fingerprints
+
+
+def test_array_fingerprints_follow_the_samples_not_their_layout():
+    base = ArraySource(u=U, y=Y).fingerprint()
+    assert ArraySource(u=np.asfortranarray(U), y=Y).fingerprint() == base
+    ints = np.arange(12).reshape(6, 2)
+    assert ArraySource(y=ints).fingerprint() == ArraySource(y=ints.astype(float)).fingerprint()
+    assert ArraySource(u=U, y=Y, name="other label").fingerprint() == base
+    changed = Y.copy()
+    changed[7, 1] += 1e-12
+    assert ArraySource(u=U, y=changed).fingerprint() != base
+    assert ArraySource(u=U, y=Y, output_names=["a", "b", "c"]).fingerprint() != base
+    assert ArraySource(u=Y, y=U).fingerprint() != base  # roles swapped
+
+
+def test_memmap_fingerprint_equals_that_of_the_same_arrays(tmp_path):
+    mu, my = _memmaps(tmp_path)
+    assert ArraySource(u=mu, y=my).fingerprint() == ArraySource(u=U, y=Y).fingerprint()
+
+
+def _touch(path, seconds):
+    """Move the modification time of a file (every file of a store) by ``seconds``."""
+    files = [path] if path.is_file() else [p for p in path.rglob("*") if p.is_file()]
+    for f in files:
+        st = f.stat()
+        os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + int(seconds * 1e9)))
+
+
+@pytest.mark.parametrize("kind", ["parquet", "hdf5", "zarr"])
+def test_file_fingerprints_change_when_the_file_changes(kind, tmp_path):
+    make = {"parquet": _parquet, "hdf5": _hdf5, "zarr": _zarr}[kind]
+    src = make(tmp_path)
+    path = src._reader.path if kind == "parquet" else src._path
+    first = src.fingerprint()
+    assert len(first) == 64 and src.fingerprint() == first
+    _touch(path, 5)  # rewritten in place: same size, later modification time
+    assert src.fingerprint() != first
+    longer = make(tmp_path, u=np.vstack([U, U]), y=np.vstack([Y, Y])).fingerprint()  # other size and rows
+    assert longer not in (first, src.fingerprint())
+
+
+def test_file_fingerprint_is_stable_while_the_file_is_untouched_and_depends_on_the_columns(tmp_path):
+    src = _parquet(tmp_path)
+    assert src.fingerprint() == ParquetSource(src._reader.path, inputs=["in0", "in1"],
+                                              outputs=["out0", "out1", "out2"]).fingerprint()
+    fewer = ParquetSource(src._reader.path, inputs=["in0"], outputs=["out0", "out1", "out2"])
+    assert fewer.fingerprint() != src.fingerprint()
+
+
+def test_chunk_source_fingerprint_combines_its_experiments_and_ignores_the_chunk_size(tmp_path):
+    a, b = ArraySource(u=U, y=Y), ArraySource(u=U[:9], y=Y[:9])
+    both = ChunkSource([a, b], chunk_size=4)
+    assert both.fingerprint() == ChunkSource([a, b], chunk_size=99).fingerprint()
+    assert both.fingerprint() != ChunkSource([b, a]).fingerprint()
+    assert both.fingerprint() != ChunkSource([a]).fingerprint()
+    assert ChunkSource([a, _stream()]).fingerprint() is None
+    assert _stream().fingerprint() is None
+
+
+def test_sources_take_their_columns_and_keys_by_keyword_only(tmp_path):
+    path = _parquet(tmp_path)._reader.path
+    with pytest.raises(TypeError):
+        ParquetSource(path, ["in0"], ["out0"])
+    with pytest.raises(TypeError):
+        StreamSource(lambda: iter(()), ["a"], ["b"])
+    with pytest.raises(TypeError):
+        HDF5Source(tmp_path / "x.h5", "u", "y")

@@ -10,7 +10,7 @@ from plantwise.design import (
     PredictionMonitor,
     RecursiveARX,
     RelaxedLQ,
-    arx_state_space,
+    arx_steady_state,
     discrimination_objective,
     information_objective,
     lqid_input,
@@ -21,21 +21,25 @@ from plantwise.design import (
     simulate_lqid,
 )
 from plantwise.errors import ModelError, StabilityError
+from plantwise.models import ARX, StateSpace
 
 OMEGA = 0.2 * np.pi
 
 
-def arx_of(xi: float, Ts: float = 1.0) -> np.ndarray:
+def arx_of(xi: float, covariance=None, Ts: float = 1.0) -> ARX:
     num, den, _ = signal.cont2discrete(([OMEGA**2], [1, 2 * OMEGA * xi, OMEGA**2]), Ts, "zoh")
-    return np.concatenate([den[1:], np.ravel(num)[1:]])
+    return ARX(a=den, b=[np.ravel(num)[1:]], nk=1, Ts=Ts, noise_variance=0.05**2, covariance=covariance)
 
 
 S1, S2 = arx_of(1.0), arx_of(0.05)
 
 
-def lq_of(theta=S1, rho=0.1, S=None) -> RelaxedLQ:
-    A, B = arx_state_space(theta, 2, 2)
-    return RelaxedLQ(A, B, np.diag([1.0, 0.0, 0.0]), [[rho]], S=S)
+def lq_of(model=S1, rho=0.1, S=None) -> RelaxedLQ:
+    return RelaxedLQ(model.to_nonminimal_statespace(), np.diag([1.0, 0.0, 0.0]), [[rho]], S=S)
+
+
+def estimator(xi: float, prior_variance: float) -> RecursiveARX:
+    return RecursiveARX(arx_of(xi, covariance=np.eye(4) * prior_variance))
 
 
 def direct_relaxed_value(lq: RelaxedLQ, x, U, k) -> float:
@@ -75,7 +79,7 @@ def test_k_zero_gives_exactly_the_lq_input():
     rng = np.random.default_rng(1)
     for _ in range(10):
         x = rng.standard_normal(3)
-        M, m = discrimination_objective(S1, S2, 2, 2, x, 5)
+        M, m = discrimination_objective(S1, S2, x, 5)
         U, _ = lqid_input(lq, x, 5, 0.0, M, m)
         assert abs(U[0] - lq.lq_input(x)[0]) <= 1e-10
 
@@ -84,8 +88,7 @@ def test_k_zero_closed_loop_equals_plain_lq_run():
     ref = np.where(np.arange(200) >= 100, 1.0, 0.0)
     runs = []
     for obj in ("discrimination", "lq"):
-        est = RecursiveARX(2, 2, arx_of(0.6), np.eye(4) * 40.0, s2=0.05**2)
-        runs.append(simulate_lqid(S1, 2, 2, 200, objective=obj, k=0.0, estimator=est, reference=ref, rng=4))
+        runs.append(simulate_lqid(S1, 200, objective=obj, k=0.0, estimator=estimator(0.6, 40.0), reference=ref, rng=4))
     assert np.max(np.abs(runs[0].u - runs[1].u)) <= 1e-10
 
 
@@ -141,13 +144,13 @@ def test_qcqp_concave_objective_returns_interior_maximizer():
 def test_discrimination_objective_is_difference_of_simulated_outputs():
     rng = np.random.default_rng(3)
     x, U, h = rng.standard_normal(3), rng.standard_normal(4), 4
-    M, m = discrimination_objective(S1, S2, 2, 2, x, h)
+    M, m = discrimination_objective(S1, S2, x, h)
 
-    def sim(theta):
+    def sim(model):
         y, u_prev = [x[1], x[0]], x[2]
         out = []
         for u in U:
-            a1, a2, b1, b2 = theta
+            a1, a2, b1, b2 = model.parameters
             y_new = -a1 * y[-1] - a2 * y[-2] + b1 * u + b2 * u_prev
             y.append(y_new)
             u_prev = u
@@ -161,8 +164,8 @@ def test_information_objective_is_sum_of_weighted_regressor_norms():
     rng = np.random.default_rng(5)
     x, U, h = rng.standard_normal(3), rng.standard_normal(3), 3
     P = np.diag([1.0, 2.0, 0.5, 3.0])
-    M, m = information_objective(S1, P, 2, 2, x, h)
-    F, E = regressor_prediction(S1, 2, 2, h)
+    M, m = information_objective(S1.with_parameters(S1.parameters, covariance=P), x, h)
+    F, E = regressor_prediction(S1, h)
     phis = (F @ x + E @ U).reshape(h, 4)
     # the first regressor is known exactly: [-y_t, -y_{t-1}, u_t, u_{t-1}]
     np.testing.assert_allclose(phis[0], [-x[0], -x[1], U[0], x[2]], atol=1e-12)
@@ -175,52 +178,55 @@ def test_model_pair_lies_on_largest_variance_direction_at_the_level():
 
     cov = np.diag([1.0, 4.0, 0.25, 0.5])
     theta = np.arange(4.0)
-    t1, t2 = model_pair(theta, cov, level=0.9)
+    model = ARX(a=[1.0, *theta[:2]], b=[theta[2:]], nk=1, noise_variance=2.0, covariance=cov / 2.0)
+    t1, t2 = (m.parameters for m in model_pair(model, level=0.9))
     d = (t1 - t2) / 2
     np.testing.assert_allclose(np.abs(d) / np.linalg.norm(d), [0, 1, 0, 0], atol=1e-12)
     assert float(d @ np.linalg.solve(cov, d)) == pytest.approx(chi2.ppf(0.9, 4), rel=1e-12)
     W = np.diag([0.0, 0.0, 1.0, 0.0])
-    t1w, t2w = model_pair(theta, cov, level=0.9, weight=W)
+    t1w, t2w = (m.parameters for m in model_pair(model, level=0.9, weight=W))
     assert np.argmax(np.abs(t1w - t2w)) == 2
 
 
 def test_recursive_arx_equals_regularized_batch_least_squares():
     rng = np.random.default_rng(6)
     Phi = rng.standard_normal((50, 4))
-    y = Phi @ S1 + 0.1 * rng.standard_normal(50)
-    theta0, P0 = np.zeros(4), 10.0 * np.eye(4)
-    est = RecursiveARX(2, 2, theta0, P0, s2=0.01)
+    y = Phi @ S1.parameters + 0.1 * rng.standard_normal(50)
+    P0 = 10.0 * np.eye(4)
+    est = RecursiveARX(ARX(a=[1.0, 0.0, 0.0], b=[[0.0, 0.0]], nk=1, noise_variance=0.01, covariance=P0))
     for p, yy in zip(Phi, y):
         est.update(p, yy)
     G = Phi.T @ Phi + np.linalg.inv(P0)
-    np.testing.assert_allclose(est.theta, np.linalg.solve(G, Phi.T @ y), atol=1e-10)
-    np.testing.assert_allclose(est.P, np.linalg.inv(G), atol=1e-10)
+    np.testing.assert_allclose(est.parameters, np.linalg.solve(G, Phi.T @ y), atol=1e-10)
+    np.testing.assert_allclose(est.normalized_covariance, np.linalg.inv(G), atol=1e-10)
+    model = est.model
+    assert isinstance(model, ARX) and model.parameter_names == S1.parameter_names
+    np.testing.assert_allclose(model.covariance, 0.01 * np.linalg.inv(G), atol=1e-12)
 
 
 def test_constraint_is_never_violated_in_closed_loop():
     ref = np.where(np.arange(300) >= 200, 1.0, 0.0)
     for obj in ("discrimination", "information"):
-        est = RecursiveARX(2, 2, arx_of(0.5), np.eye(4) * 40.0, s2=0.05**2)
-        res = simulate_lqid(S1, 2, 2, 300, objective=obj, k=lambda t: 0.2 if t < 160 else 0.05,
-                            estimator=est, reference=ref, rng=7)
+        res = simulate_lqid(S1, 300, objective=obj, k=lambda t: 0.2 if t < 160 else 0.05,
+                            estimator=estimator(0.5, 40.0), reference=ref, rng=7)
         assert res.max_constraint_violation <= 1e-9
         assert res.extra_input_energy > 0
 
 
 def test_fixed_pair_lqid_excites_more_than_lq_and_raising_k_raises_energy():
     k = np.where(np.arange(300) < 150, 0.02, 0.2)
-    res = simulate_lqid(S1, 2, 2, 300, objective="discrimination", k=k, models=(S1, S2), rng=8)
-    base = simulate_lqid(S1, 2, 2, 300, objective="lq", rng=8)
+    res = simulate_lqid(S1, 300, objective="discrimination", k=k, models=(S1, S2), rng=8)
+    base = simulate_lqid(S1, 300, objective="lq", rng=8)
     du = res.u - base.u
     assert np.sum(du[150:] ** 2) > 3 * np.sum(du[:150] ** 2)
     assert res.max_constraint_violation <= 1e-9
 
 
 def test_monitor_raises_k_after_a_plant_change():
-    est = RecursiveARX(2, 2, S1, np.eye(4) * 0.5, s2=0.05**2)
-    res = simulate_lqid(S1, 2, 2, 400, objective="discrimination", k=0.01, k_raise=0.3, estimator=est,
+    est = RecursiveARX(S1.with_parameters(S1.parameters, covariance=np.eye(4) * 0.5))
+    res = simulate_lqid(S1, 400, objective="discrimination", k=0.01, k_raise=0.3, estimator=est,
                         monitor=PredictionMonitor(memory=0.9, threshold=3.0, hold=30),
-                        theta_change=(200, arx_of(0.3)), rng=9)
+                        plant_change=(200, arx_of(0.3)), rng=9)
     assert res.alarms and min(res.alarms) >= 200
     assert np.max(res.k[200:]) == pytest.approx(0.3)
 
@@ -228,8 +234,7 @@ def test_monitor_raises_k_after_a_plant_change():
 def test_closed_loop_stays_bounded_over_a_long_run():
     n = 4000
     ref = np.where((np.arange(n) // 500) % 2 == 1, 1.0, 0.0)
-    est = RecursiveARX(2, 2, arx_of(0.4), np.eye(4) * 40.0, s2=0.05**2)
-    res = simulate_lqid(S1, 2, 2, n, objective="information", k=0.1, estimator=est, reference=ref, rng=11)
+    res = simulate_lqid(S1, n, objective="information", k=0.1, estimator=estimator(0.4, 40.0), reference=ref, rng=11)
     err = res.y[1:] - ref
     assert np.max(np.abs(err[n // 2:])) < 2.0
     assert np.std(err[3 * n // 4:]) < 1.5 * np.std(err[n // 4:n // 2]) + 1e-3
@@ -240,24 +245,63 @@ def test_negative_k_is_rejected():
     with pytest.raises(ModelError, match="k"):
         lq_of().constraint(np.zeros(3), 3, -0.1)
     with pytest.raises(ModelError, match="k"):
-        simulate_lqid(S1, 2, 2, 10, objective="discrimination", k=-1.0, models=(S1, S2))
+        simulate_lqid(S1, 10, objective="discrimination", k=-1.0, models=(S1, S2))
 
 
 def test_non_stabilizable_pair_is_rejected():
-    A = np.diag([1.2, 0.5])
-    B = np.array([[0.0], [1.0]])
+    model = StateSpace(np.diag([1.2, 0.5]), [[0.0], [1.0]], np.eye(2))
     with pytest.raises(StabilityError, match="stabilizable"):
-        RelaxedLQ(A, B, np.eye(2), [[1.0]])
+        RelaxedLQ(model, np.eye(2), [[1.0]])
 
 
 def test_indefinite_q_is_rejected():
-    A, B = arx_state_space(S1, 2, 2)
     with pytest.raises(ModelError, match="Q"):
-        RelaxedLQ(A, B, np.diag([1.0, -0.5, 0.0]), [[0.1]])
+        RelaxedLQ(S1.to_nonminimal_statespace(), np.diag([1.0, -0.5, 0.0]), [[0.1]])
 
 
 @pytest.mark.parametrize("R", [[[0.0]], [[-1.0]]])
 def test_r_not_positive_definite_is_rejected(R):
-    A, B = arx_state_space(S1, 2, 2)
     with pytest.raises(ModelError, match="R"):
-        RelaxedLQ(A, B, np.diag([1.0, 0.0, 0.0]), R)
+        RelaxedLQ(S1.to_nonminimal_statespace(), np.diag([1.0, 0.0, 0.0]), R)
+
+
+@pytest.mark.parametrize("model", [
+    S1,
+    ARX(a=[1.0, -0.5, 0.1], b=[[1.0, 0.3, -0.2], [0.4]], nk=[2, 1]),
+    ARX(a=[1.0], b=[[0.5, 0.25]], nk=3),
+])
+def test_nonminimal_realization_simulates_like_the_difference_equation(model):
+    # oracle: the model's own simulation (lfilter of the difference equation)
+    u = np.random.default_rng(12).standard_normal((60, model.n_inputs))
+    realization = model.to_nonminimal_statespace()
+    np.testing.assert_allclose(realization.simulate(u).ravel(), model.simulate(u), atol=1e-12)
+
+
+def test_steady_state_is_a_fixed_point_holding_the_reference():
+    x_ss, u_ss = arx_steady_state(S1, 0.7)
+    realization = S1.to_nonminimal_statespace()
+    np.testing.assert_allclose(realization.A @ x_ss + realization.B[:, 0] * u_ss, x_ss, atol=1e-12)
+    assert x_ss[0] == pytest.approx(0.7)
+
+
+def test_lqid_returns_the_final_estimate_as_a_model():
+    est = estimator(0.5, 40.0)
+    res = simulate_lqid(S1, 50, objective="information", k=0.05, estimator=est, rng=3)
+    assert isinstance(res.estimate, ARX)
+    np.testing.assert_array_equal(res.estimate.parameters, res.theta[-1])
+    assert np.trace(res.estimate.covariance) == pytest.approx(res.cov_trace[-1], rel=1e-12)
+
+
+@pytest.mark.parametrize("plant", [
+    ARX(a=[1.0, -0.5], b=[[1.0]], nk=2),
+    ARX(a=[1.0, -0.5], b=[[1.0], [0.5]], nk=1),
+])
+def test_lqid_rejects_models_it_cannot_control(plant):
+    with pytest.raises(ModelError, match="delay nk = 1"):
+        simulate_lqid(plant, 10, objective="lq")
+
+
+def test_lqid_rejects_a_controller_of_other_orders():
+    other = ARX(a=[1.0, -0.5], b=[[1.0, 0.2]], nk=1)
+    with pytest.raises(ModelError, match="orders"):
+        simulate_lqid(S1, 10, objective="lq", controller=other)

@@ -8,7 +8,7 @@ from scipy import stats
 
 from plantwise.data import IOData
 from plantwise.errors import DataError, ExcitationError, InsufficientDataError, ModelError, StructureError
-from plantwise.identify import arx, fir, information_criteria
+from plantwise.identify import Estimate, arx, fir, information_criteria
 from plantwise.models import ARX, FIR
 
 TRUE = ARX(a=[1.0, -1.5, 0.7], b=[[1.0, 0.5]], nk=1)
@@ -38,7 +38,7 @@ def monte_carlo():
     rng = np.random.default_rng(20261213)
     estimates, covariances = [], []
     for _ in range(200):
-        model = arx(_experiment(rng), na=2, nb=2, nk=1)
+        model = arx(_experiment(rng), (2, 2, 1)).model
         estimates.append(model.parameters)
         covariances.append(model.covariance)
     return np.array(estimates), np.array(covariances)
@@ -73,7 +73,7 @@ def test_noise_free_data_recover_true_parameters_exactly():
     rng = np.random.default_rng(1)
     true = ARX(a=[1.0, -0.9, 0.2], b=[[0.0, 2.0, -1.0], [0.3]], nk=[0, 2])
     u = rng.standard_normal((300, 2))
-    model = arx(IOData(true.simulate(u), u), na=2, nb=[3, 1], nk=[0, 2])
+    model = arx(IOData(true.simulate(u), u), (2, [3, 1], [0, 2])).model
     np.testing.assert_allclose(model.parameters, true.parameters, atol=1e-10)
 
 
@@ -81,7 +81,7 @@ def test_estimate_equals_least_squares_on_naive_regressor():
     rng = np.random.default_rng(2)
     true = ARX(a=[1.0, -0.5], b=[[1.0, 0.2], [0.4, 0.1, 0.05]], nk=[1, 3])
     data = _experiment(rng, 400, true)
-    model = arx(data, na=1, nb=[2, 3], nk=[1, 3])
+    model = arx(data, (1, [2, 3], [1, 3])).model
     phi, target = _naive_regressor(data.y[:, 0], data.u, 1, [2, 3], [1, 3])
     theta, *_ = np.linalg.lstsq(phi, target, rcond=None)
     np.testing.assert_allclose(model.parameters, theta, rtol=1e-9, atol=1e-12)
@@ -92,8 +92,9 @@ def test_estimate_equals_least_squares_on_naive_regressor():
 
 def test_information_criteria_follow_ljung_definitions():
     rng = np.random.default_rng(3)
-    model = arx(_experiment(rng, 500), na=2, nb=2, nk=1)
-    prov = model.provenance
+    estimate = arx(_experiment(rng, 500), (2, 2, 1))
+    model, prov = estimate.model, estimate.provenance
+    assert prov is model.provenance
     n, d, loss = prov.n_samples, model.n_params, prov.loss
     assert model.fpe == pytest.approx(loss * (1 + d / n) / (1 - d / n))
     assert model.aic == pytest.approx(n * np.log(loss) + 2 * d + n * (np.log(2 * np.pi) + 1))
@@ -103,7 +104,7 @@ def test_information_criteria_follow_ljung_definitions():
 def test_multi_experiment_regressors_do_not_cross_experiment_boundaries():
     rng = np.random.default_rng(4)
     exp1, exp2 = _experiment(rng, 300), _experiment(rng, 200)
-    merged = arx(IOData.merge(exp1, exp2), na=2, nb=2, nk=1)
+    merged = arx(IOData.merge(exp1, exp2), (2, 2, 1)).model
     blocks = [_naive_regressor(e.y[:, 0], e.u, 2, [2], [1]) for e in (exp1, exp2)]
     phi = np.vstack([b[0] for b in blocks])
     target = np.concatenate([b[1] for b in blocks])
@@ -119,27 +120,32 @@ def test_multi_output_data_give_one_miso_model_per_output():
     m2 = ARX(a=[1, 0.3], b=[[0.2], [-1.0]], nk=1)
     y = np.column_stack([m.simulate(u, e=0.1 * rng.standard_normal(500)) for m in (m1, m2)])
     data = IOData(y, u, output_names=["flow", "level"])
-    models = arx(data, na=1, nb=1, nk=1)
-    assert [m.output_name for m in models] == ["flow", "level"]
-    single = arx(data, na=1, nb=1, nk=1, output="level")
-    np.testing.assert_array_equal(single.parameters, models[1].parameters)
+    estimates = arx(data, (1, 1, 1))
+    assert isinstance(estimates, tuple) and all(isinstance(e, Estimate) for e in estimates)
+    assert [e.model.output_names[0] for e in estimates] == ["flow", "level"]
+    assert [e.provenance.options["output"] for e in estimates] == ["flow", "level"]
+    single = arx(data, {"na": 1, "nb": 1, "nk": 1}, output="level")
+    np.testing.assert_array_equal(single.model.parameters, estimates[1].model.parameters)
 
 
 def test_fir_is_arx_without_denominator():
     rng = np.random.default_rng(6)
     true = FIR(b=[[0.5, 1.0, 0.25]], nk=2)
     data = _experiment(rng, 400, true)
-    model = fir(data, nb=3, nk=2)
+    estimate = fir(data, (3, 2))
+    model = estimate.model
     assert isinstance(model, FIR) and model.na == 0
-    np.testing.assert_allclose(model.parameters, arx(data, 0, 3, 2).parameters)
-    assert model.provenance.method == "fir"
+    np.testing.assert_allclose(model.parameters, arx(data, (0, 3, 2)).model.parameters)
+    assert estimate.provenance.method == model.provenance.method == "fir"
+    assert estimate.covariance.names == model.parameter_names
 
 
 def test_provenance_records_method_orders_and_data_fingerprint():
     rng = np.random.default_rng(7)
     data = _experiment(rng, 300)
-    prov = arx(data, na=2, nb=2, nk=1).provenance
+    prov = arx(data, (2, 2, 1)).provenance
     assert prov.method == "arx"
+    assert arx(data, {"na": 2, "nb": 2}).provenance.options == prov.options  # nk defaults to 1
     assert prov.options == {"na": 2, "nb": [2], "nk": [1], "output": "y0"}
     assert prov.data_fingerprint == data.fingerprint()
 
@@ -149,7 +155,7 @@ def test_estimation_does_not_modify_caller_arrays():
     u = rng.standard_normal(200)
     y = TRUE.simulate(u[:, None], e=rng.standard_normal(200))
     u0, y0 = u.copy(), y.copy()
-    arx((y, u), na=2, nb=2, nk=1)
+    arx((y, u), (2, 2, 1))
     np.testing.assert_array_equal(u, u0)
     np.testing.assert_array_equal(y, y0)
 
@@ -158,13 +164,13 @@ def test_estimation_does_not_modify_caller_arrays():
 def test_too_few_samples_for_the_orders_is_reported():
     rng = np.random.default_rng(9)
     with pytest.raises(InsufficientDataError, match="equations for .* parameters"):
-        arx(_experiment(rng, 8), na=3, nb=3, nk=1)
+        arx(_experiment(rng, 8), (3, 3, 1))
 
 
 def test_experiment_shorter_than_largest_lag_is_reported():
     rng = np.random.default_rng(10)
     with pytest.raises(InsufficientDataError, match="too short for the largest lag"):
-        arx(_experiment(rng, 5), na=6, nb=1, nk=1)
+        arx(_experiment(rng, 5), (6, 1, 1))
 
 
 def test_zero_input_is_reported_as_missing_excitation():
@@ -172,7 +178,7 @@ def test_zero_input_is_reported_as_missing_excitation():
     u = np.column_stack([rng.standard_normal(300), np.zeros(300)])
     y = rng.standard_normal(300)
     with pytest.raises(ExcitationError, match=r"b\[u1\]"):
-        arx(IOData(y, u, allow_constant=True), na=1, nb=[1, 1], nk=1)
+        arx(IOData(y, u, allow_constant=True), (1, [1, 1], 1))
 
 
 def test_constant_input_with_two_lags_is_rank_deficient():
@@ -180,34 +186,50 @@ def test_constant_input_with_two_lags_is_rank_deficient():
     u = np.column_stack([rng.standard_normal(300), np.ones(300)])
     y = rng.standard_normal(300)
     with pytest.raises(ExcitationError, match="rank deficient"):
-        arx(IOData(y, u, allow_constant=True), na=1, nb=[1, 2], nk=1)
+        arx(IOData(y, u, allow_constant=True), (1, [1, 2], 1))
 
 
 def test_wrong_number_of_orders_per_input_is_reported():
     rng = np.random.default_rng(13)
     with pytest.raises(StructureError, match="one value per input"):
-        arx(_experiment(rng, 100), na=1, nb=[1, 2], nk=1)
+        arx(_experiment(rng, 100), (1, [1, 2], 1))
 
 
 def test_negative_order_is_rejected():
     rng = np.random.default_rng(14)
     with pytest.raises(ModelError, match="na must be >= 0"):
-        arx(_experiment(rng, 100), na=-1, nb=1)
+        arx(_experiment(rng, 100), (-1, 1))
 
 
 def test_unknown_output_name_lists_the_available_outputs():
     rng = np.random.default_rng(15)
     with pytest.raises(DataError, match=r"\['y0'\]"):
-        arx(_experiment(rng, 100), na=1, nb=1, output="pressure")
+        arx(_experiment(rng, 100), (1, 1), output="pressure")
 
 
 def test_data_with_nan_are_rejected_before_estimation():
     y = np.ones(50)
     y[7] = np.nan
     with pytest.raises(DataError, match="NaN"):
-        arx((y, np.arange(50.0)), na=1, nb=1)
+        arx((y, np.arange(50.0)), (1, 1))
 
 
 def test_plain_arrays_without_tuple_are_rejected_with_advice():
     with pytest.raises(DataError, match="IOData"):
-        arx(np.ones((10, 2)), na=1, nb=1)
+        arx(np.ones((10, 2)), (1, 1))
+
+
+def test_estimate_covariance_is_the_models_s2_p_with_its_parameter_names():
+    rng = np.random.default_rng(16)
+    estimate = arx(_experiment(rng, 400), (2, 2, 1))
+    model = estimate.model
+    assert estimate.covariance.names == model.parameter_names == ("a1", "a2", "b[u0]1", "b[u0]2")
+    np.testing.assert_array_equal(estimate.covariance.matrix, model.noise_variance * model.normalized_covariance)
+    np.testing.assert_array_equal(estimate.noise.covariance, [[model.noise_variance]])
+
+
+@pytest.mark.parametrize("orders", [(1,), (1, 2, 3, 4), 3, {"na": 1}, {"na": 1, "nb": 1, "delay": 1}])
+def test_malformed_orders_are_rejected_with_the_accepted_forms(orders):
+    rng = np.random.default_rng(17)
+    with pytest.raises(StructureError, match="na"):
+        arx(_experiment(rng, 100), orders)

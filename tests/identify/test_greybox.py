@@ -113,7 +113,7 @@ def test_kstep_prediction_equals_filter_then_open_loop_simulation(k):
     data = _innovations_data(80, 4, np.array([[0.3], [0.002]]), 0.5, x0=[1.0, 0.05])
     fit = greyest(_innovations_data(400, 5, np.array([[0.3], [0.002]]), 0.5), _boiler_model(), mix=0.5)
     x0 = np.array([0.7, -0.02])
-    yhat = fit.predict(data, horizon=k, x0=x0)
+    yhat = fit.predict(data, prediction_horizon=k, x0=x0)
     A, B, C, D = (np.asarray(M) for M in (fit.model.A, fit.model.B, fit.model.C, fit.model.D))
     expected = _naive_predictions(A, B, C, D, fit.K, data.y, data.u, x0, k)
     np.testing.assert_allclose(yhat, expected, rtol=1e-10, atol=1e-10)
@@ -121,7 +121,7 @@ def test_kstep_prediction_equals_filter_then_open_loop_simulation(k):
 
 def test_horizon_one_term_is_the_one_step_prediction():
     data = _innovations_data(600, 6, np.array([[0.3], [0.002]]), 0.5)
-    fit = greyest(data, _boiler_model(), mix=0.5, horizon=1)
+    fit = greyest(data, _boiler_model(), mix=0.5, prediction_horizon=1)
     pred_rms = np.sqrt(np.mean((data.y - fit.predict(data, 1, x0=fit.x0[0])) ** 2))
     assert fit.kstep_error[0] == pytest.approx(pred_rms, rel=1e-10)
 
@@ -165,7 +165,7 @@ def test_armax_criterion_recovers_plant_and_innovation_gain():
     K_true = np.array([[0.3], [0.002]])
     fit = greyest(_innovations_data(3000, 9, K_true, 1.0), _boiler_model(x0="zero"), mix=0.0)
     truth = [*TRUE.values(), *K_true.ravel()]
-    z = (fit.estimate - truth) / np.sqrt(np.diag(fit.covariance))
+    z = (fit.estimate - truth) / np.sqrt(np.diag(fit.covariance.matrix))
     assert np.all(np.abs(z) < 4.5), dict(zip(fit.parameter_names, z))
     assert fit.noise_covariance[0, 0] == pytest.approx(1.0, rel=0.1)
 
@@ -174,7 +174,7 @@ def test_kalman_initial_state_skips_the_unknown_transient():
     K_true = np.array([[0.3], [0.002]])
     data = _innovations_data(1500, 10, K_true, 0.5, x0=[30.0, 1.0])
     fit = greyest(data, _boiler_model(x0="kalman"), mix=0.5, burn_in=30)
-    z = (fit.estimate[:3] - list(TRUE.values())) / np.sqrt(np.diag(fit.covariance)[:3])
+    z = (fit.estimate[:3] - list(TRUE.values())) / np.sqrt(np.diag(fit.covariance.matrix)[:3])
     assert np.all(np.abs(z) < 4.5)
     assert fit.model.provenance.options["burn_in"] == 30
     assert fit.parameter_names == ("T", "V", "K", "K[x0,SF]", "K[x1,SF]")
@@ -235,7 +235,7 @@ def test_fixed_parameters_stay_at_their_value_and_leave_the_covariance():
     fit = greyest(IOData(y, u, **NAMES), model, mix=1.0)
     assert fit.parameters["T"] == 4.4
     assert fit.parameter_names == ("V", "K")
-    assert fit.covariance.shape == (2, 2)
+    assert fit.covariance.matrix.shape == (2, 2)
 
 
 def test_estimates_respect_the_bounds():
@@ -257,8 +257,8 @@ def test_random_starts_find_the_global_minimum_from_a_bad_initial_value():
                          noise="none", x0="zero")
     single = greyest(IOData(y, u, **NAMES), model, mix=1.0, starts=[{"T": 5.0, "V": 300.0, "K": 100.0}])
     multi = greyest(IOData(y, u, **NAMES), model, mix=1.0, n_starts=4, rng=1)
-    assert multi.n_starts == 5 and 1 <= multi.n_converged <= 5
-    assert multi.cost == pytest.approx(single.cost, rel=1e-6)
+    assert multi.diagnostics["n_starts"] == 5 and 1 <= multi.diagnostics["n_converged"] <= 5
+    assert multi.diagnostics["cost"] == pytest.approx(single.diagnostics["cost"], rel=1e-6)
     assert multi.parameters["V"] == pytest.approx(TRUE["V"], rel=0.05)
 
 
@@ -339,7 +339,7 @@ def test_too_few_function_evaluations_is_a_convergence_error():
     [
         (lambda d, m: greyest(d, m, mix=1.5), ModelError, r"mix must be in \[0, 1\]"),
         (lambda d, m: greyest(d.channels(inputs=["FF"]), m), DataError, "1 inputs"),
-        (lambda d, m: greyest(d, m, horizon=0), ModelError, "horizon must be >= 1"),
+        (lambda d, m: greyest(d, m, prediction_horizon=0), ModelError, "prediction_horizon must be >= 1"),
         (lambda d, m: greyest(d, _boiler_model(x0="kalman"), mix=1.0), ModelError, "x0='kalman'"),
         (lambda d, m: greyest(d, m, init="moesp"), ModelError, "init must be a StateSpace"),
         (lambda d, m: GreyBoxModel(boiler, START, fixed=["Q"], continuous=True), ModelError, "not parameters"),
@@ -359,7 +359,29 @@ def test_caller_arrays_are_not_modified():
     y = boiler(**TRUE).discretize(1.0).simulate(u) + 0.3 * rng.standard_normal((200, 1))
     y_copy, u_copy = y.copy(), u.copy()
     start = {"T": 5.0}
-    greyest(IOData(y, u, **NAMES), _boiler_model(x0="zero"), mix=0.5, horizon=3, starts=[start])
+    greyest(IOData(y, u, **NAMES), _boiler_model(x0="zero"), mix=0.5, prediction_horizon=3, starts=[start])
     np.testing.assert_array_equal(y, y_copy)
     np.testing.assert_array_equal(u, u_copy)
     assert start == {"T": 5.0}
+
+
+# ---------------------------------------------------------------------- estimate protocol
+def test_greyest_is_an_estimate_with_one_step_provenance_and_takes_arrays():
+    data = _innovations_data(400, 5, np.array([[0.3], [0.002]]), 0.5)
+    fit = greyest(data, _boiler_model(), mix=0.5)
+    A, B, C, D = (np.asarray(M) for M in (fit.model.A, fit.model.B, fit.model.C, fit.model.D))
+    errors = data.y - _naive_predictions(A, B, C, D, fit.K, data.y, data.u, fit.x0[0], 1)
+    p = fit.provenance
+    assert (p.method, p.data_fingerprint, p.n_samples) == ("greyest", data.fingerprint(), 400)
+    assert p.loss == pytest.approx(np.mean(errors**2), rel=1e-9)
+    assert p.fit_percent == pytest.approx(fit.fit_pred1[0], rel=1e-12)
+    assert fit.model.provenance is p
+    assert fit.covariance.names == ("T", "V", "K", "K[x0,SF]", "K[x1,SF]", "x0[x0]", "x0[x1]")
+    assert fit.noise.K.shape == (2, 1)
+    assert fit.noise.covariance[0, 0] == pytest.approx(np.mean(errors**2), rel=1e-9)
+    from_arrays = greyest((data.y, data.u), _boiler_model(), mix=0.5)
+    np.testing.assert_allclose(from_arrays.estimate, fit.estimate, rtol=1e-10)
+    from plantwise.identify.registry import ESTIMATORS
+
+    via_registry = ESTIMATORS["greyest"](data, _boiler_model(), mix=0.5)
+    np.testing.assert_allclose(via_registry.estimate, fit.estimate, rtol=1e-12)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plantwise.data import IOData
+from plantwise.data import IOData, as_chunk_source
 from plantwise.errors import InsufficientDataError, ModelError
 from plantwise.identify import markov_posterior, moesp, p4sid
 from plantwise.identify.priors import (
@@ -169,7 +169,7 @@ def _oracle_prior(name: str, f: int, m: int, o: int, hyper: dict[str, float]):
 def test_posterior_equals_the_dense_gaussian_posterior_of_the_explicit_stacked_regression(case):
     data = _data(300, seed=11, noise=0.3)
     f, p, m = 4, 2, 2
-    post = markov_posterior(hankel_gram(data, f), CASES[case], Ts=1.0, past=p, input_names=INPUTS,
+    post = markov_posterior(hankel_gram(as_chunk_source(data), f), CASES[case], Ts=1.0, past=p, input_names=INPUTS,
                             output_names=OUTPUTS)
     assert post.n_columns == 300 - 2 * f + 1
     assert post.mean.shape == (f, 2, m)
@@ -192,7 +192,7 @@ def test_kernel_scale_maximizes_the_marginal_likelihood_of_the_explicit_regressi
     # evaluated through the SVD of G K^1/2 on a fine grid of c.
     data = _data(200, seed=12, noise=0.3)
     f, p, m = 4, 2, 2
-    post = markov_posterior(hankel_gram(data, f), [TimeConstant(3.0)], Ts=1.0, past=p)
+    post = markov_posterior(hankel_gram(as_chunk_source(data), f), [TimeConstant(3.0)], Ts=1.0, past=p)
     K = np.kron(_tc_kernel(f, np.exp(-1.0 / 3.0)), np.eye(m))  # the same TC kernel on both inputs
     for o in range(2):
         X, y, rows, n_l = _stacked_regression(data, f, p, o)
@@ -233,7 +233,7 @@ def test_hard_priors_hold_exactly_on_the_posterior_and_on_the_realized_model(cas
     prior = HARD[case]
     # horizon 25: the gain priors are sums over it, while the model's gain is the infinite sum (see the
     # note at test_a_hard_true_gain_does_not_degrade_the_model_much)
-    fit = p4sid(data, order=2, horizon=25, prior=prior)
+    fit = p4sid(data, order=2, future=25, prior=prior)
     h = fit.posterior.mean
     post_gain, model_gain, D = h.sum(axis=0), fit.model.dcgain(), fit.model.D
     checked = 0
@@ -261,13 +261,13 @@ def test_hard_priors_hold_exactly_on_the_posterior_and_on_the_realized_model(cas
     assert checked == len(prior)
     # the priors here are close to the truth, so the model stays close to the true system
     omega = np.linspace(0.0, np.pi, 16)
-    G, G_true = fit.model.freqresp(omega), _system().freqresp(omega)[:, :n_outputs]
+    G, G_true = fit.model.freqresp(omega).response, _system().freqresp(omega).response[:, :n_outputs]
     assert np.linalg.norm(G - G_true) / np.linalg.norm(G_true) < 0.1
 
 
 def test_a_hard_prior_on_one_output_leaves_the_other_output_as_without_it():
     data = _data(600, seed=22, noise=0.3)
-    gram = hankel_gram(data, 8)
+    gram = hankel_gram(as_chunk_source(data), 8)
     free = markov_posterior(gram, [], past=4)
     tied = markov_posterior(gram, [StaticGain("a", "y1", 2.0), NoFeedthrough(output="y1")], past=4)
     np.testing.assert_allclose(tied.mean[:, 0], free.mean[:, 0], rtol=1e-12)
@@ -277,7 +277,7 @@ def test_a_hard_prior_on_one_output_leaves_the_other_output_as_without_it():
 
 def test_hard_priors_are_the_limit_of_ever_more_confident_soft_priors_on_the_posterior():
     # the soft posterior differs from the hard one by O(std^2 / gain variance): 100x closer per decade
-    gram = hankel_gram(_data(500, seed=3, noise=0.3), 10)
+    gram = hankel_gram(as_chunk_source(_data(500, seed=3, noise=0.3)), 10)
     hard = markov_posterior(gram, [StaticGain("a", "y0", 3.0), NoFeedthrough(output="y1")])
     mean_gap, cov_gap = [], []
     for s in [1e-2, 1e-3, 1e-4, 1e-5]:
@@ -293,7 +293,7 @@ def test_hard_priors_are_the_limit_of_ever_more_confident_soft_priors_on_the_pos
                    "std=1e-10 the Cholesky fails (an ExcitationError that says to use std=None); a limit, documented")
 @pytest.mark.parametrize("std", [1e-9, 1e-10])
 def test_a_very_confident_soft_prior_gives_the_hard_prior_posterior(std):
-    gram = hankel_gram(_data(500, seed=3, noise=0.3), 10)
+    gram = hankel_gram(as_chunk_source(_data(500, seed=3, noise=0.3)), 10)
     hard = markov_posterior(gram, [StaticGain("a", "y0", 3.0), NoFeedthrough(output="y1")])
     soft = markov_posterior(gram, [StaticGain("a", "y0", 3.0, std=std), NoFeedthrough(output="y1", std=std)])
     np.testing.assert_allclose(soft.mean, hard.mean, rtol=0, atol=1e-6 * np.abs(hard.mean).max())
@@ -304,10 +304,10 @@ def test_a_hard_true_gain_does_not_degrade_the_model_much():
     # decayed within f when lambda^f = 0.01). A hard prior at the true gain should not hurt.
     sys, omega = _system(), np.linspace(0.0, np.pi, 16)
     data = _data(1200, seed=22, noise=0.2)
-    G_true = sys.freqresp(omega)
+    G_true = sys.freqresp(omega).response
 
     def error(prior) -> float:
-        G = p4sid(data, order=2, horizon=15, prior=prior).model.freqresp(omega)
+        G = p4sid(data, order=2, future=15, prior=prior).model.freqresp(omega).response
         return float(np.linalg.norm(G - G_true) / np.linalg.norm(G_true))
 
     free = error([])
@@ -323,7 +323,7 @@ F3 = 10
 
 @pytest.fixture(scope="module")
 def gram3():
-    return hankel_gram(_data(500, seed=3, noise=0.3), F3)
+    return hankel_gram(as_chunk_source(_data(500, seed=3, noise=0.3)), F3)
 
 
 @pytest.fixture(scope="module")
@@ -410,7 +410,7 @@ def test_smooth_with_a_smaller_std_gives_a_smoother_response(gram3, free3):
 def test_decay_kernels_shrink_the_tail_and_reduce_the_error_on_noisy_data(prior):
     sys, f = _system(), 20
     h_true = np.array([sys.D] + [sys.C @ np.linalg.matrix_power(sys.A, k - 1) @ sys.B for k in range(1, f)])
-    gram = hankel_gram(_data(300, seed=0, noise=1.0), f)
+    gram = hankel_gram(as_chunk_source(_data(300, seed=0, noise=1.0)), f)
     free, post = markov_posterior(gram, []), markov_posterior(gram, [prior])
     tail = slice(f // 2, None)
     assert np.sum(post.mean[tail] ** 2) < 0.5 * np.sum(free.mean[tail] ** 2)
@@ -422,7 +422,7 @@ def test_decay_kernels_shrink_the_tail_and_reduce_the_error_on_noisy_data(prior)
 def test_time_constant_bounds_the_realized_dominant_pole():
     # the truth's dominant pole 0.7 is a 2.8 s time constant; the prior insists on 5..10 s
     data = _data(800, seed=31, noise=0.2)
-    fit = p4sid(data, order=2, horizon=15, prior=[TimeConstant((5.0, 10.0))])
+    fit = p4sid(data, order=2, future=15, prior=[TimeConstant((5.0, 10.0))])
     top = np.max(np.abs(fit.model.poles()))
     assert np.exp(-1 / 5.0) - 1e-6 <= top <= np.exp(-1 / 10.0) + 1e-6, top
 
@@ -431,10 +431,10 @@ def test_time_constant_bounds_the_realized_dominant_pole():
 def test_without_prior_the_model_agrees_with_moesp_and_the_truth():
     sys = _system()
     data = _data(4000, seed=41, noise=0.05)
-    ours = p4sid(data, order=2, horizon=10).model
+    ours = p4sid(data, order=2, future=10).model
     ref = moesp(data, order=2, horizon=10).model
     omega = np.linspace(0.0, np.pi, 64)
-    G, G_ref, G_true = ours.freqresp(omega), ref.freqresp(omega), sys.freqresp(omega)
+    G, G_ref, G_true = ours.freqresp(omega).response, ref.freqresp(omega).response, sys.freqresp(omega).response
 
     def rel(X, Y):
         return np.linalg.norm(X - Y) / np.linalg.norm(Y)
@@ -449,46 +449,53 @@ def test_without_prior_the_model_agrees_with_moesp_and_the_truth():
 def test_provenance_records_the_method_and_the_prior():
     data = _data(400, seed=51, noise=0.2)
     prior = [StaticGain("a", "y0", 4.6, std=0.1), Smooth(), NoFeedthrough(), TimeConstant((1.0, 3.0), input="b")]
-    fit = p4sid(data, order=2, horizon=10, prior=prior)
+    fit = p4sid(data, order=2, future=10, prior=prior)
     prov = fit.model.provenance
     assert prov.method == "p4sid"
     assert [d["kind"] for d in prov.options["prior"]] == ["StaticGain", "Smooth", "NoFeedthrough", "TimeConstant"]
     assert prov.options["prior"][0] == {"kind": "StaticGain", "input": "a", "output": "y0", "gain": 4.6, "std": 0.1}
-    assert prov.options["order"] == 2 and prov.options["horizon"] == 10
-    assert [set(hp) for hp in prov.options["hyperparameters"]] == [{"kernel_scale", "smooth_std"}] * 2
+    assert prov.options["order"] == 2 and prov.options["future"] == 10
+    assert [set(hp) for hp in fit.diagnostics["hyperparameters"]] == [{"kernel_scale", "smooth_std"}] * 2
     assert prov.data_fingerprint == data.fingerprint()
-    assert prov.n_samples == fit.posterior.n_columns == 400 - 2 * 10 + 1
+    assert prov.n_samples == 400 and fit.posterior.n_columns == 400 - 2 * 10 + 1
     assert fit.prior == tuple(prior)
     assert fit.markov_covariance is fit.posterior.covariance
     assert fit.model.input_names == tuple(INPUTS) and fit.model.output_names == tuple(OUTPUTS)
     # one prior need not be wrapped in a list
-    single = p4sid(data, order=2, horizon=10, prior=NoFeedthrough())
+    single = p4sid(data, order=2, future=10, prior=NoFeedthrough())
     assert single.model.provenance.options["prior"] == [{"kind": "NoFeedthrough"}]
 
 
 # ------------------------------------------------------------------ 6. bad input
 DATA6 = _data(200, seed=61, noise=0.2)
+
+
+def _fit6(prior=(), **options):
+    return p4sid(DATA6, 2, future=8, prior=prior, **options)
+
+
 BAD = {
-    "contradicting_hard_gains": (lambda: p4sid(DATA6, 2, 8, [StaticGain("a", "y0", 1.0), StaticGain("a", "y0", 2.0)]),
+    "contradicting_hard_gains": (lambda: _fit6([StaticGain("a", "y0", 1.0), StaticGain("a", "y0", 2.0)]),
                                  ModelError, "contradict"),
-    "contradicting_gain_and_ratio": (lambda: p4sid(DATA6, 2, 8, [StaticGain("a", "y0", 1.0), StaticGain("b", "y0", 1.0),
-                                                                 GainRatio("y0", "a", "b", 2.0)]),
+    "contradicting_gain_and_ratio": (lambda: _fit6([StaticGain("a", "y0", 1.0), StaticGain("b", "y0", 1.0),
+                                                    GainRatio("y0", "a", "b", 2.0)]),
                                      ModelError, "contradict"),
-    "unknown_input": (lambda: p4sid(DATA6, 2, 8, [StaticGain("c", "y0", 1.0)]), ModelError, "no input 'c'"),
-    "unknown_output": (lambda: p4sid(DATA6, 2, 8, [Smooth(output="y7")]), ModelError, "no output 'y7'"),
-    "input_index_out_of_range": (lambda: p4sid(DATA6, 2, 8, [NoFeedthrough(input=2)]), ModelError, "no input 2"),
-    "order_beyond_horizon": (lambda: p4sid(DATA6, 9, 10), ModelError, "larger than the horizon"),
-    "short_record": (lambda: p4sid(_data(19, seed=62, noise=0.1), 2, 10), InsufficientDataError,
+    "unknown_input": (lambda: _fit6([StaticGain("c", "y0", 1.0)]), ModelError, "no input 'c'"),
+    "unknown_output": (lambda: _fit6([Smooth(output="y7")]), ModelError, "no output 'y7'"),
+    "input_index_out_of_range": (lambda: _fit6([NoFeedthrough(input=2)]), ModelError, "no input 2"),
+    "order_beyond_horizon": (lambda: p4sid(DATA6, 9, future=10), ModelError, "larger than the future window"),
+    "short_record": (lambda: p4sid(_data(19, seed=62, noise=0.1), 2, future=10), InsufficientDataError,
                     "at least 2 \\* horizon = 20"),
-    "settling_beyond_horizon": (lambda: p4sid(DATA6, 2, 8, [SettlingTime("a", "y0", time=8.0, std=0.1)]),
-                                ModelError, "beyond the horizon"),
-    "not_a_prior": (lambda: p4sid(DATA6, 2, 8, [{"kind": "StaticGain"}]), ModelError, "prior entries"),
-    "past_beyond_horizon": (lambda: p4sid(DATA6, 2, 8, past=9), ModelError, "past window"),
+    "settling_beyond_horizon": (lambda: _fit6([SettlingTime("a", "y0", time=8.0, std=0.1)]),
+                                ModelError, "beyond the future window"),
+    "not_a_prior": (lambda: _fit6([{"kind": "StaticGain"}]), ModelError, "prior entries"),
+    "past_beyond_horizon": (lambda: _fit6(past=9), ModelError, "past window"),
     "negative_std": (lambda: StaticGain("a", "y0", 1.0, std=-1.0), ModelError, "std must be positive"),
-    "zero_smooth_std": (lambda: p4sid(DATA6, 2, 8, [Smooth(0.0)]), ModelError, "std must be positive"),
-    "ratio_of_a_channel_to_itself": (lambda: p4sid(DATA6, 2, 8, [GainRatio("y0", "a", "a", 2.0)]), ModelError,
+    "zero_smooth_std": (lambda: _fit6([Smooth(0.0)]), ModelError, "std must be positive"),
+    "ratio_of_a_channel_to_itself": (lambda: _fit6([GainRatio("y0", "a", "a", 2.0)]), ModelError,
                                      "different inputs"),
-    "time_constant_range_reversed": (lambda: p4sid(DATA6, 2, 8, [TimeConstant((5.0, 2.0))]), ModelError, "lo <= hi"),
+    "time_constant_range_reversed": (lambda: _fit6([TimeConstant((5.0, 2.0))]), ModelError,
+                                     "lo <= hi"),
 }
 
 
@@ -501,9 +508,47 @@ def test_bad_input_raises_the_packages_error_with_a_hint(case):
 
 def test_a_smooth_std_that_is_neither_a_number_nor_auto_is_a_model_error():
     with pytest.raises(ModelError, match="std"):
-        p4sid(DATA6, 2, 8, [Smooth("fast")])
+        p4sid(DATA6, 2, future=8, prior=[Smooth("fast")])
 
 
 def test_zero_gain_always_states_a_zero_gain():
     prior = ZeroGain("a", "y0", 0.1)
     assert prior.gain == 0.0 and prior.std == 0.1
+
+
+def test_the_estimate_covariance_is_the_block_diagonal_posterior_with_markov_names():
+    data = _data(300, seed=63, noise=0.2)
+    fit = p4sid(data, order=2, future=6, prior=NoFeedthrough(std=0.1))
+    f, m = 6, len(INPUTS)
+    names = fit.covariance.names
+    assert len(names) == len(OUTPUTS) * f * m
+    assert names[: m + 1] == (f"h0[{OUTPUTS[0]},{INPUTS[0]}]", f"h0[{OUTPUTS[0]},{INPUTS[1]}]",
+                              f"h1[{OUTPUTS[0]},{INPUTS[0]}]")
+    for o, cov in enumerate(fit.posterior.covariance):
+        block = slice(o * f * m, (o + 1) * f * m)
+        np.testing.assert_array_equal(fit.covariance.matrix[block, block], cov)
+    np.testing.assert_array_equal(fit.covariance.matrix[: f * m, f * m:], 0.0)
+
+
+def test_a_chunk_source_gives_the_in_memory_model_and_figures():
+    from plantwise.data.sources import as_chunk_source
+
+    data = IOData.merge(_data(300, seed=64, noise=0.2), _data(250, seed=65, noise=0.2))
+    in_memory = p4sid(data, order=2, future=6)
+    streamed = p4sid(as_chunk_source(data, chunk_size=41), order=2, future=6, Ts=data.Ts)
+    np.testing.assert_allclose(streamed.posterior.mean, in_memory.posterior.mean, rtol=1e-7, atol=1e-10)
+    omega = np.linspace(0.0, np.pi, 9)
+    np.testing.assert_allclose(streamed.model.freqresp(omega).response, in_memory.model.freqresp(omega).response,
+                               rtol=1e-5, atol=1e-8)
+    assert streamed.provenance.n_samples == in_memory.provenance.n_samples == 550
+    for name in ("loss", "fit_percent", "fpe", "aic"):  # the models agree to the optimizer's tolerance
+        assert getattr(streamed.provenance, name) == pytest.approx(getattr(in_memory.provenance, name), rel=1e-4)
+    # the chunked second pass itself is exact: the same model gives the in-memory figures
+    from plantwise.identify import make_estimate, state_space_figures
+
+    for K in (None, np.full((2, 2), 0.1)):
+        figures = [make_estimate("p4sid", {}, d, in_memory.model, n_params=3,
+                                 **state_space_figures(d, in_memory.model, K)).provenance
+                   for d in (data, as_chunk_source(data, chunk_size=41))]
+        for name in ("n_samples", "loss", "fit_percent", "fpe", "aic"):
+            assert getattr(figures[1], name) == pytest.approx(getattr(figures[0], name), rel=1e-10)

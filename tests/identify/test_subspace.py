@@ -12,7 +12,8 @@ from scipy import linalg
 
 from plantwise.data import IOData
 from plantwise.errors import ExcitationError, InsufficientDataError, ModelError, PlantwiseWarning
-from plantwise.identify import cva, moesp, n4sid, subspace_id
+from plantwise.identify import SubspaceEstimate, cva, moesp, n4sid, subspace_id
+from plantwise.linalg import Execution
 from plantwise.linalg.hankel import block_hankel
 from plantwise.models import StateSpace, nrmse_fit
 
@@ -80,7 +81,7 @@ def test_noise_free_data_recover_the_true_system(weighting, method):
         fit = subspace_id(data, order=3, horizon=4, weighting=weighting, method=method, stochastic=False)
     np.testing.assert_allclose(np.sort_complex(fit.model.poles()), np.sort_complex(sys.poles()), rtol=1e-8)
     omega = np.array([0.0, 0.3, 1.0, 3.0])
-    np.testing.assert_allclose(fit.model.freqresp(omega), sys.freqresp(omega), rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(fit.model.freqresp(omega).response, sys.freqresp(omega).response, rtol=1e-7, atol=1e-9)
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
@@ -89,11 +90,12 @@ def test_parsimonious_paths_equal_the_reference_hankel_implementation(weighting,
     data = IOData.merge(_innovations_data(_system(4, n=3, m=2, l=3), 500, 5),
                         _innovations_data(_system(4, n=3, m=2, l=3), 350, 6))
     ref = subspace_id(data, order=3, horizon=4, weighting=weighting, method="hankel")
-    fit = subspace_id(data, order=3, horizon=4, weighting=weighting, method=method, chunk_size=97)
+    fit = subspace_id(data, order=3, horizon=4, weighting=weighting, method=method, execution=Execution(chunk_size=97))
     np.testing.assert_allclose(fit.singular_values, ref.singular_values, rtol=1e-8)
     np.testing.assert_allclose(np.sort_complex(fit.model.poles()), np.sort_complex(ref.model.poles()), rtol=1e-8)
     omega = np.linspace(0, np.pi, 7)
-    np.testing.assert_allclose(fit.model.freqresp(omega), ref.model.freqresp(omega), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(fit.model.freqresp(omega).response, ref.model.freqresp(omega).response,
+                               rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(fit.noise_covariance, ref.noise_covariance, rtol=1e-7)
 
 
@@ -102,11 +104,12 @@ def test_parsimonious_paths_equal_the_reference_hankel_implementation(weighting,
 def test_any_chunk_size_gives_the_reference_result(chunk, weighting, method):
     data = _innovations_data(_system(28, n=2, m=1, l=2), 420, 29)
     ref = subspace_id(data, order=2, horizon=3, weighting=weighting, method="hankel", input_estimate="moesp")
-    fit = subspace_id(data, order=2, horizon=3, weighting=weighting, method=method, chunk_size=chunk,
-                      input_estimate="moesp")
+    fit = subspace_id(data, order=2, horizon=3, weighting=weighting, method=method,
+                      execution=Execution(chunk_size=chunk), input_estimate="moesp")
     np.testing.assert_allclose(fit.singular_values, ref.singular_values, rtol=1e-8)
     omega = np.linspace(0, np.pi, 5)
-    np.testing.assert_allclose(fit.model.freqresp(omega), ref.model.freqresp(omega), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(fit.model.freqresp(omega).response, ref.model.freqresp(omega).response,
+                               rtol=1e-8, atol=1e-10)
 
 
 def test_input_regression_rescues_the_cd_player_arm_where_small_factors_fail():
@@ -169,13 +172,16 @@ def test_stable_option_gives_a_stable_model_and_unstable_estimates_warn():
         moesp(IOData(unstable.simulate(u), u), order=1, horizon=3, method="hankel", stochastic=False)
 
 
-def test_model_carries_provenance_with_singular_values():
+def test_estimate_carries_provenance_and_the_singular_values_in_its_diagnostics():
     data = _innovations_data(_system(16), 500, 17)
     fit = cva(data, order=4, horizon=5)
+    assert isinstance(fit, SubspaceEstimate)
     prov = fit.model.provenance
+    assert prov is fit.provenance
     assert prov.method == "cva" and prov.options["horizon"] == 5 and prov.options["order"] == 4
     assert prov.data_fingerprint == data.fingerprint()
-    np.testing.assert_allclose(prov.options["singular_values"], fit.singular_values)
+    assert fit.singular_values is fit.diagnostics["singular_values"] and fit.order == 4 and fit.horizon == 5
+    assert fit.weighting == "cva" and fit.compression == "gram"
 
 
 def test_innovations_form_simulates_the_data_generating_structure():
@@ -250,7 +256,7 @@ def test_input_covariance_given_a_c_k_has_the_monte_carlo_coverage():
     runs, inside, estimates, covariances = 200, 0, [], []
     for run in range(runs):
         data = _innovations_data(sys, 400, 1000 + run, noise=0.5, K=K)
-        est = input_regression(data, sys.A, sys.C, K)
+        est = input_regression(data, sys.A, sys.C, K=K)
         theta = np.concatenate([est.B.T.ravel(), est.D.T.ravel()])
         err = theta - truth
         inside += err @ np.linalg.solve(est.covariance, err) <= stats.chi2.ppf(0.99, truth.size)
@@ -267,8 +273,64 @@ def test_the_observability_estimate_is_in_the_basis_of_the_returned_model():
     A = np.array([[0.7, 0.2], [-0.2, 0.6]])
     g = StateSpace(A, [[1.0], [0.5]], [[1.0, 0.0], [0.3, 1.0]], np.zeros((2, 1)), Ts=1.0)
     u = rng.standard_normal((2000, 1))
-    result = moesp(IOData(g.simulate(u) + 0.01 * rng.standard_normal((2000, 2)), u), 2, 8)
+    result = moesp(IOData(g.simulate(u) + 0.01 * rng.standard_normal((2000, 2)), u), 2, horizon=8)
     Gamma = result.observability
     assert Gamma.shape == (16, 2)
     np.testing.assert_allclose(Gamma[:2], np.asarray(result.model.C), rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(Gamma[:-2] @ np.asarray(result.model.A), Gamma[2:], atol=0.05 * np.abs(Gamma).max())
+
+
+def test_loss_and_fit_are_those_of_the_one_step_kalman_predictor():
+    data = _innovations_data(_system(36, n=2, m=1, l=2), 1500, 37)
+    fit = moesp(data, order=2, horizon=6)
+    m = fit.model
+    A, B, C, D, K = (np.asarray(M) for M in (m.A, m.B, m.C, m.D, fit.K))
+    x, errors = np.zeros(2), []
+    for u, y in zip(data.u, data.y):  # the predictor written out sample by sample
+        errors.append(y - C @ x - D @ u)
+        x = A @ x + B @ u + K @ errors[-1]
+    E = np.array(errors)
+    assert fit.provenance.n_samples == 1500
+    assert fit.provenance.loss == pytest.approx(np.linalg.det(E.T @ E / 1500), rel=1e-9)
+    fits = [nrmse_fit(data.y[:, k], data.y[:, k] - E[:, k]) for k in range(2)]
+    assert fit.provenance.fit_percent == pytest.approx(np.mean(fits), rel=1e-9)
+
+
+def _explicit_block_row_residuals(data: IOData, fit) -> np.ndarray:
+    """Y_i - C X_i - D U_i on explicit Hankel matrices, X_i = Gamma^+ O_i (Van Overschee & De Moor, Sec. 4.3)."""
+    i = fit.horizon
+    u, y = data.u, data.y
+    U, Y = block_hankel(u, 2 * i), block_hankel(y, 2 * i)
+    m, l = u.shape[1], y.shape[1]
+    Up, Uf, Yp, Yf = U[: i * m], U[i * m:], Y[: i * l], Y[i * l:]
+    Wp = np.vstack([Up, Yp])
+    proj = np.eye(Uf.shape[1]) - Uf.T @ np.linalg.pinv(Uf @ Uf.T) @ Uf
+    O = (Yf @ proj) @ np.linalg.pinv(Wp @ proj) @ Wp
+    X = np.linalg.pinv(fit.observability) @ O
+    m_ = fit.model
+    return Yf[:l] - np.asarray(m_.C) @ X - np.asarray(m_.D) @ Uf[:m]
+
+
+def test_a_chunk_source_reports_the_block_row_residuals_of_its_one_pass():
+    from plantwise.data.sources import as_chunk_source
+
+    data = _innovations_data(_system(38, n=2, m=1, l=2), 900, 39)
+    streamed = moesp(as_chunk_source(data, chunk_size=64), order=2, horizon=4)
+    E = _explicit_block_row_residuals(data, streamed)
+    j = E.shape[1]
+    assert streamed.provenance.n_samples == j == 900 - 2 * 4 + 1
+    assert streamed.provenance.loss == pytest.approx(np.linalg.det(E @ E.T / j), rel=1e-6)
+    Yi = block_hankel(data.y, 8)[8:10]
+    fits = 100 * (1 - np.linalg.norm(E, axis=1) / np.linalg.norm(Yi, axis=1))
+    assert streamed.provenance.fit_percent == pytest.approx(np.mean(fits), rel=1e-6)
+    # both estimate the innovation covariance: close to the in-memory predictor's loss
+    in_memory = moesp(data, order=2, horizon=4, input_estimate="moesp")
+    assert streamed.provenance.loss == pytest.approx(in_memory.provenance.loss, rel=0.15)
+
+
+def test_input_covariance_is_named_by_states_inputs_and_outputs():
+    data = _innovations_data(_system(41, n=2, m=1, l=2), 800, 42)
+    fit = moesp(data, order=2, horizon=5)
+    assert fit.covariance.names == ("B[x0,u0]", "B[x1,u0]", "D[y0,u0]", "D[y1,u0]")
+    assert fit.covariance.matrix.shape == (4, 4)
+    assert moesp(data, order=2, horizon=5, input_estimate="moesp").covariance is None

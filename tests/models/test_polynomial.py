@@ -12,7 +12,7 @@ from plantwise.data import IOData
 from plantwise.errors import DataError, ModelError, NumericalError
 from plantwise.models import ARMAX, ARX, FIR, OE, PolynomialModel
 
-ARX2 = ARX(a=[1.0, -1.2, 0.5], b=[[0.5, 0.3], [1.0]], nk=[1, 0], input_names=["FF", "p"], output_name="SF")
+ARX2 = ARX(a=[1.0, -1.2, 0.5], b=[[0.5, 0.3], [1.0]], nk=[1, 0], input_names=["FF", "p"], output_names=["SF"])
 ARMAX2 = ARMAX(a=[1.0, -0.7], b=[[1.0, 0.4]], c=[1.0, 0.5, 0.2], nk=2)
 OE2 = OE(b=[[1.0], [0.5, 0.5]], f=[[1.0, -0.8], [1.0, -0.3, 0.1]], nk=[1, 1])
 BJ = PolynomialModel(a=[1.0], b=[[0.7, 0.2]], c=[1.0, 0.3], d=[1.0, -0.6], f=[[1.0, -0.5]], nk=1)
@@ -99,7 +99,7 @@ def test_frequency_response_agrees_with_python_control(model):
     theirs = model.to_control().frequency_response(omega)
     theirs = np.moveaxis(np.asarray(theirs.complex).reshape(1, model.n_inputs, -1), -1, 0)
     np.testing.assert_allclose(ours, theirs, rtol=1e-10, atol=1e-12)
-    ss = model.to_statespace().freqresp(omega)
+    ss = model.to_statespace().freqresp(omega).response
     np.testing.assert_allclose(ours, ss, rtol=1e-9, atol=1e-12)
 
 

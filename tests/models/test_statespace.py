@@ -118,10 +118,11 @@ def test_static_gain_without_states_simulates_freqresps_and_has_dc_gain():
     assert g.n_states == also.n_states == 0
     u = np.arange(10.0).reshape(5, 2)
     assert_close(g.simulate(u), u @ K.T)
-    assert_close(g.freqresp([0.0, 1.0]), np.broadcast_to(K, (2, 3, 2)))
+    assert_close(g.freqresp([0.0, 1.0]).response, np.broadcast_to(K, (2, 3, 2)))
     assert_close(g.dcgain(), K)
     assert g.poles().size == 0 and g.zeros().size == 0 and g.is_stable()
-    t, y = g.step(3)
+    response = g.step(3)
+    t, y = response.t, response.y
     assert_close(y, np.broadcast_to(K, (3, 3, 2)))
 
 
@@ -406,7 +407,7 @@ def test_chunked_simulation_continues_from_the_documented_next_state():
 def test_frequency_response_matches_control(ct, g, omega):
     w = np.asarray(omega)
     points = 1j * w if g.Ts is None else np.exp(1j * w * g.Ts)
-    G = g.freqresp(w)
+    G = g.freqresp(w).response
     assert G.shape == (w.size, g.n_outputs, g.n_inputs)
     assert_close(G, control_time_axis_last(g.to_control()(points, squeeze=False)))
 
@@ -421,12 +422,12 @@ def test_large_sparse_model_frequency_response_matches_dense_schur_path():
     gs = StateSpace(A, B, C, Ts=0.1)
     gd = StateSpace(A.toarray(), B, C, Ts=0.1)
     w = np.linspace(0.0, np.pi / 0.1, 9)
-    assert_close(gs.freqresp(w), gd.freqresp(w))
+    assert_close(gs.freqresp(w).response, gd.freqresp(w).response)
 
 
 def test_scalar_frequency_gives_one_point():
     g = StateSpace(**GOOD)
-    assert g.freqresp(0.3).shape == (1, 1, 1)
+    assert g.freqresp(0.3).response.shape == (1, 1, 1)
 
 
 # ---------------------------------------------------------------------- poles, zeros
@@ -527,7 +528,7 @@ def test_every_computed_zero_makes_the_system_matrix_lose_rank():
 def test_dc_gain_matches_control_and_the_zero_frequency_response(ct, g):
     K = g.dcgain()
     assert_close(K, ct.dcgain(g.to_control()).reshape(g.n_outputs, g.n_inputs))
-    assert_close(K, g.freqresp([0.0])[0].real)
+    assert_close(K, g.freqresp([0.0]).response[0].real)
 
 
 def test_sparse_dc_gain_matches_dense():
@@ -541,7 +542,8 @@ def test_sparse_dc_gain_matches_dense():
 @PROPERTY
 @given(g=systems(), n_samples=st.integers(2, 60))
 def test_discrete_step_matches_control_step_response(ct, g, n_samples):
-    t, y = g.step(n_samples)
+    response = g.step(n_samples)
+    t, y = response.t, response.y
     ref = ct.step_response(g.to_control(), T=t, squeeze=False)
     assert y.shape == (n_samples, g.n_outputs, g.n_inputs)
     assert_close(t, ref.time)
@@ -551,7 +553,8 @@ def test_discrete_step_matches_control_step_response(ct, g, n_samples):
 @PROPERTY
 @given(g=systems(), n_samples=st.integers(2, 40))
 def test_discrete_impulse_is_markov_parameters_and_control_divides_by_ts(ct, g, n_samples):
-    t, h = g.impulse(n_samples)
+    response = g.impulse(n_samples)
+    t, h = response.t, response.y
     A, B, C, D = g.A, g.B, g.C, g.D
     markov = [D] + [C @ np.linalg.matrix_power(A, k - 1) @ B for k in range(1, n_samples)]
     assert_close(h, np.array(markov))
@@ -565,10 +568,10 @@ def test_discrete_impulse_is_markov_parameters_and_control_divides_by_ts(ct, g, 
 def test_continuous_step_and_impulse_match_control_on_a_grid(ct, g, dt, n_samples):
     t = np.arange(n_samples) * dt
     sys_c = g.to_control()
-    _, y = g.step(t=t)
+    y = g.step(t=t).y
     ref = ct.step_response(sys_c, T=t, squeeze=False)
     assert_close(y, control_time_axis_last(ref.outputs), rtol=1e-9)
-    _, h = g.impulse(t=t)
+    h = g.impulse(t=t).y
     with pytest.warns(UserWarning, match="direct feedthrough"):
         ref = ct.impulse_response(sys_c, T=t, squeeze=False)
     assert_close(h, control_time_axis_last(ref.outputs), rtol=1e-9)
@@ -576,10 +579,12 @@ def test_continuous_step_and_impulse_match_control_on_a_grid(ct, g, dt, n_sample
 
 def test_default_horizon_lets_the_slowest_mode_decay():
     g = StateSpace([[0.99]], [[0.01]], [[1.0]])
-    t, y = g.step()
+    response = g.step()
+    t, y = response.t, response.y
     assert abs(y[-1, 0, 0] - 1.0) < 1e-3
     gc = StateSpace([[-0.2]], [[0.2]], [[1.0]], Ts=None)
-    t, y = gc.step()
+    response = gc.step()
+    t, y = response.t, response.y
     assert t.size == 1000 and abs(y[-1, 0, 0] - 1.0) < 1e-3
 
 
@@ -607,8 +612,9 @@ def test_foh_and_tustin_match_scipy(method, scipy_method):
 
 def test_sampled_step_response_equals_continuous_step_response_at_the_samples():
     g = random_system(np.random.default_rng(8), 3, 2, 2, Ts=None)
-    t, y_c = g.step(t=np.arange(25) * 0.3)
-    _, y_d = g.discretize(0.3).step(25)
+    response = g.step(t=np.arange(25) * 0.3)
+    t, y_c = response.t, response.y
+    y_d = g.discretize(0.3).step(25).y
     assert_close(y_d, y_c)
 
 
@@ -630,7 +636,7 @@ def test_similarity_transform_keeps_the_transfer_function():
     w = np.linspace(0.0, np.pi, 11)
     for inverse in (False, True):
         h = g.similarity_transform(T, inverse=inverse)
-        assert_close(h.freqresp(w), g.freqresp(w), rtol=1e-9)
+        assert_close(h.freqresp(w).response, g.freqresp(w).response, rtol=1e-9)
     z = g.similarity_transform(T)
     assert_close(z.A, T @ g.A @ np.linalg.inv(T), rtol=1e-9)  # z = T x convention
     assert z.state_names == ("x0", "x1", "x2", "x3", "x4")

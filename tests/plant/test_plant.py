@@ -204,7 +204,7 @@ def test_replacing_a_unit_with_a_reidentified_model_changes_only_that_unit():
 def test_polynomial_models_are_converted_to_state_space():
     plant = Plant("arx plant")
     plant.add_input("u")
-    plant.add_submodel("m", ARX(a=[1, -0.5], b=[[1.0]], nk=1, input_names=["u"], output_name="y"))
+    plant.add_submodel("m", ARX(a=[1, -0.5], b=[[1.0]], nk=1, input_names=["u"], output_names=["y"]))
     plant.connect("m.u", "u")
     plant.add_output("y", "m.y")
     np.testing.assert_allclose(plant.global_model().dcgain(), [[2.0]])

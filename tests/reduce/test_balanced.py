@@ -28,7 +28,7 @@ def _grid(g):
 
 def _hinf_on_grid(g, h):
     w = _grid(g)
-    return float(np.max(np.linalg.svd(g.freqresp(w) - h.freqresp(w), compute_uv=False)))
+    return float(np.max(np.linalg.svd(g.freqresp(w).response - h.freqresp(w).response, compute_uv=False)))
 
 
 def _laub_balanced(g):
@@ -68,8 +68,8 @@ def test_truncation_equals_truncating_an_independently_balanced_realization(seed
     ref = StateSpace(Ab[:r, :r], Bb[:r], Cb[:, :r], np.asarray(g.D), Ts=g.Ts)
     ours = balanced_truncation(g, r).model
     w = _grid(g)
-    G_ref = ref.freqresp(w)
-    np.testing.assert_allclose(ours.freqresp(w), G_ref, rtol=1e-6, atol=1e-6 * np.max(np.abs(G_ref)))
+    G_ref = ref.freqresp(w).response
+    np.testing.assert_allclose(ours.freqresp(w).response, G_ref, rtol=1e-6, atol=1e-6 * np.max(np.abs(G_ref)))
 
 
 @pytest.mark.parametrize("method", ["truncate", "spa"])
@@ -110,7 +110,7 @@ def test_integrating_model_is_refused_and_its_stable_part_can_be_reduced():
     s, rest = stable_part(plant)
     assert rest.n_states == 1 and s.is_stable()
     w = np.logspace(-2, 2, 50)
-    np.testing.assert_allclose(s.freqresp(w) + rest.freqresp(w), plant.freqresp(w), rtol=1e-9)
+    np.testing.assert_allclose(s.freqresp(w).response + rest.freqresp(w).response, plant.freqresp(w).response, rtol=1e-9)
 
 
 def test_bad_orders_and_methods_raise_model_errors():
@@ -138,5 +138,5 @@ def test_balanced_truncation_matches_pymor_where_it_is_installed():
             rom = BTReductor(fom).reduce(r)
             w = np.logspace(-2, 2, 60)
             G_ref = np.stack([rom.transfer_function.eval_tf(1j * x) for x in w])
-            np.testing.assert_allclose(balanced_truncation(g, r).model.freqresp(w), G_ref, rtol=1e-6,
+            np.testing.assert_allclose(balanced_truncation(g, r).model.freqresp(w).response, G_ref, rtol=1e-6,
                                        atol=1e-8 * np.max(np.abs(G_ref)))

@@ -53,8 +53,8 @@ def test_structured_reduction_equals_the_seed_algorithm_written_out_densely(plan
     ours = structured_reduction(plant, BOILERS, r)
     np.testing.assert_allclose(ours.hsv["group"], s, rtol=1e-8, atol=1e-10 * s[0])
     w_grid = np.logspace(-3, 2, 60)
-    G_ref = reference.freqresp(w_grid)
-    np.testing.assert_allclose(ours.model.freqresp(w_grid), G_ref, rtol=1e-7, atol=1e-9 * np.max(np.abs(G_ref)))
+    G_ref = reference.freqresp(w_grid).response
+    np.testing.assert_allclose(ours.model.freqresp(w_grid).response, G_ref, rtol=1e-7, atol=1e-9 * np.max(np.abs(G_ref)))
 
 
 def test_states_outside_the_group_keep_their_names_and_dynamics(plant):
@@ -119,7 +119,7 @@ def test_global_reduction_and_norms_agree_with_balanced_truncation(plant):
     assert hinf_norm(full - g.model) <= balanced_truncation(full, 3).error_bound
     err = full - g.model
     w = np.logspace(-4, 3, 4000)
-    assert hinf_norm(err) >= np.max(np.linalg.svd(err.freqresp(w), compute_uv=False)) * (1 - 1e-6)
+    assert hinf_norm(err) >= np.max(np.linalg.svd(err.freqresp(w).response, compute_uv=False)) * (1 - 1e-6)
     assert np.isfinite(h2_norm(err))
 
 

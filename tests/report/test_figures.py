@@ -8,25 +8,26 @@ import sys
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from plantwise.data import IOData
 from plantwise.detect import Alarm
 from plantwise.errors import DataError, MissingDependencyError, ModelError, StructureError
 from plantwise.identify import arx
-from plantwise.models import ARX, StateSpace, nrmse_fit
+from plantwise.models import ARX, StateSpace, UncertainTransferFunction, nrmse_fit
 from plantwise.plant import Plant
 from plantwise.report import figures
 from plantwise.workflows import boiler_house
 
 TS = 0.5
-TRUE = ARX(a=[1.0, -1.5, 0.7], b=[[1.0, 0.5]], nk=1, Ts=TS, input_names=["FF"], output_name="SF")
+TRUE = ARX(a=[1.0, -1.5, 0.7], b=[[1.0, 0.5]], nk=1, Ts=TS, input_names=["FF"], output_names=["SF"])
 
 
 def _identified(n: int, seed: int) -> ARX:
     rng = np.random.default_rng(seed)
     u = rng.standard_normal((n, 1))
     y = TRUE.simulate(u, e=0.3 * rng.standard_normal(n))
-    return arx(IOData(y, u, Ts=TS, input_names=["FF"], output_names=["SF"]), na=2, nb=2, nk=1)
+    return arx(IOData(y, u, Ts=TS, input_names=["FF"], output_names=["SF"]), (2, 2, 1)).model
 
 
 def _band(ax, label: str, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -112,6 +113,23 @@ def test_step_responses_settle_at_the_dc_gain_with_one_panel_per_channel():
 
 
 # ------------------------------------------------------------------ singular values
+def test_figures_draw_an_uncertain_transfer_function_with_its_bands():
+    num, den = np.array([0.0, 0.5, 0.2]), np.array([1.0, -1.1, 0.3])
+    tf = UncertainTransferFunction(num, den, 1e-4 * np.eye(6), TS, ("w",), ("z",))
+    omega = np.array([0.1, 1.0, 3.0])
+    fig = figures.bode({"tf": tf}, omega=omega)
+    std = tf.freqresp(omega).std_magnitude[:, 0, 0]
+    np.testing.assert_allclose(_band(fig.axes[0], "tf 95%", omega)[1], np.abs(tf.freqresp(omega).response[:, 0, 0])
+                               + 1.959964 * std, rtol=1e-6)
+    fig = figures.step_responses({"tf": tf}, n_samples=20, confidence=0.95)
+    (ax,) = fig.axes
+    assert ax.get_title() == "w \u2192 z"
+    np.testing.assert_allclose(_line(ax, "tf").get_ydata(), signal.lfilter(num, den, np.ones(20)), rtol=1e-12)
+    step = tf.step(20)
+    lower, upper = _band(ax, "tf 95%", step.t)
+    np.testing.assert_allclose(upper, step.y[:, 0, 0] + 1.959964 * step.std[:, 0, 0], rtol=1e-6)
+
+
 def test_singular_values_mark_the_chosen_order():
     values = [10.0, 5.0, 2.0, 1e-3, 1e-4, 0.0]
     fig = figures.singular_values(values, order=3, title="MOESP")

@@ -19,10 +19,10 @@ from plantwise.store.serialize import dumps, loads
 def _estimated_arx() -> ARX:
     """An ARX model with covariance and full provenance, estimated from simulated data."""
     rng = np.random.default_rng(3)
-    true = ARX(a=[1.0, -0.7], b=[[0.5, 0.2], [1.0]], nk=[1, 0], input_names=["FF", "p"], output_name="SF")
+    true = ARX(a=[1.0, -0.7], b=[[0.5, 0.2], [1.0]], nk=[1, 0], input_names=["FF", "p"], output_names=["SF"])
     u = rng.standard_normal((300, 2))
     y = true.simulate(u, e=0.1 * rng.standard_normal(300))
-    return arx(IOData(y, u, Ts=1.0, input_names=["FF", "p"], output_names=["SF"]), na=1, nb=[2, 1], nk=[1, 0])
+    return arx(IOData(y, u, Ts=1.0, input_names=["FF", "p"], output_names=["SF"]), (1, [2, 1], [1, 0])).model
 
 
 def _awkward_floats(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:

@@ -180,8 +180,8 @@ def test_monte_carlo_dc_gain_spread_matches_exact_propagation(spread1):
     mc, exact = spread1
     for w, z in CHANNELS:
         i, j = mc.outputs.index(z), mc.inputs.index(w)
-        mean, var = exact.proper[(w, z)].dcgain()  # (mean, variance)
-        std = np.sqrt(var)
+        tf = exact.proper[(w, z)]
+        mean, std = tf.dcgain().item(), np.sqrt(tf.dcgain_variance().item())
         assert abs(mc.dcgain_std[i, j] - std) < 4 * std / np.sqrt(2 * (mc.draws - 1)) + 0.02 * std, (w, z)
         assert abs(mc.dcgain_mean[i, j] - mean) < 4 * std / np.sqrt(mc.draws) + 0.01 * abs(mean), (w, z)
 

@@ -22,7 +22,6 @@ from plantwise.combine.moments import (
 from plantwise.combine.propagation import (
     MonteCarloResult,
     Propagation,
-    UncertainTransferFunction,
     monte_carlo,
     propagate,
 )
@@ -31,5 +30,5 @@ __all__ = [
     "equivalent_data", "EquivalentData", "merge", "MergeResult", "Consistency",
     "merge_parameters", "merge_frequency", "merge_outputs", "fir_from_statespace",
     "gaussian_moment", "collapse_convolution", "convolve_pair", "product_cross_covariance", "convolution_moments",
-    "propagate", "monte_carlo", "Propagation", "UncertainTransferFunction", "MonteCarloResult",
+    "propagate", "monte_carlo", "Propagation", "MonteCarloResult",
 ]

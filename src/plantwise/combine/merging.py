@@ -29,7 +29,8 @@ import numpy as np
 from scipy import linalg, optimize, stats
 
 from plantwise.errors import InsufficientDataError, ModelError, NumericalError, PlantwiseWarning
-from plantwise.models import ARX, FIR, FrequencyResponse, Provenance
+from plantwise.linalg.markov import markov_parameters
+from plantwise.models import ARX, FIR, FrequencyResponse, Provenance, StateSpace
 from plantwise.validation import check_order, check_orders_per_input, check_rng
 
 __all__ = [
@@ -127,28 +128,6 @@ def _psd_sqrt(M: np.ndarray) -> np.ndarray:
     return (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
 
 
-def _sinusoid_information(model: ARX, theta: np.ndarray) -> np.ndarray:
-    """Per-sample regressor covariances of unit-amplitude sinusoids at ``theta`` (rad/sample), per input.
-
-    Returns (m, K, d, d): E[phi phi^T] = Re(v v^H) / 2 with v the phasor of the regressor.
-    """
-    d, m = model.n_params, model.n_inputs
-    out = np.zeros((m, theta.size, d, d))
-    x = np.exp(-1j * theta)
-    a_val = np.polynomial.polynomial.polyval(x, model.a)
-    for j in range(m):
-        num, _ = model.transfer_function(j)
-        g = np.polynomial.polynomial.polyval(x, num) / a_val
-        v = np.zeros((theta.size, d), dtype=complex)
-        for i in range(1, model.na + 1):
-            v[:, i - 1] = -g * x**i
-        col = model.na + sum(model.nb[:j])
-        for i in range(model.nb[j]):
-            v[:, col + i] = x ** (model.nk[j] + i)
-        out[j] = np.real(np.einsum("ki,kj->kij", v, v.conj())) / 2
-    return out
-
-
 def _spectral_record(model: ARX, P_inv: np.ndarray, length: int, span: int, gen: np.random.Generator,
                      n_frequencies: int, exact: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A multisine record whose regressor Gram explains as much of P^-1 as band-limited inputs can.
@@ -226,6 +205,12 @@ def equivalent_data(
         False keeps only the record, scaled to match P^-1 in least squares, and reports the
         mismatch in ``gram_error`` (its spectrum stays realistic all through).
 
+    Returns
+    -------
+    EquivalentData
+        The segments (and, for ``"spectral"``, the record), the regressor Z and right-hand side b
+        in the model's own structure, and the relative errors of Z^T Z = P^-1 and Z theta_hat = b.
+
     Raises
     ------
     InsufficientDataError
@@ -296,9 +281,20 @@ def equivalent_data(
 class Consistency:
     """Chi-square test that the merged models agree within their uncertainty (as MATLAB's merge).
 
-    ``statistic`` is the weighted residual sum of the stacked equivalent data at the merged
-    estimate, ~ chi^2(dof) if the sources describe one system; ``scale`` = max(1, statistic/dof)
-    inflates the merged covariance when they do not.
+    ``scale`` = max(1, statistic/dof) inflates the merged covariance when they do not agree;
+    ``consistent`` is ``p_value >= level``.
+
+    Attributes
+    ----------
+    statistic : float
+        Weighted residual sum of the stacked equivalent data at the merged estimate,
+        ~ chi^2(dof) if the sources describe one system.
+    dof : int
+        Degrees of freedom: the sources' parameters minus the target's.
+    p_value : float
+        Upper tail probability of ``statistic``.
+    level : float
+        Significance level of the test.
     """
 
     statistic: float
@@ -317,7 +313,15 @@ class Consistency:
 
 @dataclass(frozen=True)
 class MergeResult:
-    """The merged model (covariance s^2 P with s^2 = 1) and the consistency test."""
+    """The merged model and the consistency test.
+
+    Attributes
+    ----------
+    model : ARX or FIR
+        The merged model, covariance s^2 P with s^2 = 1, provenance listing the sources.
+    consistency : Consistency
+        Chi-square test of the sources' agreement.
+    """
 
     model: ARX
     consistency: Consistency
@@ -433,7 +437,7 @@ def merge(
     splits = np.cumsum([na, *nb])
     b_polys = [theta[splits[j]: splits[j + 1]] for j in range(m)]
     kwargs = dict(nk=nk, Ts=first.Ts, noise_variance=1.0, covariance=(cov + cov.T) / 2,
-                  input_names=first.input_names, output_name=first.output_name, provenance=provenance)
+                  input_names=first.input_names, output_names=first.output_names, provenance=provenance)
     merged = FIR(b=b_polys, **kwargs) if na == 0 else ARX(a=a, b=b_polys, **kwargs)
     return MergeResult(merged, consistency)
 
@@ -441,7 +445,17 @@ def merge(
 def merge_parameters(models: Sequence[ARX]) -> tuple[np.ndarray, np.ndarray]:
     """Inverse-covariance weighted mean of identical-structure models (as MATLAB's ``merge``).
 
-    Returns (theta, covariance) with covariance = (sum Sigma_i^-1)^-1.
+    Parameters
+    ----------
+    models : sequence of ARX or FIR
+        At least two models of one structure with covariance, same sample time and inputs.
+
+    Returns
+    -------
+    theta : ndarray, shape (d,)
+        ``(sum Sigma_i^-1)^-1 sum Sigma_i^-1 theta_i``.
+    covariance : ndarray, shape (d, d)
+        ``(sum Sigma_i^-1)^-1``.
     """
     models = _common(models)
     ref = models[0]
@@ -457,8 +471,19 @@ def merge_parameters(models: Sequence[ARX]) -> tuple[np.ndarray, np.ndarray]:
 def merge_frequency(models: Sequence[ARX], omega: Any) -> FrequencyResponse:
     """Frequency-domain merge: inverse-variance weighting of the frequency responses.
 
-    The variance of each response is the trace of its (Re, Im) covariance; the merged
-    covariance is diagonal with the merged variance split equally between Re and Im.
+    Parameters
+    ----------
+    models : sequence of ARX or FIR
+        At least two models with covariance, same sample time and inputs.
+    omega : array_like
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    FrequencyResponse
+        The weighted mean response; the variance of each source response is the trace of its
+        (Re, Im) covariance, and the merged covariance is diagonal with the merged variance
+        split equally between Re and Im.
     """
     models = _common(models)
     responses = [mdl.freqresp(omega) for mdl in models]
@@ -475,17 +500,28 @@ def merge_frequency(models: Sequence[ARX], omega: Any) -> FrequencyResponse:
 def merge_outputs(models: Sequence[Sequence[ARX]], **options: Any) -> tuple[MergeResult, ...]:
     """Merge MIMO units output by output.
 
-    ``models[k]`` holds the MISO models of experiment k, one per output (as :func:`plantwise.identify.arx`
-    returns them for multi-output data); models are matched by output name. ``options`` go to :func:`merge`.
+    Parameters
+    ----------
+    models : sequence of sequences of ARX
+        ``models[k]`` holds the MISO models of experiment k, one per output (the ``.model`` of
+        the estimates :func:`plantwise.identify.arx` returns for multi-output data); models are
+        matched by output name.
+    **options
+        Passed to :func:`merge`.
+
+    Returns
+    -------
+    tuple of MergeResult
+        One per output, in the order of the first experiment's models.
     """
     if not models:
         raise ModelError("merge_outputs needs the per-output models of at least two experiments.")
-    names = [m.output_name for m in models[0]]
+    names = [m.output_names[0] for m in models[0]]
     results = []
     for name in names:
         group = []
         for k, per_output in enumerate(models):
-            match = [m for m in per_output if m.output_name == name]
+            match = [m for m in per_output if m.output_names[0] == name]
             if not match:
                 raise ModelError(f"experiment {k} has no model of output {name!r}; outputs must match.")
             group.append(match[0])
@@ -493,36 +529,67 @@ def merge_outputs(models: Sequence[Sequence[ARX]], **options: Any) -> tuple[Merg
     return tuple(results)
 
 
-def fir_from_statespace(model: Any, input_covariance: Any, n_coefficients: int, output: int = 0) -> FIR:
-    """FIR description (Markov parameters) of one output of a state-space estimate, with covariance.
+def fir_from_statespace(model: StateSpace, input_covariance: Any, n_coefficients: int, output: int = 0) -> FIR:
+    """FIR description (Markov parameters) of one output of a discrete-time state-space estimate, with covariance.
 
-    h_0 = D and h_k = C A^(k-1) B are linear in (B, D) for fixed A and C, so the covariance of
-    [vec(B); vec(D)] (e.g. :attr:`plantwise.identify.SubspaceResult.input_covariance`, conditional
-    on A and C) maps exactly to the FIR coefficients. The uncertainty of A and C is not included.
-    The FIR covariance has rank at most n m + l m: ``n_coefficients`` beyond that make it singular
-    and such a model cannot give equivalent data.
+    Parameters
+    ----------
+    model : StateSpace
+        A discrete-time model (e.g. a subspace estimate).
+    input_covariance : array_like, shape (n m + l m, n m + l m)
+        Covariance of [vec(B); vec(D)] (column-major), e.g.
+        ``SubspaceEstimate.covariance.matrix`` of :func:`plantwise.identify.moesp`, conditional on A and C.
+    n_coefficients : int
+        Number of FIR coefficients per input (h_0 .. h_{nb-1}).
+    output : int
+        Index of the output to describe.
+
+    Returns
+    -------
+    FIR
+        ``nk = 0``, coefficients h_0 = D, h_k = C A^(k-1) B of the output (by
+        :func:`plantwise.linalg.markov.markov_parameters`), sample time ``model.Ts``, covariance
+        mapped exactly from ``input_covariance``.
+
+    Raises
+    ------
+    ModelError
+        The model is continuous-time (discretize it first), or ``input_covariance`` has the
+        wrong shape.
+
+    Notes
+    -----
+    Seed Sec. 2.2. h_k is linear in (B, D) for fixed A and C, so the covariance of
+    [vec(B); vec(D)] maps exactly to the FIR coefficients; the uncertainty of A and C is not
+    included. The FIR covariance has rank at most n m + l m: ``n_coefficients`` beyond that make
+    it singular and such a model cannot give equivalent data.
     """
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (model.A, model.B, model.C, model.D))
+    if not isinstance(model, StateSpace):
+        raise ModelError(f"fir_from_statespace needs a plantwise StateSpace; got {type(model).__name__}.")
+    if model.Ts is None:
+        raise ModelError(
+            "fir_from_statespace needs a discrete-time model (FIR coefficients are per sample), but this one is "
+            "continuous (Ts=None); discretize it first with model.discretize(Ts)."
+        )
+    A, B, C, D = (np.asarray(M.toarray() if hasattr(M, "toarray") else M, dtype=float)
+                  for M in (model.A, model.B, model.C, model.D))
     n, m, l = A.shape[0], B.shape[1], C.shape[0]
     nb = check_order(n_coefficients, "n_coefficients", 1)
+    if not 0 <= output < l:
+        raise ModelError(f"output must be an index in 0..{l - 1}; got {output!r}.")
     cov = np.asarray(input_covariance, dtype=float)
     if cov.shape != (n * m + l * m,) * 2:
         raise ModelError(f"input_covariance must be ({n * m + l * m}, {n * m + l * m}) for vec(B), vec(D).")
+    c_row = C[[output]]
+    # h_k = (c A^(k-1)) B: the Markov parameters of (A, I, c) are the rows c A^(k-1) that B multiplies.
+    rows = markov_parameters(A, np.eye(n), c_row, np.zeros((1, n)), nb)[:, 0, :]  # (nb, n)
     # J maps [vec(B); vec(D)] (column-major) to the coefficients [h_0..h_nb-1] of each input.
     J = np.zeros((m * nb, n * m + l * m))
-    c_row = C[output]
-    power = np.eye(n)
-    for k in range(nb):
-        for j in range(m):
-            if k == 0:
-                J[j * nb, n * m + j * l + output] = 1.0
-            else:
-                J[j * nb + k, j * n : (j + 1) * n] = c_row @ power
-        if k > 0:
-            power = power @ A
-    coeffs = [[D[output, j]] + [float(C[output] @ np.linalg.matrix_power(A, k - 1) @ B[:, j]) for k in range(1, nb)]
-              for j in range(m)]
+    for j in range(m):
+        J[j * nb, n * m + j * l + output] = 1.0
+        J[j * nb + 1 : (j + 1) * nb, j * n : (j + 1) * n] = rows[1:]
+    coeffs = markov_parameters(A, B, c_row, D[[output]], nb)[:, 0, :].T  # (m, nb)
     fir_cov = J @ cov @ J.T
-    return FIR(b=coeffs, nk=0, Ts=model.Ts or 1.0, noise_variance=1.0, covariance=(fir_cov + fir_cov.T) / 2,
-               input_names=model.input_names, output_name=model.output_names[output],
+    return FIR(b=list(coeffs), nk=0, Ts=model.Ts, noise_variance=1.0, covariance=(fir_cov + fir_cov.T) / 2,
+               input_names=model.input_names, output_names=[model.output_names[output]],
                provenance=Provenance(method="fir_from_statespace", options={"n_coefficients": nb}))

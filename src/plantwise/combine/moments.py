@@ -91,6 +91,18 @@ def collapse_convolution(tensor: np.ndarray, groups: Sequence[int]) -> np.ndarra
     ``tensor[i_1, ..., i_r]`` holding products of coefficient i_1 of the first vector, ... is
     turned into the coefficients of their convolution (index i_1 + ... + i_r); with
     ``groups = (r, s)`` the first r axes and the next s axes collapse separately.
+
+    Parameters
+    ----------
+    tensor : ndarray, shape (n_1, ..., n_r, ...)
+        Products of coefficients, one axis per factor.
+    groups : sequence of int
+        Numbers of consecutive axes that form one convolution each.
+
+    Returns
+    -------
+    ndarray
+        One axis per group, of length sum of its axes' lengths minus (count - 1).
     """
     out = tensor
     axis = 0
@@ -155,8 +167,19 @@ def product_cross_covariance(mean: Any, cov: Any, sizes: Sequence[int]) -> np.nd
     """Cov(a * b, c) for jointly Gaussian a, b and further vectors c (stacked after them).
 
     Cov(a_i b_p, c_k) = mu_a,i S_bc[p, k] + mu_b,p S_ac[i, k] (the third central moment of a
-    Gaussian vanishes), collapsed along i + p. Returns shape (n_a + n_b - 1, n_c) with n_c the
-    total size of the further vectors.
+    Gaussian vanishes), collapsed along i + p (seed Sec. 2.3).
+
+    Parameters
+    ----------
+    mean, cov : array_like
+        Mean and covariance of the stacked vector [a; b; c_1; ...].
+    sizes : sequence of int
+        Lengths of a, b, c_1, ... (at least three).
+
+    Returns
+    -------
+    ndarray, shape (n_a + n_b - 1, n_c)
+        n_c is the total size of the further vectors.
     """
     if len(sizes) < 3:
         raise ModelError("product_cross_covariance needs a, b and at least one further vector c.")
@@ -182,6 +205,11 @@ def convolution_moments(mean: Any, cov: Any, sizes: Sequence[int], method: str =
         cross-covariance of each partial product with the vectors still to come; exact when
         each vector is independent of the ones before it, an approximation otherwise (the
         partial product is not Gaussian).
+
+    Returns
+    -------
+    mean, cov : ndarray
+        Shapes (sum(sizes) - r + 1,) and its square (seed Sec. 2.3, Isserlis' theorem).
 
     Examples
     --------

@@ -25,7 +25,6 @@ connected parts they form) cancel exactly from numerator and denominator.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -34,12 +33,11 @@ import numpy as np
 from scipy import signal
 
 from plantwise.combine.moments import collapse_convolution, gaussian_moment
-from plantwise.errors import ModelError, PlantwiseWarning, StructureError
-from plantwise.models import FrequencyResponse, PolynomialModel
+from plantwise.errors import ModelError, StructureError
+from plantwise.models import PolynomialModel, UncertainTransferFunction
 from plantwise.validation import check_covariance, check_order, check_rng
 
 __all__ = [
-    "UncertainTransferFunction",
     "Propagation",
     "MonteCarloResult",
     "propagate",
@@ -271,119 +269,6 @@ def _jacobian(poly: _Polynomial, units: Sequence[_Unit]) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- results
 @dataclass(frozen=True)
-class UncertainTransferFunction:
-    """G = N(q^-1) / D(q^-1) with the mean and joint covariance of the coefficients [N; D].
-
-    Derived quantities treat the coefficients as Gaussian with these moments and propagate
-    them to first order (frequency response, step response, DC gain variance); the DC gain
-    mean carries the second-order term.
-    """
-
-    num: np.ndarray
-    den: np.ndarray
-    covariance: np.ndarray
-    Ts: float
-    input_name: str = "u"
-    output_name: str = "y"
-    at_one: tuple[np.ndarray, np.ndarray] | None = None
-    """Mean (2,) and covariance (2, 2) of (N(1), D(1)) computed as such (see :meth:`dcgain`)."""
-
-    @property
-    def num_std(self) -> np.ndarray:
-        return np.sqrt(np.maximum(np.diag(self.covariance)[: self.num.size], 0.0))
-
-    @property
-    def den_std(self) -> np.ndarray:
-        return np.sqrt(np.maximum(np.diag(self.covariance)[self.num.size:], 0.0))
-
-    def poles(self) -> np.ndarray:
-        """Roots of the mean denominator, in z."""
-        return _roots(self.den)
-
-    def zeros(self) -> np.ndarray:
-        """Roots of the mean numerator, in z."""
-        return _roots(self.num)
-
-    def sample(self, n: int, rng: np.random.Generator | int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Draws of (num, den) from the Gaussian with these moments, shapes (n, len)."""
-        gen = check_rng(rng)
-        draws = gen.multivariate_normal(np.r_[self.num, self.den], self.covariance, size=int(n), method="eigh")
-        return draws[:, : self.num.size], draws[:, self.num.size:]
-
-    def pole_samples(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
-        """Poles of ``n`` draws (Gaussian approximation of the coefficients), flattened."""
-        _, den = self.sample(n, rng)
-        return np.concatenate([_roots(d) for d in den])
-
-    def freqresp(self, omega: Any) -> FrequencyResponse:
-        """Frequency response with the first-order covariance of (Re G, Im G)."""
-        w = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
-        x = np.exp(-1j * w * self.Ts)
-        n_val = np.polynomial.polynomial.polyval(x, self.num)
-        d_val = np.polynomial.polynomial.polyval(x, self.den)
-        g = n_val / d_val
-        jac = np.hstack([x[:, None] ** np.arange(self.num.size) / d_val[:, None],
-                         -(g / d_val)[:, None] * x[:, None] ** np.arange(self.den.size)])
-        ri = np.stack([jac.real, jac.imag], axis=1)
-        cov = np.einsum("wid,de,wje->wij", ri, self.covariance, ri)
-        return FrequencyResponse(w, g[:, None, None], cov[:, None, None])
-
-    def step(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-        """Step response of the mean coefficients and its first-order standard deviation.
-
-        With D s = N u: ds/dN_k = q^-k u / D and ds/dD_k = -q^-k s / D (exact Jacobian).
-        """
-        n = int(n_samples)
-        u = np.ones(n)
-        s = signal.lfilter(self.num, self.den, u)
-        base_u = signal.lfilter([1.0], self.den, u)
-        base_s = signal.lfilter([1.0], self.den, s)
-        jac = np.zeros((n, self.num.size + self.den.size))
-        for k in range(self.num.size):
-            jac[k:, k] = base_u[: n - k]
-        for k in range(self.den.size):
-            jac[k:, self.num.size + k] = -base_s[: n - k]
-        var = np.einsum("ti,ij,tj->t", jac, self.covariance, jac)
-        return s, np.sqrt(np.maximum(var, 0.0))
-
-    def dcgain(self) -> tuple[float, float]:
-        """Mean (second order) and variance (first order) of N(1) / D(1).
-
-        From :func:`propagate` the moments of N(1) and D(1) are those of the polynomials
-        evaluated at z = 1 before taking expectations (``at_one``), which keeps their digits
-        when D(1) is small against the coefficients (slow poles of a high-order channel); sums
-        of the coefficient moments would lose them to cancellation. Otherwise (a transfer
-        function built by hand) the coefficient sums are used, with a warning when D(1) has
-        lost its digits.
-        """
-        if self.at_one is not None:
-            (mn, md), C = self.at_one
-            var_n, var_d, cov_nd = C[0, 0], C[1, 1], C[0, 1]
-        else:
-            j = np.r_[np.ones(self.num.size), np.zeros(self.den.size)]
-            k = np.r_[np.zeros(self.num.size), np.ones(self.den.size)]
-            mn, md = float(self.num.sum()), float(self.den.sum())
-            var_n, var_d, cov_nd = j @ self.covariance @ j, k @ self.covariance @ k, j @ self.covariance @ k
-        if md == 0:
-            raise ModelError("the mean denominator vanishes at z = 1: the DC gain is infinite (integrator).")
-        if self.at_one is None and abs(md) < 1e-8 * np.sum(np.abs(self.den)):
-            warnings.warn(
-                f"D(1) = {md:.3g} is the sum of coefficients up to {np.max(np.abs(self.den)):.3g}: the DC gain from "
-                "the coefficients has lost most of its digits (high-order channel); use the plant's state-space "
-                "model for the mean-model gain.", PlantwiseWarning, stacklevel=2)
-        mean = mn / md - cov_nd / md**2 + mn * var_d / md**3
-        grad = np.array([1 / md, -mn / md**2])
-        var = grad @ np.array([[var_n, cov_nd], [cov_nd, var_d]]) @ grad
-        return float(mean), float(var)
-
-
-def _roots(coefficients: np.ndarray) -> np.ndarray:
-    """Roots in z of c_0 + c_1 z^-1 + ... (trailing zero coefficients are poles/zeros at the origin)."""
-    c = np.trim_zeros(np.asarray(coefficients, dtype=float), "f")
-    return np.roots(c) if c.size > 1 else np.zeros(0)
-
-
-@dataclass(frozen=True)
 class _Channel:
     input: str
     output: str
@@ -397,8 +282,14 @@ class _Channel:
 class Propagation:
     """Global transfer functions of a plant of uncertain submodels, per (input, output) channel.
 
-    ``proper[(w, z)]``: exact coefficient mean and covariance; ``simple[(w, z)]``: means-only
-    coefficients with the first-order (delta-method) covariance.
+    Attributes
+    ----------
+    proper : dict (w, z) -> UncertainTransferFunction
+        Exact coefficient mean and covariance ("proper connection", seed Sec. 2.3).
+    simple : dict (w, z) -> UncertainTransferFunction
+        Means-only coefficients with the first-order (delta-method) covariance.
+    channels : tuple of (str, str)
+        The (input, output) pairs, in order.
     """
 
     proper: dict[tuple[str, str], UncertainTransferFunction]
@@ -536,8 +427,8 @@ def _channel(w: str, z: str, units: list[_Unit], u_index: Mapping[str, int], out
 def _tf(channel: _Channel, num: np.ndarray, den: np.ndarray, cov: np.ndarray, Ts: float,
         at_one: tuple[np.ndarray, np.ndarray]) -> UncertainTransferFunction:
     s = channel.scale
-    return UncertainTransferFunction(num / s, den / s, cov / s**2, Ts, channel.input, channel.output,
-                                     (at_one[0] / s, at_one[1] / s**2))
+    return UncertainTransferFunction(num / s, den / s, cov / s**2, Ts, input_names=(channel.input,),
+                                     output_names=(channel.output,), at_one=(at_one[0] / s, at_one[1] / s**2))
 
 
 def _at_one(poly: _Polynomial) -> _Polynomial:
@@ -610,9 +501,19 @@ def propagate(plant: Any, cross_covariances: Mapping[tuple[str, str], Any] | Non
 class MonteCarloResult:
     """Empirical moments of the global coefficients [N; D] per channel over ``n`` draws.
 
-    ``se_mean`` and ``se_std`` are the standard errors of ``mean`` and of the standard
-    deviations (from the sample fourth central moment, valid for non-Gaussian products).
-    ``samples`` keeps the coefficients of the first draws (for pole clouds).
+    Attributes
+    ----------
+    n : int
+        Number of draws.
+    mean, covariance : dict (w, z) -> ndarray
+        Sample mean and covariance of [N; D].
+    se_mean, se_std : dict (w, z) -> ndarray
+        Standard errors of ``mean`` and of the standard deviations (from the sample fourth
+        central moment, valid for non-Gaussian products).
+    samples : dict (w, z) -> ndarray
+        The coefficients of the first draws (for pole clouds).
+    sizes : dict (w, z) -> (int, int)
+        Lengths of N and D.
     """
 
     n: int
@@ -624,6 +525,7 @@ class MonteCarloResult:
     sizes: dict[tuple[str, str], tuple[int, int]]
 
     def std(self, channel: tuple[str, str]) -> np.ndarray:
+        """Sample standard deviations of [N; D] of ``channel`` (w, z)."""
         return np.sqrt(np.diag(self.covariance[channel]))
 
 
@@ -681,8 +583,14 @@ def monte_carlo(plant: Any, n: int, rng: np.random.Generator | int | None = 0,
 
     Parameters
     ----------
+    plant : Plant
+        As for :func:`propagate`.
     n : int
         Number of draws.
+    rng : Generator, int or None
+        Source of the draws (one spawned seed per batch).
+    cross_covariances : mapping, optional
+        As for :func:`propagate`.
     client : dask.distributed.Client, optional
         Run the batches on a Dask cluster; otherwise in this process.
     batch_size : int
@@ -691,6 +599,11 @@ def monte_carlo(plant: Any, n: int, rng: np.random.Generator | int | None = 0,
         Draws whose coefficients are kept in ``samples``.
     progress : bool
         Show a progress bar (tqdm).
+
+    Returns
+    -------
+    MonteCarloResult
+        Empirical moments per channel (seed Sec. 2.3: the reference for :func:`propagate`).
     """
     n = check_order(n, "n", 2)
     batch_size = check_order(batch_size, "batch_size", 1)

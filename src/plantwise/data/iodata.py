@@ -10,26 +10,29 @@ as *experiments* of one object, as MATLAB's ``merge(iddata)`` does.
 Objects are immutable: arrays are copied in, stored read-only, and every
 operation returns a new ``IOData`` (slices share memory with their parent,
 which is safe because neither can change).
+
+This module holds the container; reading and writing DataFrames, CSV and Parquet
+happen in :mod:`plantwise.data.frames` and :mod:`plantwise.data.files` (the readers the
+chunk sources share), and the channel names are a
+:class:`~plantwise.linalg.chunks.SignalLayout`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from fractions import Fraction
-from pathlib import Path
 from typing import Any, Literal, overload
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
+from plantwise.data import files
+from plantwise.data._digest import sample_digest
+from plantwise.data.frames import frame_channels
 from plantwise.errors import DataError, FileFormatError, InsufficientDataError
-from plantwise.validation import as_matrix, as_signal, check_names, check_sample_time
+from plantwise.linalg.chunks import SignalLayout
+from plantwise.validation import as_matrix, as_signal, check_sample_time
 
 __all__ = ["IOData", "Trend", "merge_experiments", "as_iodata"]
 
@@ -41,13 +44,6 @@ Names = str | Sequence[str]
 # time_slice(data.time[i], data.time[j]) == data[i:j] despite the rounding of
 # tstart + k * Ts, also for epoch-second start times.
 _TIME_TOL = 1e-9
-# Relative deviation of one time step from the typical (median) step that still counts as
-# uniform sampling (timestamp rounding, not logger jitter).
-_UNIFORM_RTOL = 1e-6
-_PARQUET_KEY = b"plantwise"
-_PARQUET_FORMAT = "plantwise.IOData"
-_EXPERIMENT_COLUMN = "experiment"
-_FINGERPRINT_ROWS = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -119,14 +115,13 @@ class IOData:
     0.5
     """
 
-    __slots__ = ("_experiments", "_Ts", "_output_names", "_input_names", "_name")
+    __slots__ = ("_experiments", "_Ts", "_layout", "_name")
     # Indexing selects samples, so the sequence protocol would mislead.
     __iter__ = None
 
     _experiments: tuple[_Experiment, ...]
     _Ts: float
-    _output_names: tuple[str, ...]
-    _input_names: tuple[str, ...]
+    _layout: SignalLayout
     _name: str | None
 
     def __init__(
@@ -174,14 +169,8 @@ class IOData:
         first = experiments[0]
         if first.y.shape[1] == 0:
             raise InsufficientDataError("IOData needs at least one output channel; y has none.")
-        outputs = check_names(output_names, first.y.shape[1], "y", "output_names")
-        inputs = check_names(input_names, first.u.shape[1], "u", "input_names")
-        shared = sorted(set(outputs) & set(inputs))
-        if shared:
-            raise DataError(
-                f"names {shared} are used for both an input and an output; every channel "
-                "needs a unique name."
-            )
+        layout = SignalLayout.of(first.u.shape[1], first.y.shape[1], input_names, output_names)
+        outputs, inputs = layout.output_names, layout.input_names
         Ts = check_sample_time(Ts)
         if sum(e.y.shape[0] for e in experiments) == 0:
             raise InsufficientDataError("IOData needs at least one sample; the data are empty.")
@@ -192,14 +181,13 @@ class IOData:
             _check_channels_finite(exp.u, inputs, "input", where)
         if not allow_constant:
             _check_not_constant(experiments, outputs, inputs)
-        self._assign(experiments, Ts, outputs, inputs, name)
+        self._assign(experiments, Ts, layout, name)
 
     def _assign(
         self,
         experiments: tuple[_Experiment, ...],
         Ts: float,
-        outputs: tuple[str, ...],
-        inputs: tuple[str, ...],
+        layout: SignalLayout,
         name: str | None,
     ) -> None:
         if len(experiments) == 1:
@@ -210,27 +198,19 @@ class IOData:
             exp.u.flags.writeable = False
         self._experiments = experiments
         self._Ts = Ts
-        self._output_names = outputs
-        self._input_names = inputs
+        self._layout = layout
         self._name = name
 
     def _derive(
         self,
         experiments: tuple[_Experiment, ...],
         Ts: float | None = None,
-        outputs: tuple[str, ...] | None = None,
-        inputs: tuple[str, ...] | None = None,
+        layout: SignalLayout | None = None,
     ) -> IOData:
         """A new IOData from already validated experiments, keeping what is not given."""
         new = object.__new__(type(self))
         name = experiments[0].name if len(experiments) == 1 else self._name
-        new._assign(
-            experiments,
-            self._Ts if Ts is None else Ts,
-            self._output_names if outputs is None else outputs,
-            self._input_names if inputs is None else inputs,
-            name,
-        )
+        new._assign(experiments, self._Ts if Ts is None else Ts, self._layout if layout is None else layout, name)
         return new
 
     @classmethod
@@ -301,7 +281,7 @@ class IOData:
         if len(experiments) == 1 and name is None:
             name = experiments[0].name
         merged = object.__new__(cls)
-        merged._assign(experiments, first.Ts, first.output_names, first.input_names, name)
+        merged._assign(experiments, first.Ts, first._layout, name)
         return merged
 
     # ------------------------------------------------------------------ properties
@@ -317,24 +297,29 @@ class IOData:
         return self._name
 
     @property
+    def layout(self) -> SignalLayout:
+        """The input and output channels (names, counts, positions)."""
+        return self._layout
+
+    @property
     def output_names(self) -> tuple[str, ...]:
         """Names of the output channels."""
-        return self._output_names
+        return self._layout.output_names
 
     @property
     def input_names(self) -> tuple[str, ...]:
         """Names of the input channels (empty for a time series)."""
-        return self._input_names
+        return self._layout.input_names
 
     @property
     def n_outputs(self) -> int:
         """Number of output channels p."""
-        return len(self._output_names)
+        return self._layout.n_outputs
 
     @property
     def n_inputs(self) -> int:
         """Number of input channels m (0 for a time series)."""
-        return len(self._input_names)
+        return self._layout.n_inputs
 
     @property
     def n_experiments(self) -> int:
@@ -398,7 +383,7 @@ class IOData:
         parts = [f"N={self.n_samples}"]
         if self.n_experiments > 1:
             parts[0] += f" in {self.n_experiments} experiments {self.samples_per_experiment}"
-        parts += [f"outputs={_short_names(self._output_names)}", f"inputs={_short_names(self._input_names)}"]
+        parts += [f"outputs={_short_names(self.output_names)}", f"inputs={_short_names(self.input_names)}"]
         parts.append(f"Ts={self._Ts!r}")
         if self.n_experiments == 1:
             parts.append(f"tstart={self._experiments[0].tstart!r}")
@@ -497,19 +482,18 @@ class IOData:
         >>> data.channels(outputs=["c", "a"], inputs=()).output_names
         ('c', 'a')
         """
-        out_idx = _select(outputs, self._output_names, "output")
-        in_idx = _select(inputs, self._input_names, "input")
+        out_idx = self._layout.indices(outputs, "output")
+        in_idx = self._layout.indices(inputs, "input")
         if not out_idx:
             raise InsufficientDataError("select at least one output channel.")
         experiments = tuple(
             _Experiment(exp.y[:, out_idx], exp.u[:, in_idx], exp.tstart, exp.name)
             for exp in self._experiments
         )
-        return self._derive(
-            experiments,
-            outputs=tuple(self._output_names[i] for i in out_idx),
-            inputs=tuple(self._input_names[i] for i in in_idx),
+        layout = SignalLayout(
+            tuple(self.input_names[i] for i in in_idx), tuple(self.output_names[i] for i in out_idx)
         )
+        return self._derive(experiments, layout=layout)
 
     def split(self, fraction: float = 0.7) -> tuple[IOData, IOData]:
         """Split into estimation and validation data by sample count.
@@ -573,8 +557,8 @@ class IOData:
         ]
         return Trend(
             kind=kind,
-            output_names=self._output_names,
-            input_names=self._input_names,
+            output_names=self.output_names,
+            input_names=self.input_names,
             tref=tuple(exp.tstart for exp in self._experiments),
             output_offset=np.array([f[0][0] for f in fits]),
             output_slope=np.array([f[0][1] for f in fits]),
@@ -654,24 +638,14 @@ class IOData:
             "format": "plantwise.IOData.fingerprint",
             "version": 1,
             "Ts": self._Ts,
-            "outputs": list(self._output_names),
-            "inputs": list(self._input_names),
+            "outputs": list(self.output_names),
+            "inputs": list(self.input_names),
             "experiments": [
                 {"y": list(exp.y.shape), "u": list(exp.u.shape), "tstart": exp.tstart + 0.0}
                 for exp in self._experiments
             ],
         }
-        encoded = json.dumps(header, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
-        digest = hashlib.sha256()
-        digest.update(len(encoded).to_bytes(8, "little"))
-        digest.update(encoded)
-        for exp in self._experiments:
-            for arr in (exp.y, exp.u):
-                for row in range(0, arr.shape[0], _FINGERPRINT_ROWS):
-                    # Adding 0.0 maps -0.0 to 0.0 and yields a fresh C-ordered block.
-                    block = arr[row : row + _FINGERPRINT_ROWS] + 0.0
-                    digest.update(block.astype("<f8", copy=False).tobytes())
-        return digest.hexdigest()
+        return sample_digest(header, [arr for exp in self._experiments for arr in (exp.y, exp.u)])
 
     # ------------------------------------------------------------------ pandas
 
@@ -679,10 +653,10 @@ class IOData:
     def from_pandas(
         cls,
         df: pd.DataFrame,
+        *,
         outputs: Names,
         inputs: Names = (),
         Ts: float | None = None,
-        *,
         name: str | None = None,
         allow_constant: bool = False,
     ) -> IOData:
@@ -693,7 +667,7 @@ class IOData:
         df : pandas.DataFrame
             One row per sample.
         outputs, inputs : str or sequence of str
-            Column names of the outputs and inputs; they become the channel names.
+            Column names of the outputs and inputs (keyword-only); they become the channel names.
         Ts : float, optional
             Sample time in seconds. If given, the index is not used (the data start at
             ``tstart=0``). If omitted, ``Ts`` and ``tstart`` come from the index, which
@@ -704,6 +678,11 @@ class IOData:
             Label of the data set.
         allow_constant : bool, default False
             Accept constant channels (see :class:`IOData`).
+
+        Returns
+        -------
+        IOData
+            One experiment.
 
         Raises
         ------
@@ -723,25 +702,10 @@ class IOData:
         >>> data.to_pandas().columns.tolist()
         ['FF', 'p']
         """
-        if not isinstance(df, pd.DataFrame):
-            raise DataError(f"from_pandas needs a pandas.DataFrame; got {type(df).__name__}.")
-        out_cols = _column_list(outputs, "outputs")
-        in_cols = _column_list(inputs, "inputs")
-        _require_columns(df.columns, out_cols + in_cols, "the DataFrame", DataError)
-        if Ts is None:
-            Ts, tstart = _index_timing(df.index)
-        else:
-            tstart = 0.0
-        experiment = _Experiment(
-            _frame_channels(df, out_cols), _frame_channels(df, in_cols), tstart, name
-        )
+        got = frame_channels(df, outputs=outputs, inputs=inputs, Ts=Ts)
         data = object.__new__(cls)
         data._init_checked(
-            (experiment,),
-            Ts,
-            [str(c) for c in out_cols],
-            [str(c) for c in in_cols],
-            name,
+            (_Experiment(got.y, got.u, got.tstart, name),), got.Ts, got.output_names, got.input_names, name,
             allow_constant,
         )
         return data
@@ -749,8 +713,12 @@ class IOData:
     def to_pandas(self) -> pd.DataFrame:
         """A DataFrame with a float ``time`` index (seconds) and columns inputs then outputs.
 
-        Single-experiment data only; ``IOData.from_pandas(df, outputs, inputs)``
+        Single-experiment data only; ``IOData.from_pandas(df, outputs=..., inputs=...)``
         restores the data exactly.
+
+        Returns
+        -------
+        pandas.DataFrame
         """
         return self._frame("to_pandas")
 
@@ -759,7 +727,7 @@ class IOData:
         return pd.DataFrame(
             np.hstack([exp.u, exp.y]),
             index=pd.Index(_time_grid(exp, self._Ts), name="time"),
-            columns=list(self._input_names + self._output_names),
+            columns=list(self.input_names + self.output_names),
         )
 
     # ------------------------------------------------------------------ files
@@ -768,22 +736,22 @@ class IOData:
     def from_csv(
         cls,
         path: PathLike,
+        *,
         outputs: Names,
         inputs: Names = (),
         Ts: float | None = None,
         time_column: str | None = None,
-        *,
         name: str | None = None,
         allow_constant: bool = False,
     ) -> IOData:
-        """Read ``IOData`` from a CSV file with a header row.
+        """Read ``IOData`` from a CSV file with a header row (:func:`plantwise.data.files.read_csv`).
 
         Parameters
         ----------
         path : str or path-like
             The CSV file.
         outputs, inputs : str or sequence of str
-            Column names of the outputs and inputs.
+            Column names of the outputs and inputs (keyword-only).
         Ts : float, optional
             Sample time in seconds; if given, ``time_column`` is not used and the
             data start at ``tstart=0``.
@@ -796,34 +764,36 @@ class IOData:
         allow_constant : bool, default False
             Accept constant channels (see :class:`IOData`).
 
+        Returns
+        -------
+        IOData
+            One experiment.
+
         Raises
         ------
         FileFormatError
             If the file is missing, empty or unparsable, or a column is missing,
             non-numeric, or holds NaN; the message starts with the path.
         """
-        path = Path(path)
-        _require_file(path)
-        try:
-            header = pd.read_csv(path, nrows=0).columns
-        except pd.errors.EmptyDataError:
-            raise FileFormatError(f"{path}: the file is empty; expected a CSV header row.") from None
-        except (pd.errors.ParserError, UnicodeDecodeError, ValueError, OSError) as exc:
-            raise FileFormatError(f"{path}: not a readable CSV file ({exc}).") from None
-        wanted = _file_columns(path, header, outputs, inputs, Ts, time_column)
-        try:
-            # The pyarrow parser, unlike pandas' C parser with usecols, refuses rows
-            # with a wrong number of fields instead of silently reading part of them.
-            frame = pd.read_csv(path, usecols=wanted, engine="pyarrow")
-        except (pd.errors.ParserError, pa.ArrowException, UnicodeDecodeError, ValueError, OSError) as exc:
-            raise FileFormatError(f"{path}: could not parse the CSV data ({exc}).") from None
-        return cls._from_file_frame(frame, path, outputs, inputs, Ts, time_column, name, allow_constant)
+        table = files.read_csv(path, outputs=outputs, inputs=inputs, Ts=Ts, time_column=time_column)
+        return cls._from_file(table, name, allow_constant)
 
     def to_csv(self, path: PathLike, time_column: str = "time") -> None:
         """Write single-experiment data as CSV: a time column (seconds), inputs, outputs.
 
-        ``IOData.from_csv(path, outputs, inputs, time_column=time_column)`` restores
+        ``IOData.from_csv(path, outputs=..., inputs=..., time_column=time_column)`` restores
         the data exactly (floats are written with round-trip precision).
+
+        Parameters
+        ----------
+        path : str or path-like
+            The file to write.
+        time_column : str, default "time"
+            Name of the time column.
+
+        Returns
+        -------
+        None
 
         Raises
         ------
@@ -834,21 +804,21 @@ class IOData:
         self._check_reserved((time_column,))
         frame = self._frame("to_csv")
         frame.index.name = time_column
-        frame.to_csv(path)
+        files.write_csv(path, frame)
 
     @classmethod
     def from_parquet(
         cls,
         path: PathLike,
+        *,
         outputs: Names | None = None,
         inputs: Names = (),
         Ts: float | None = None,
         time_column: str | None = None,
-        *,
         name: str | None = None,
         allow_constant: bool = False,
     ) -> IOData:
-        """Read ``IOData`` from a Parquet file.
+        """Read ``IOData`` from a Parquet file (:func:`plantwise.data.files.read_parquet`).
 
         A file written by :meth:`to_parquet` records ``Ts``, start times, experiments,
         names and the input/output roles, so ``IOData.from_parquet(path)`` restores
@@ -859,8 +829,8 @@ class IOData:
         path : str or path-like
             The Parquet file.
         outputs, inputs : str or sequence of str, optional
-            Columns to use as outputs and inputs. Omit both to take the roles stored
-            by :meth:`to_parquet`; given, they replace those roles.
+            Columns to use as outputs and inputs (keyword-only). Omit both to take the
+            roles stored by :meth:`to_parquet`; given, they replace those roles.
         Ts, time_column : optional
             Timing as in :meth:`from_csv`. Given for a file written by
             :meth:`to_parquet`, they replace its stored timing and experiments.
@@ -869,6 +839,11 @@ class IOData:
         allow_constant : bool, default False
             Accept constant channels (see :class:`IOData`).
 
+        Returns
+        -------
+        IOData
+            The stored experiments, or one experiment for other files.
+
         Raises
         ------
         FileFormatError
@@ -876,61 +851,8 @@ class IOData:
             or a column is missing, non-numeric or holds NaN; the message starts
             with the path.
         """
-        path = Path(path)
-        _require_file(path)
-        try:
-            schema = pq.read_schema(path)
-        except (pa.ArrowException, OSError, ValueError) as exc:
-            raise FileFormatError(f"{path}: not a readable Parquet file ({exc}).") from None
-        meta = _parquet_metadata(path, schema)
-        if meta is None or Ts is not None or time_column is not None:
-            if outputs is None:
-                raise FileFormatError(
-                    f"{path}: pass outputs=... (and inputs=...) to say which columns are which; "
-                    f"the file holds columns {list(schema.names)}"
-                    + (" and was not written by IOData.to_parquet." if meta is None else ".")
-                )
-            wanted = _file_columns(path, schema.names, outputs, inputs, Ts, time_column)
-            frame = _read_parquet_columns(path, wanted)
-            return cls._from_file_frame(frame, path, outputs, inputs, Ts, time_column, name, allow_constant)
-        if outputs is None:
-            if _column_list(inputs, "inputs"):
-                raise DataError("from_parquet: give outputs=... together with inputs=....")
-            outputs, inputs = meta["output_names"], meta["input_names"]
-        out_cols = _column_list(outputs, "outputs")
-        in_cols = _column_list(inputs, "inputs")
-        _require_columns(schema.names, out_cols + in_cols, str(path), FileFormatError)
-        frame = _read_parquet_columns(path, out_cols + in_cols)
-        counts = meta["samples_per_experiment"]
-        if sum(counts) != len(frame):
-            raise FileFormatError(
-                f"{path}: the plantwise metadata record {sum(counts)} samples but the file has "
-                f"{len(frame)} rows; the file was altered after IOData.to_parquet wrote it."
-            )
-        edges = np.cumsum([0, *counts])
-        try:
-            y = _frame_channels(frame, out_cols)
-            u = _frame_channels(frame, in_cols)
-            experiments = tuple(
-                _Experiment(y[a:b], u[a:b], _check_time(t0, "tstart"), exp_name)
-                for a, b, t0, exp_name in zip(
-                    edges[:-1], edges[1:], meta["tstart"], meta["experiment_names"], strict=True
-                )
-            )
-            data = object.__new__(cls)
-            data._init_checked(
-                experiments,
-                meta["Ts"],
-                [str(c) for c in out_cols],
-                [str(c) for c in in_cols],
-                meta["name"] if name is None else name,
-                allow_constant,
-            )
-        except FileFormatError:
-            raise
-        except DataError as exc:
-            raise FileFormatError(f"{path}: {exc}") from None
-        return data
+        table = files.read_parquet(path, outputs=outputs, inputs=inputs, Ts=Ts, time_column=time_column)
+        return cls._from_file(table, name, allow_constant)
 
     def to_parquet(self, path: PathLike, time_column: str = "time") -> None:
         """Write the data (all experiments) as Parquet with their plantwise metadata.
@@ -939,6 +861,17 @@ class IOData:
         the inputs, then the outputs, all readable by any Parquet tool. The schema
         metadata (key ``plantwise``, JSON) hold ``Ts``, start times, sample counts,
         names and roles, so ``IOData.from_parquet(path)`` restores the data exactly.
+
+        Parameters
+        ----------
+        path : str or path-like
+            The file to write.
+        time_column : str, default "time"
+            Name of the time column.
+
+        Returns
+        -------
+        None
 
         Raises
         ------
@@ -956,35 +889,32 @@ class IOData:
         ...     IOData.from_parquet(path).fingerprint() == data.fingerprint()
         True
         """
-        self._check_reserved((_EXPERIMENT_COLUMN, time_column))
+        self._check_reserved((files.EXPERIMENT_COLUMN, time_column))
         columns = {
-            _EXPERIMENT_COLUMN: np.repeat(
+            files.EXPERIMENT_COLUMN: np.repeat(
                 np.arange(self.n_experiments, dtype=np.int64), self.samples_per_experiment
             ),
             time_column: np.concatenate([_time_grid(exp, self._Ts) for exp in self._experiments]),
         }
-        for what, names in (("u", self._input_names), ("y", self._output_names)):
+        for what, names in (("u", self.input_names), ("y", self.output_names)):
             stacked = np.concatenate([getattr(exp, what) for exp in self._experiments])
             columns.update({channel: stacked[:, j] for j, channel in enumerate(names)})
         meta = {
-            "format": _PARQUET_FORMAT,
+            "format": files.PARQUET_FORMAT,
             "version": 1,
             "Ts": self._Ts,
-            "output_names": list(self._output_names),
-            "input_names": list(self._input_names),
+            "output_names": list(self.output_names),
+            "input_names": list(self.input_names),
             "tstart": [exp.tstart for exp in self._experiments],
             "samples_per_experiment": list(self.samples_per_experiment),
             "experiment_names": list(self.experiment_names),
             "name": self._name,
             "time_column": time_column,
         }
-        table = pa.table(columns).replace_schema_metadata(
-            {_PARQUET_KEY: json.dumps(meta, allow_nan=False).encode()}
-        )
-        pq.write_table(table, path)
+        files.write_parquet(path, columns, meta)
 
     def _check_reserved(self, reserved: Sequence[str]) -> None:
-        clash = sorted(set(reserved) & set(self._input_names + self._output_names))
+        clash = sorted(set(reserved) & set(self.input_names + self.output_names))
         if clash:
             raise DataError(
                 f"channel names {clash} clash with the file's own columns {list(reserved)}; "
@@ -992,37 +922,42 @@ class IOData:
             )
 
     @classmethod
-    def _from_file_frame(
-        cls,
-        frame: pd.DataFrame,
-        path: Path,
-        outputs: Names,
-        inputs: Names,
-        Ts: float | None,
-        time_column: str | None,
-        name: str | None,
-        allow_constant: bool,
-    ) -> IOData:
-        """from_pandas on columns read from ``path``; errors become FileFormatError naming it.
-
-        An explicit ``Ts`` wins over ``time_column``, as documented in :meth:`from_csv`.
-        """
-        if frame.empty:
-            raise FileFormatError(f"{path}: the file has columns but no data rows.")
+    def _from_file(cls, table: files.FileData, name: str | None, allow_constant: bool) -> IOData:
+        """Validate samples read from a file; errors become FileFormatError naming it."""
         try:
-            if Ts is None:
-                frame = frame.set_index(_parse_time_column(frame[time_column], time_column))
-            return cls.from_pandas(
-                frame, outputs, inputs, Ts, name=name, allow_constant=allow_constant
+            experiments = tuple(
+                _Experiment(y, u, _check_time(t0, "tstart"), exp_name) for y, u, t0, exp_name in table.experiments
+            )
+            data = object.__new__(cls)
+            data._init_checked(
+                experiments, table.Ts, table.output_names, table.input_names,
+                table.name if name is None else name, allow_constant,
             )
         except FileFormatError:
             raise
         except DataError as exc:
-            raise FileFormatError(f"{path}: {exc}") from None
+            raise FileFormatError(f"{table.path}: {exc}") from None
+        return data
 
 
 def as_iodata(data: Any) -> IOData:
-    """Accept an ``IOData`` or a tuple ``(y, u)`` of arrays (constant channels allowed)."""
+    """Accept an ``IOData`` or a tuple ``(y, u)`` of arrays (constant channels allowed).
+
+    Parameters
+    ----------
+    data : IOData or tuple (y, u)
+        Outputs first, as ``IOData(y, u)`` takes them; ``u`` may be ``None``.
+
+    Returns
+    -------
+    IOData
+        ``data`` itself, or the arrays as single-experiment data with ``Ts = 1``.
+
+    Raises
+    ------
+    DataError
+        For anything else (the message names the readers).
+    """
     if isinstance(data, IOData):
         return data
     if isinstance(data, tuple) and len(data) == 2:
@@ -1034,7 +969,19 @@ def as_iodata(data: Any) -> IOData:
 
 
 def merge_experiments(*datasets: IOData, name: str | None = None) -> IOData:
-    """Combine data sets into one multi-experiment ``IOData``; see :meth:`IOData.merge`."""
+    """Combine data sets into one multi-experiment ``IOData``; see :meth:`IOData.merge`.
+
+    Parameters
+    ----------
+    *datasets : IOData
+        Data sets with the same channels and ``Ts``.
+    name : str, optional
+        Label of the merged data set.
+
+    Returns
+    -------
+    IOData
+    """
     return IOData.merge(*datasets, name=name)
 
 
@@ -1098,8 +1045,9 @@ class Trend:
                 f"the trend has {len(self.tref)} experiment(s) but the data have "
                 f"{data.n_experiments}; apply it to data with the same experiments."
             )
-        out_idx = _select(data.output_names, self.output_names, "trend output")
-        in_idx = _select(data.input_names, self.input_names, "trend input")
+        layout = SignalLayout(self.input_names, self.output_names)
+        out_idx = layout.indices(data.output_names, "output", "trend output")
+        in_idx = layout.indices(data.input_names, "input", "trend input")
         experiments = []
         for e, exp in enumerate(data._experiments):
             # Time since the trend's reference, formed before adding k * Ts so that
@@ -1187,19 +1135,6 @@ def _fit_line(x: np.ndarray, Ts: float, linear: bool) -> tuple[np.ndarray, np.nd
     return mean - slope_per_sample * (n - 1) / 2, slope_per_sample / Ts
 
 
-def _select(requested: Names | None, available: tuple[str, ...], what: str) -> list[int]:
-    if requested is None:
-        return list(range(len(available)))
-    names = [requested] if isinstance(requested, str) else [str(n) for n in requested]
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise DataError(f"{what} names {repeated} are selected more than once.")
-    unknown = [n for n in names if n not in available]
-    if unknown:
-        raise DataError(f"unknown {what} names {unknown}; valid {what} names are {list(available)}.")
-    return [available.index(n) for n in names]
-
-
 def _short_names(names: tuple[str, ...], limit: int = 6) -> str:
     if len(names) <= limit:
         return repr(names)
@@ -1210,197 +1145,3 @@ def _short_names(names: tuple[str, ...], limit: int = 6) -> str:
 def _slice_text(index: slice) -> str:
     text = ":".join("" if v is None else str(v) for v in (index.start, index.stop, index.step))
     return text.removesuffix(":")
-
-
-def _column_list(columns: Names, what: str) -> list[Any]:
-    if isinstance(columns, str):
-        return [columns]
-    try:
-        return list(columns)
-    except TypeError:
-        raise DataError(f"{what} must be a column name or a sequence of names; got {columns!r}.") from None
-
-
-def _require_columns(
-    available: Any, wanted: Sequence[Any], where: str, error: type[DataError]
-) -> None:
-    missing = [c for c in wanted if c not in available]
-    if missing:
-        raise error(f"{where}: no column(s) {missing}; available columns are {list(available)}.")
-
-
-def _frame_channels(df: pd.DataFrame, columns: list[Any]) -> np.ndarray:
-    """Columns of ``df`` as a fresh float array (N, len(columns)), refusing non-numeric data."""
-    # Column-major, so that each column is written contiguously.
-    out = np.empty((len(columns), len(df))).T
-    for j, column in enumerate(columns):
-        series = df[column]
-        if isinstance(series, pd.DataFrame):
-            raise DataError(f"the DataFrame has several columns named {column!r}.")
-        if pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_complex_dtype(series):
-            # astype maps the missing values of nullable dtypes to NaN and, unlike
-            # to_numpy(na_value=...), does not copy float columns first.
-            out[:, j] = series.astype(float).to_numpy()
-            continue
-        if not (pd.api.types.is_object_dtype(series) or pd.api.types.is_string_dtype(series)):
-            raise DataError(f"column {column!r} has dtype {series.dtype}; channels must be numeric.")
-        numeric = pd.to_numeric(series, errors="coerce")
-        bad = np.flatnonzero(numeric.isna().to_numpy() & series.notna().to_numpy())
-        if bad.size:
-            row = int(bad[0])
-            raise DataError(
-                f"column {column!r} is not numeric: row {row} (index {df.index[row]!r}) "
-                f"holds {series.iloc[row]!r}."
-            )
-        out[:, j] = numeric.astype(float).to_numpy()
-    return out
-
-
-def _index_timing(index: pd.Index) -> tuple[float, float]:
-    """Sample time and start time in seconds of a uniformly sampled time index."""
-    what = "the time index" if index.name is None else f"the time index {index.name!r}"
-    # pandas' default row numbers are an unnamed RangeIndex; a named one holds times
-    # (pandas turns integer times 0, 1, 2, ... into a RangeIndex of its own accord).
-    default_rows = isinstance(index, pd.RangeIndex) and index.name is None
-    if default_rows or not (
-        isinstance(index, pd.DatetimeIndex | pd.TimedeltaIndex)
-        or (pd.api.types.is_numeric_dtype(index) and not pd.api.types.is_bool_dtype(index))
-    ):
-        kind = "the default row numbers" if default_rows else f"an index of dtype {index.dtype}"
-        raise DataError(
-            f"cannot infer Ts from {kind} of the DataFrame; pass Ts=... or set an index of "
-            "times (seconds, datetime or timedelta)."
-        )
-    n = len(index)
-    if n < 2:
-        raise InsufficientDataError(f"cannot infer Ts from {n} sample(s); pass Ts=....")
-    if isinstance(index, pd.DatetimeIndex | pd.TimedeltaIndex):
-        if index.hasnans:
-            raise DataError(f"{what} contains missing times (NaT).")
-        ticks = index.as_unit("ns").asi8
-        _check_uniform(ticks - ticks[0], 1e-9, what)
-        tstart = index[0].timestamp() if isinstance(index, pd.DatetimeIndex) else index[0].total_seconds()
-        # Integer nanoseconds give the correctly rounded Ts, e.g. exactly 0.1 for 100 ms.
-        return float(Fraction(int(ticks[-1] - ticks[0]), (n - 1) * 10**9)), float(tstart)
-    t = index.to_numpy(dtype=float)
-    if not np.all(np.isfinite(t)):
-        raise DataError(f"{what} contains NaN or inf.")
-    _check_uniform(t, 1.0, what)
-    return _exact_step(t), float(t[0])
-
-
-def _check_uniform(ticks: np.ndarray, seconds_per_tick: float, what: str) -> None:
-    steps = np.diff(ticks)
-    # The median locates a gap or a repeated time stamp where it is; the mean would not.
-    typical = float(np.median(steps))
-    # Float times (e.g. epoch seconds) are only as fine as their spacing.
-    tolerance = _UNIFORM_RTOL * abs(typical) + 4 * float(np.spacing(np.max(np.abs(ticks))))
-    bad = np.flatnonzero(np.abs(steps - typical) > tolerance)
-    if typical <= 0 or bad.size:
-        row = int(bad[0]) if bad.size else 0
-        raise DataError(
-            f"{what} is not uniformly sampled: from row {row} to {row + 1} the step is "
-            f"{float(steps[row]) * seconds_per_tick!r} s, but the typical step is "
-            f"{typical * seconds_per_tick!r} s. "
-            "Resample to a uniform grid (e.g. DataFrame.resample), cut the record at gaps and "
-            "merge the pieces with IOData.merge, or pass Ts=... to ignore the times."
-        )
-
-
-def _exact_step(t: np.ndarray) -> float:
-    """The simplest sample time that regenerates the float times ``t`` to their resolution.
-
-    The times are ``t[0] + Ts * k`` rounded to floats, so every step within about
-    one float spacing of ``t`` divided by N fits them equally well. Of those, the
-    one with the shortest decimal form is taken: 0.1 s read back from epoch-second
-    time stamps is 0.1, and data written by plantwise read back bit-identical.
-    """
-    n = len(t)
-    step = (t[-1] - t[0]) / (n - 1)
-    k = np.arange(n)
-    resolution = 2 * float(np.spacing(max(abs(t[0]), abs(t[-1]))))
-    for digits in range(1, 18):
-        candidate = float(f"{step:.{digits}g}")
-        if abs(t[0] + candidate * (n - 1) - t[-1]) <= resolution and (
-            np.max(np.abs(t[0] + candidate * k - t)) <= resolution
-        ):
-            return candidate
-    return float(step)
-
-
-def _require_file(path: Path) -> None:
-    if not path.is_file():
-        reason = "is a directory, not a file" if path.is_dir() else "does not exist"
-        raise FileFormatError(f"{path}: the file {reason}.")
-
-
-def _file_columns(
-    path: Path,
-    available: Sequence[Any],
-    outputs: Names,
-    inputs: Names,
-    Ts: float | None,
-    time_column: str | None,
-) -> list[Any]:
-    """The columns to read from a file, after checking that they exist."""
-    if Ts is None and time_column is None:
-        raise DataError(
-            f"{path}: pass Ts=... (sample time in seconds) or time_column=... (the column "
-            f"holding the sampling instants); the file has columns {list(available)}."
-        )
-    wanted = _column_list(outputs, "outputs") + _column_list(inputs, "inputs")
-    if Ts is None:
-        wanted.append(time_column)
-    _require_columns(available, wanted, str(path), FileFormatError)
-    return wanted
-
-
-def _parse_time_column(series: pd.Series, column: str) -> pd.Index:
-    if pd.api.types.is_numeric_dtype(series) or pd.api.types.is_datetime64_any_dtype(series):
-        return pd.Index(series, name=column)
-    try:
-        return pd.DatetimeIndex(pd.to_datetime(series, format="ISO8601"), name=column)
-    except (ValueError, TypeError):
-        raise DataError(
-            f"time column {column!r} holds neither numbers (seconds) nor ISO 8601 timestamps "
-            f"(first value {series.iloc[0]!r}); parse it yourself and use IOData.from_pandas."
-        ) from None
-
-
-def _read_parquet_columns(path: Path, columns: list[Any]) -> pd.DataFrame:
-    try:
-        # split_blocks avoids consolidating the columns into one block: 10x faster.
-        return pq.read_table(path, columns=columns).to_pandas(split_blocks=True)
-    except (pa.ArrowException, OSError, ValueError) as exc:
-        raise FileFormatError(f"{path}: could not read the Parquet data ({exc}).") from None
-
-
-def _parquet_metadata(path: Path, schema: pa.Schema) -> dict[str, Any] | None:
-    """The metadata written by IOData.to_parquet, or None for other Parquet files."""
-    raw = (schema.metadata or {}).get(_PARQUET_KEY)
-    if raw is None:
-        return None
-    try:
-        meta = json.loads(raw)
-        counts = [int(c) for c in meta["samples_per_experiment"]]
-        if (
-            meta["format"] != _PARQUET_FORMAT
-            or not counts
-            or min(counts) < 1
-            or not len(counts) == len(meta["tstart"]) == len(meta["experiment_names"])
-        ):
-            raise ValueError("inconsistent fields")
-        return {
-            "Ts": meta["Ts"],
-            "output_names": [str(n) for n in meta["output_names"]],
-            "input_names": [str(n) for n in meta["input_names"]],
-            "tstart": meta["tstart"],
-            "samples_per_experiment": counts,
-            "experiment_names": meta["experiment_names"],
-            "name": meta["name"],
-        }
-    except (ValueError, KeyError, TypeError) as exc:
-        raise FileFormatError(
-            f"{path}: the plantwise metadata are corrupt ({exc}); pass outputs=, inputs= and "
-            "Ts= or time_column= to read the columns without them."
-        ) from None

@@ -1,248 +1,62 @@
 """Chunk sources: input/output data read in order, chunk by chunk, from memory or files.
 
-The one-pass numerics of :mod:`plantwise.linalg` (Hankel Gram, streaming TSQR; seed
-Sec. 2.5) never hold a whole record. They read each experiment as a sequence of
-chunks ``(u, y)`` through an :class:`ExperimentSource`, and a :class:`ChunkSource`
-bundles the experiments of one data set. A source with random access also
-offers ``read(start, stop)``, so that a Dask task can read its own rows plus
-the overlap it needs, on the worker.
-
-Every chunk is validated before anything computes on it: finite values (a NaN
-or inf names the experiment, the channel and the absolute sample index), the
-same number (and names) of inputs and outputs in every chunk and every
-experiment, and inputs and outputs of equal length.
-
-Sources:
+The sources implement the chunk protocol of :mod:`plantwise.linalg.chunks`
+(:class:`~plantwise.linalg.chunks.ExperimentSource`, bundled in a
+:class:`~plantwise.linalg.chunks.ChunkSource`), which the one-pass numerics of
+:mod:`plantwise.linalg` (Hankel Gram, streaming TSQR; seed Sec. 2.5) read:
 
 - :class:`ArraySource`: arrays or NumPy memmaps (a memmap opened from a file is
   re-opened on a Dask worker instead of being copied to it);
-- :class:`ParquetSource`: columns of a Parquet file, read by record batches;
+- :class:`ParquetSource`: columns of a Parquet file, read by record batches through the
+  one Parquet reader of :mod:`plantwise.data.files`;
 - :class:`HDF5Source`, :class:`ZarrSource`: a pair of datasets/arrays (``h5py``,
   ``zarr``, imported when used: ``pip install 'plantwise[scale]'``);
 - :class:`StreamSource`: any iterable of tables (e.g. ``pandas.read_csv(..., chunksize=...)``).
 
 :func:`as_chunk_source` turns an ``IOData``, a tuple ``(y, u)``, a source or a
-list of these (one experiment each) into a :class:`ChunkSource`.
+list of these (one experiment each) into a :class:`~plantwise.linalg.chunks.ChunkSource`;
+callers of the passes convert their data with it.
+
+Every source has a ``fingerprint()`` for the provenance of estimated models: in-memory
+arrays hash their samples (as ``IOData.fingerprint`` does); files hash what identifies
+their content cheaply, without reading it: the resolved path, size and modification time
+(nanoseconds), the columns or keys read, and the row range. Rewriting a file therefore
+changes the fingerprint (unless the rewrite keeps the size and falls within one tick of the
+file system's clock); a copy of a file elsewhere has another one. A stream cannot be
+fingerprinted without consuming it: its fingerprint is ``None``.
 """
 
 from __future__ import annotations
 
 import contextlib
-import copy
 import mmap
 import os
-from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from plantwise._optional import import_optional
+from plantwise.data._digest import file_state, sample_digest
+from plantwise.data.files import ParquetReader
+from plantwise.data.frames import column_list
 from plantwise.data.iodata import IOData
 from plantwise.errors import DataError, FileFormatError
-from plantwise.validation import check_names, check_order
+from plantwise.linalg.chunks import DEFAULT_CHUNK_SIZE, ChunkSource, ExperimentSource, SignalLayout
+from plantwise.validation import check_order
 
 __all__ = [
-    "Chunk",
-    "ExperimentSource",
     "ArraySource",
     "ParquetSource",
     "HDF5Source",
     "ZarrSource",
     "StreamSource",
-    "ChunkSource",
     "as_chunk_source",
-    "progress_bar",
-    "DEFAULT_CHUNK_SIZE",
 ]
 
-#: Rows per chunk when none is given: 2^16 rows of 20 channels are 10 MB.
-DEFAULT_CHUNK_SIZE = 1 << 16
-
 PathLike = str | os.PathLike[str]
-
-
-class Chunk(NamedTuple):
-    """Consecutive samples of one experiment: inputs ``u`` (n, m) and outputs ``y`` (n, l)."""
-
-    u: np.ndarray
-    y: np.ndarray
-
-
-# ---------------------------------------------------------------------- experiments
-
-
-class ExperimentSource(ABC):
-    """One experiment, read in order as chunks of consecutive samples.
-
-    Subclasses say how raw rows are read and this class validates every chunk: a
-    subclass calls ``super().__init__(n_inputs, n_outputs, n_samples, input_names,
-    output_names, name)`` (``n_samples`` and the names may be ``None``), implements
-    ``_iter_raw(chunk_size)`` yielding raw ``(u, y)`` pairs in order, and, with
-    ``random_access = True``, ``_read_raw(start, stop)``.
-
-    Attributes
-    ----------
-    random_access : bool
-        :meth:`read` is available.
-    portable : bool
-        The source pickles to a few bytes (a path, keys) and reads its rows itself
-        wherever it is unpickled, so a Dask worker reads its own chunk; the file must
-        then be reachable from the workers under the same path.
-    """
-
-    random_access: bool = False
-    portable: bool = False
-
-    def __init__(
-        self,
-        n_inputs: int,
-        n_outputs: int,
-        n_samples: int | None,
-        input_names: Sequence[str] | None,
-        output_names: Sequence[str] | None,
-        name: str | None,
-    ) -> None:
-        if n_inputs + n_outputs == 0:
-            raise DataError("a source needs at least one input or output channel; it has none.")
-        self._inputs = check_names(input_names, n_inputs, "u", "input_names")
-        self._outputs = check_names(output_names, n_outputs, "y", "output_names")
-        # Default names (u0, y0, ...) say nothing about the channels, as with bare arrays.
-        self._named = (self._inputs, self._outputs) != (
-            check_names(None, n_inputs, "u", ""),
-            check_names(None, n_outputs, "y", ""),
-        )
-        self._n = n_samples
-        self._name = name
-        self._label = "experiment 0" + ("" if name is None else f" ({name!r})")
-
-    # -- description
-
-    @property
-    def n_inputs(self) -> int:
-        """Number of input channels m."""
-        return len(self._inputs)
-
-    @property
-    def n_outputs(self) -> int:
-        """Number of output channels l."""
-        return len(self._outputs)
-
-    @property
-    def n_samples(self) -> int | None:
-        """Number of samples, or ``None`` where only reading to the end tells."""
-        return self._n
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        """Names of the inputs (``u0, u1, ...`` unless the data or the caller named them)."""
-        return self._inputs
-
-    @property
-    def output_names(self) -> tuple[str, ...]:
-        """Names of the outputs (``y0, y1, ...`` unless the data or the caller named them)."""
-        return self._outputs
-
-    @property
-    def name(self) -> str | None:
-        """Label of the experiment."""
-        return self._name
-
-    @property
-    def label(self) -> str:
-        """How error messages name this experiment, e.g. ``experiment 2 ('day 3')``."""
-        return self._label
-
-    def _labelled(self, index: int) -> ExperimentSource:
-        """A shallow copy that error messages call experiment ``index``."""
-        new = copy.copy(self)
-        new._label = f"experiment {index}" + ("" if self._name is None else f" ({self._name!r})")
-        return new
-
-    # -- reading
-
-    def chunks(self, chunk_size: int = DEFAULT_CHUNK_SIZE) -> Iterator[Chunk]:
-        """Yield validated chunks of at most ``chunk_size`` samples, in order.
-
-        Raises
-        ------
-        DataError
-            On NaN/inf (naming the channel and the absolute sample index), a chunk whose
-            columns differ from the source's, or inputs and outputs of different lengths.
-        """
-        chunk_size = check_order(chunk_size, "chunk_size", 1)
-        start = 0
-        for u, y in self._iter_raw(chunk_size):
-            chunk = self._check(u, y, start)
-            if chunk.u.shape[0]:
-                yield chunk
-            start += chunk.u.shape[0]
-        if self._n is not None and start != self._n:
-            raise DataError(
-                f"{self._label} announced {self._n} samples but yielded {start}; "
-                "the data changed while being read."
-            )
-
-    def read(self, start: int, stop: int) -> Chunk:
-        """Validated samples ``start <= k < stop`` (sources with random access only)."""
-        if not self.random_access:
-            raise DataError(
-                f"{type(self).__name__} has no random access; read it in order with chunks()."
-            )
-        n = self._n if self._n is not None else stop
-        if not 0 <= start <= stop <= n:
-            raise DataError(f"read({start}, {stop}) is outside the {n} samples of {self._label}.")
-        u, y = self._read_raw(start, stop)
-        chunk = self._check(u, y, start)
-        if chunk.u.shape[0] != stop - start:
-            raise DataError(
-                f"read({start}, {stop}) of {self._label} returned {chunk.u.shape[0]} samples."
-            )
-        return chunk
-
-    @abstractmethod
-    def _iter_raw(self, chunk_size: int) -> Iterator[tuple[Any, Any]]:
-        """Yield raw ``(u, y)`` pairs of consecutive samples."""
-
-    def _read_raw(self, start: int, stop: int) -> tuple[Any, Any]:
-        raise NotImplementedError
-
-    def _check(self, u: Any, y: Any, start: int) -> Chunk:
-        u = self._block(u, "input", self._inputs, start)
-        y = self._block(y, "output", self._outputs, start)
-        if u.shape[0] != y.shape[0]:
-            raise DataError(
-                f"the chunk at sample {start} of {self._label} has {u.shape[0]} input rows but "
-                f"{y.shape[0]} output rows; inputs and outputs must be sampled at the same instants."
-            )
-        return Chunk(u, y)
-
-    def _block(self, x: Any, what: str, names: tuple[str, ...], start: int) -> np.ndarray:
-        try:
-            arr = np.asarray(x, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise DataError(
-                f"the {what}s of the chunk at sample {start} of {self._label} are not numeric ({exc})."
-            ) from None
-        if arr.ndim == 1 and len(names) == 1:
-            arr = arr[:, None]
-        if arr.ndim != 2 or arr.shape[1] != len(names):
-            raise DataError(
-                f"the chunk at sample {start} of {self._label} has {what}s of shape {arr.shape}, "
-                f"but the source has {len(names)} {what} channel(s) {list(names)}: the schema changed "
-                "between chunks."
-            )
-        if not np.isfinite(arr).all():
-            row, col = np.argwhere(~np.isfinite(arr))[0]
-            raise DataError(
-                f"{what} {names[col]!r} is NaN or inf at sample {start + int(row)} of {self._label}; "
-                "remove or interpolate missing samples, or cut the record at the gap and pass the "
-                "pieces as separate experiments."
-            )
-        return arr
 
 
 def _as_2d(x: Any, what: str) -> Any:
@@ -317,6 +131,8 @@ class ArraySource(ExperimentSource):
     >>> src = ArraySource(u=np.zeros((5, 2)), y=np.arange(5.0))
     >>> [c.u.shape for c in src.chunks(2)], src.read(3, 5).y.ravel().tolist()
     ([(2, 2), (2, 2), (1, 2)], [3.0, 4.0])
+    >>> src.fingerprint() == ArraySource(u=np.zeros((5, 2)), y=np.arange(5)).fingerprint()
+    True
     """
 
     random_access = True
@@ -337,7 +153,21 @@ class ArraySource(ExperimentSource):
         n = _check_lengths(u_arr.shape[0], y_arr.shape[0], "ArraySource" if name is None else repr(name))
         self._u, self._y = u_arr, y_arr
         self.portable = all(a.shape[1] == 0 or _MemmapRef.reopenable(a) for a in (u_arr, y_arr))
-        super().__init__(u_arr.shape[1], y_arr.shape[1], n, input_names, output_names, name)
+        super().__init__(SignalLayout.of(u_arr.shape[1], y_arr.shape[1], input_names, output_names), n, name)
+
+    def fingerprint(self) -> str:
+        """SHA-256 hex digest of the channel names and the samples (float64, row by row).
+
+        Returns
+        -------
+        str
+            As ``IOData.fingerprint`` digests its samples: independent of memory layout,
+            dtype and the ``name`` label; ``-0.0`` counts as ``0.0``. A memmap is read
+            through once.
+        """
+        header = {"format": "plantwise.ArraySource.fingerprint", "version": 1,
+                  "inputs": list(self.input_names), "outputs": list(self.output_names), "n": self._n}
+        return sample_digest(header, [self._y, self._u])
 
     def _iter_raw(self, chunk_size: int) -> Iterator[tuple[Any, Any]]:
         for start in range(0, self._n, chunk_size):
@@ -361,7 +191,7 @@ class ArraySource(ExperimentSource):
         self.__dict__.update(state)
 
 
-def _file(path: PathLike) -> Path:
+def _existing(path: PathLike) -> Path:
     path = Path(path)
     if not path.exists():
         raise FileFormatError(f"{path}: the file does not exist.")
@@ -374,8 +204,10 @@ class ParquetSource(ExperimentSource):
     Parameters
     ----------
     path : str or path-like
-    inputs, outputs : sequence of str
-        Column names of the inputs and the outputs (they become the channel names).
+        The Parquet file.
+    inputs, outputs : str or sequence of str
+        Column names of the inputs and the outputs (they become the channel names);
+        keyword-only, as everywhere in plantwise.
     batch_size : int, optional
         Rows per chunk; defaults to the ``chunk_size`` of the reader.
     name : str, optional
@@ -388,9 +220,12 @@ class ParquetSource(ExperimentSource):
 
     Notes
     -----
-    Chunks are pyarrow record batches (``ParquetFile.iter_batches``), so at most one
-    batch of the selected columns is in memory. ``read(start, stop)`` reads the row
-    groups that hold those rows. Missing values (nulls) are reported like NaN.
+    Reading goes through :class:`plantwise.data.files.ParquetReader`, the reader
+    ``IOData.from_parquet`` uses too. Chunks are pyarrow record batches
+    (``ParquetFile.iter_batches``), so at most one batch of the selected columns is in
+    memory. ``read(start, stop)`` reads the row groups that hold those rows. Missing
+    values (nulls) are reported like NaN. :meth:`fingerprint` hashes the file's path,
+    size and modification time, the columns and the row range, not the data.
     """
 
     random_access = True
@@ -399,75 +234,44 @@ class ParquetSource(ExperimentSource):
     def __init__(
         self,
         path: PathLike,
-        inputs: Sequence[str] = (),
-        outputs: Sequence[str] = (),
         *,
+        inputs: str | Sequence[str] = (),
+        outputs: str | Sequence[str] = (),
         batch_size: int | None = None,
         name: str | None = None,
     ) -> None:
-        self._path = _file(path)
-        self._in_cols = [inputs] if isinstance(inputs, str) else list(inputs)
-        self._out_cols = [outputs] if isinstance(outputs, str) else list(outputs)
+        self._reader = ParquetReader(path)
+        self._in_cols = column_list(inputs, "inputs")
+        self._out_cols = column_list(outputs, "outputs")
         self._batch = None if batch_size is None else check_order(batch_size, "batch_size", 1)
-        pf = self._open()
-        schema = pf.schema_arrow
-        columns = self._in_cols + self._out_cols
-        missing = [c for c in columns if c not in schema.names]
-        if missing:
-            raise FileFormatError(
-                f"{self._path}: no column(s) {missing}; available columns are {list(schema.names)}."
-            )
-        for c in columns:
-            kind = schema.field(c).type
-            if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
-                raise FileFormatError(f"{self._path}: column {c!r} has type {kind}; channels must be numeric.")
-        groups = [pf.metadata.row_group(k).num_rows for k in range(pf.metadata.num_row_groups)]
-        self._group_starts = np.cumsum([0, *groups])
-        super().__init__(
-            len(self._in_cols),
-            len(self._out_cols),
-            int(pf.metadata.num_rows),
-            [str(c) for c in self._in_cols],
-            [str(c) for c in self._out_cols],
-            self._path.name if name is None else name,
+        self._reader.require(self._in_cols + self._out_cols, numeric=True)
+        layout = SignalLayout.of(
+            len(self._in_cols), len(self._out_cols), [str(c) for c in self._in_cols], [str(c) for c in self._out_cols]
         )
+        super().__init__(layout, self._reader.n_rows, self._reader.path.name if name is None else name)
 
-    def _open(self) -> pq.ParquetFile:
-        try:
-            return pq.ParquetFile(self._path)
-        except (pa.ArrowException, OSError, ValueError) as exc:
-            raise FileFormatError(f"{self._path}: not a readable Parquet file ({exc}).") from None
+    def fingerprint(self) -> str:
+        """SHA-256 hex digest of the file's path, size, modification time, the columns and the rows.
 
-    def _columns(self, table: pa.RecordBatch | pa.Table) -> tuple[np.ndarray, np.ndarray]:
-        def block(cols: list[str]) -> np.ndarray:
-            out = np.empty((len(cols), table.num_rows)).T
-            for k, c in enumerate(cols):
-                # Casting to float64 first turns nulls into NaN, which validation reports.
-                out[:, k] = table.column(c).cast(pa.float64()).to_numpy(zero_copy_only=False)
-            return out
+        Returns
+        -------
+        str
+            Changes when the file is rewritten; not computed from the samples.
+        """
+        return sample_digest({
+            "format": "plantwise.ParquetSource.fingerprint", "version": 1, "file": file_state(self._reader.path),
+            "inputs": self._in_cols, "outputs": self._out_cols, "rows": [0, self._n],
+        }, [])
 
-        return block(self._in_cols), block(self._out_cols)
+    def _split(self, table: pa.RecordBatch | pa.Table) -> tuple[np.ndarray, np.ndarray]:
+        return self._reader.channels(table, self._in_cols), self._reader.channels(table, self._out_cols)
 
     def _iter_raw(self, chunk_size: int) -> Iterator[tuple[Any, Any]]:
-        pf = self._open()
-        columns = self._in_cols + self._out_cols
-        try:
-            for batch in pf.iter_batches(batch_size=self._batch or chunk_size, columns=columns):
-                yield self._columns(batch)
-        except pa.ArrowException as exc:
-            raise FileFormatError(f"{self._path}: could not read the Parquet data ({exc}).") from None
+        for batch in self._reader.batches(self._in_cols + self._out_cols, self._batch or chunk_size):
+            yield self._split(batch)
 
     def _read_raw(self, start: int, stop: int) -> tuple[Any, Any]:
-        starts = self._group_starts
-        first = int(np.searchsorted(starts, start, side="right")) - 1
-        last = max(first, int(np.searchsorted(starts, stop, side="left")) - 1)
-        groups = list(range(max(first, 0), min(last + 1, len(starts) - 1)))
-        try:
-            table = self._open().read_row_groups(groups, columns=self._in_cols + self._out_cols)
-        except pa.ArrowException as exc:
-            raise FileFormatError(f"{self._path}: could not read the Parquet data ({exc}).") from None
-        offset = start - int(starts[groups[0]]) if groups else 0
-        return self._columns(table.slice(offset, stop - start))
+        return self._split(self._reader.rows(self._in_cols + self._out_cols, start, stop))
 
 
 class _DatasetPair(ExperimentSource):
@@ -480,14 +284,14 @@ class _DatasetPair(ExperimentSource):
     def __init__(
         self,
         path: PathLike,
-        u_key: str | None,
-        y_key: str,
         *,
+        u_key: str | None = None,
+        y_key: str,
         input_names: Sequence[str] | None = None,
         output_names: Sequence[str] | None = None,
         name: str | None = None,
     ) -> None:
-        path = _file(path)
+        path = _existing(path)
         self._path = path
         self._keys = (u_key, y_key)
         with self._opened() as group:
@@ -498,10 +302,25 @@ class _DatasetPair(ExperimentSource):
             m = 0 if u is None else (1 if u.ndim == 1 else u.shape[1])
             l = 1 if y.ndim == 1 else y.shape[1]
         label = Path(path).name if name is None else name
-        super().__init__(m, l, n, input_names, output_names, label)
+        super().__init__(SignalLayout.of(m, l, input_names, output_names), n, label)
 
     def _opened(self) -> Any:
         raise NotImplementedError
+
+    def fingerprint(self) -> str:
+        """SHA-256 hex digest of the file's path, size, modification time, the keys and the rows.
+
+        Returns
+        -------
+        str
+            Changes when the file (for Zarr: any file of the store) is rewritten; not
+            computed from the samples.
+        """
+        return sample_digest({
+            "format": f"plantwise.{type(self).__name__}.fingerprint", "version": 1, "file": file_state(self._path),
+            "keys": list(self._keys), "inputs": list(self.input_names), "outputs": list(self.output_names),
+            "rows": [0, self._n],
+        }, [])
 
     def _dataset(self, group: Any, key: str) -> Any:
         try:
@@ -540,7 +359,8 @@ class HDF5Source(_DatasetPair):
     ----------
     path : str or path-like
     u_key, y_key : str
-        Dataset paths of the inputs (``None``: no inputs) and the outputs, shape (N,) or (N, channels).
+        Dataset paths of the inputs (``None``: no inputs) and the outputs, shape (N,) or (N, channels);
+        keyword-only.
     input_names, output_names : sequence of str, optional
     name : str, optional
         Label in messages; defaults to the file name.
@@ -573,7 +393,7 @@ class ZarrSource(_DatasetPair):
     path : str or path-like
         The Zarr group (a directory store).
     u_key, y_key : str
-        Array paths in the group of the inputs (``None``: no inputs) and the outputs.
+        Array paths in the group of the inputs (``None``: no inputs) and the outputs; keyword-only.
     input_names, output_names : sequence of str, optional
     name : str, optional
         Label in messages; defaults to the store's name.
@@ -608,15 +428,17 @@ class StreamSource(ExperimentSource):
         ``pandas.read_csv(path, chunksize=...)``), pyarrow tables or record batches,
         or mappings of column name to 1-D array. A callable is called once per pass,
         so the data can be read more than once; a plain iterable allows one pass.
-    inputs, outputs : sequence of str
-        Column names of the inputs and outputs.
+    inputs, outputs : str or sequence of str
+        Column names of the inputs and outputs; keyword-only.
     name : str, optional
+        Label in messages.
 
     Notes
     -----
     Every table must have the columns of the first one (same names, same order);
     a table whose columns differ raises :class:`~plantwise.errors.DataError`, since
-    it means the stream is not one record.
+    it means the stream is not one record. A stream has no :meth:`fingerprint`
+    (``None``): knowing its content would mean reading it.
 
     Examples
     --------
@@ -630,17 +452,29 @@ class StreamSource(ExperimentSource):
     def __init__(
         self,
         chunks: Iterable[Any] | Callable[[], Iterable[Any]],
-        inputs: Sequence[str] = (),
-        outputs: Sequence[str] = (),
         *,
+        inputs: str | Sequence[str] = (),
+        outputs: str | Sequence[str] = (),
         name: str | None = None,
     ) -> None:
         self._factory = chunks if callable(chunks) else None
         # A list, so that the labelled copies made by ChunkSource share the one pass.
         self._once: list[Iterable[Any]] = [] if callable(chunks) else [chunks]
-        self._in_cols = [inputs] if isinstance(inputs, str) else list(inputs)
-        self._out_cols = [outputs] if isinstance(outputs, str) else list(outputs)
-        super().__init__(len(self._in_cols), len(self._out_cols), None, self._in_cols, self._out_cols, name)
+        self._in_cols = column_list(inputs, "inputs")
+        self._out_cols = column_list(outputs, "outputs")
+        layout = SignalLayout.of(
+            len(self._in_cols), len(self._out_cols), [str(c) for c in self._in_cols], [str(c) for c in self._out_cols]
+        )
+        super().__init__(layout, None, name)
+
+    def fingerprint(self) -> None:
+        """No fingerprint: the content of a stream is known only by reading it.
+
+        Returns
+        -------
+        None
+        """
+        return None
 
     def _iter_raw(self, chunk_size: int) -> Iterator[tuple[Any, Any]]:
         if self._factory is not None:
@@ -696,126 +530,6 @@ def _stack(table: Any, columns: list[str]) -> np.ndarray:
     return np.column_stack(cols)
 
 
-# ---------------------------------------------------------------------- data sets
-
-
-class ChunkSource:
-    """The experiments of one data set, each an :class:`ExperimentSource`, and how to read them.
-
-    Parameters
-    ----------
-    experiments : sequence of ExperimentSource
-        One or more experiments with the same channels. They are never joined:
-        consumers treat each as a record of its own.
-    chunk_size : int, default DEFAULT_CHUNK_SIZE
-        Samples per chunk.
-    progress : bool, default False
-        Show a progress bar (tqdm) in :meth:`iter_chunks`.
-
-    Raises
-    ------
-    DataError
-        If the experiments differ in the number or the names of their channels.
-    """
-
-    def __init__(
-        self,
-        experiments: Sequence[ExperimentSource],
-        *,
-        chunk_size: int = DEFAULT_CHUNK_SIZE,
-        progress: bool = False,
-    ) -> None:
-        experiments = list(experiments)
-        if not experiments:
-            raise DataError("a chunk source needs at least one experiment; got none.")
-        for k, exp in enumerate(experiments):
-            if not isinstance(exp, ExperimentSource):
-                raise DataError(f"experiment {k} is a {type(exp).__name__}, not an ExperimentSource.")
-        self._experiments = tuple(exp._labelled(k) for k, exp in enumerate(experiments))
-        reference = next((e for e in self._experiments if e._named), self._experiments[0])
-        for exp in self._experiments:
-            if (exp.n_inputs, exp.n_outputs) != (reference.n_inputs, reference.n_outputs):
-                raise DataError(
-                    f"{exp.label} has {exp.n_inputs} inputs and {exp.n_outputs} outputs, but "
-                    f"{reference.label} has {reference.n_inputs} and {reference.n_outputs}: every "
-                    "experiment needs the same channels."
-                )
-            if exp._named and (exp.input_names, exp.output_names) != (
-                reference.input_names,
-                reference.output_names,
-            ):
-                raise DataError(
-                    f"{exp.label} has inputs {list(exp.input_names)} and outputs {list(exp.output_names)}, "
-                    f"but {reference.label} has {list(reference.input_names)} and "
-                    f"{list(reference.output_names)}: every experiment needs the same channels."
-                )
-        self._inputs, self._outputs = reference.input_names, reference.output_names
-        self.chunk_size = check_order(chunk_size, "chunk_size", 1)
-        self.progress = bool(progress)
-
-    @property
-    def experiments(self) -> tuple[ExperimentSource, ...]:
-        """The experiments, labelled ``experiment 0, 1, ...`` in messages."""
-        return self._experiments
-
-    @property
-    def n_experiments(self) -> int:
-        """Number of experiments."""
-        return len(self._experiments)
-
-    @property
-    def n_inputs(self) -> int:
-        """Number of input channels m."""
-        return len(self._inputs)
-
-    @property
-    def n_outputs(self) -> int:
-        """Number of output channels l."""
-        return len(self._outputs)
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        """Names of the inputs."""
-        return self._inputs
-
-    @property
-    def output_names(self) -> tuple[str, ...]:
-        """Names of the outputs."""
-        return self._outputs
-
-    @property
-    def n_samples(self) -> int | None:
-        """Total number of samples, or ``None`` if a stream has not told its length."""
-        counts = [exp.n_samples for exp in self._experiments]
-        return None if None in counts else sum(counts)  # type: ignore[arg-type]
-
-    def with_options(self, chunk_size: int | None = None, progress: bool | None = None) -> ChunkSource:
-        """The same experiments with another chunk size or progress setting."""
-        new = copy.copy(self)
-        if chunk_size is not None:
-            new.chunk_size = check_order(chunk_size, "chunk_size", 1)
-        if progress is not None:
-            new.progress = bool(progress)
-        return new
-
-    def iter_chunks(self) -> Iterator[tuple[int, int, Chunk]]:
-        """Yield ``(experiment, start, chunk)`` over all experiments in order, validated."""
-        with progress_bar(self.n_samples, self.progress, "samples") as bar:
-            for index, exp in enumerate(self._experiments):
-                start = 0
-                for chunk in exp.chunks(self.chunk_size):
-                    yield index, start, chunk
-                    start += chunk.u.shape[0]
-                    bar.update(chunk.u.shape[0])
-
-    def __repr__(self) -> str:
-        n = self.n_samples
-        return (
-            f"ChunkSource(experiments={self.n_experiments}, N={'?' if n is None else n}, "
-            f"inputs={self._inputs}, outputs={self._outputs}, chunk_size={self.chunk_size})"
-        )
-
-
 def as_chunk_source(
     data: Any, chunk_size: int | None = None, *, progress: bool | None = None
 ) -> ChunkSource:
@@ -833,6 +547,12 @@ def as_chunk_source(
         Samples per chunk; defaults to the given ChunkSource's, else ``DEFAULT_CHUNK_SIZE``.
     progress : bool, optional
         Show a progress bar while reading (tqdm).
+
+    Returns
+    -------
+    ChunkSource
+        The chunk protocol of :mod:`plantwise.linalg.chunks`, which the passes of
+        :mod:`plantwise.linalg` read.
 
     Raises
     ------
@@ -887,32 +607,10 @@ def _experiments(data: Any) -> list[ExperimentSource]:
     if isinstance(data, (str, os.PathLike)):
         raise DataError(
             f"got the path {str(data)!r}; say which columns or datasets are inputs and outputs: "
-            "ParquetSource(path, inputs=[...], outputs=[...]), HDF5Source(path, u_key, y_key) "
-            "or ZarrSource(store, u_key, y_key)."
+            "ParquetSource(path, inputs=[...], outputs=[...]), HDF5Source(path, u_key=..., y_key=...) "
+            "or ZarrSource(store, u_key=..., y_key=...)."
         )
     raise DataError(
         f"cannot read data from a {type(data).__name__}; pass an IOData, a tuple (y, u) of arrays, "
         "a source (ArraySource, ParquetSource, HDF5Source, ZarrSource, StreamSource) or a list of these."
     )
-
-
-# ---------------------------------------------------------------------- progress
-
-
-class _NoBar:
-    def update(self, n: int) -> None:
-        return None
-
-    def __enter__(self) -> _NoBar:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-
-def progress_bar(total: int | None, enabled: bool, unit: str = "samples") -> Any:
-    """A tqdm progress bar (a context manager with ``update(n)``), or a silent stand-in."""
-    if not enabled:
-        return _NoBar()
-    tqdm = import_optional("tqdm.auto", "all").tqdm
-    return tqdm(total=total, unit=f" {unit}", unit_scale=True, dynamic_ncols=True)

@@ -1,5 +1,10 @@
-"""Experiment design: LQID, identification inputs from a relaxed LQ controller (seed Sec. 2.8), and
-least-costly application-oriented input spectra by semidefinite programming (seed Secs. 2.10, 2.11)."""
+"""Experiment design on the models of :mod:`plantwise.models`: LQID, identification inputs from a
+relaxed LQ controller (seed Sec. 2.8), and least-costly application-oriented input spectra by
+semidefinite programming (seed Secs. 2.10, 2.11).
+
+ARX, FIR, OE and state-space models go in (the information of their estimates, the relaxed LQ
+controller of their realization, the MPC built on them) and models come out (the recursive
+estimate, the model pair of LQID)."""
 
 from plantwise.design.information import (
     InformationModel,
@@ -14,7 +19,6 @@ from plantwise.design.lq import RelaxedLQ, RelaxedLQConstraint, is_stabilizable
 from plantwise.design.lqid import (
     OBJECTIVES,
     LQIDResult,
-    arx_state_space,
     arx_steady_state,
     discrimination_objective,
     information_objective,
@@ -26,14 +30,14 @@ from plantwise.design.lqid import (
 )
 from plantwise.design.mpc import MPC, application_cost, application_hessian, closed_loop, draw_scenarios
 from plantwise.design.qcqp import EllipsoidMaximum, maximize_norm_on_ellipsoid, maximize_quadratic_on_ellipsoid
-from plantwise.design.recursive import PredictionMonitor, RecursiveARX, arx_regressor_from_state
+from plantwise.design.recursive import PredictionMonitor, RecursiveARX
 from plantwise.design.spectrum import POSITIVITY, FIRSpectrum, Spectrum, WhiteSpectrum, sample_autocovariance
 
 __all__ = [
     "RelaxedLQ", "RelaxedLQConstraint", "is_stabilizable",
     "EllipsoidMaximum", "maximize_quadratic_on_ellipsoid", "maximize_norm_on_ellipsoid",
-    "RecursiveARX", "PredictionMonitor", "arx_regressor_from_state",
-    "arx_state_space", "arx_steady_state", "output_prediction", "regressor_prediction", "model_pair",
+    "RecursiveARX", "PredictionMonitor",
+    "arx_steady_state", "output_prediction", "regressor_prediction", "model_pair",
     "discrimination_objective", "information_objective", "lqid_input", "LQIDResult", "simulate_lqid",
     "OBJECTIVES",
     "WhiteSpectrum", "FIRSpectrum", "Spectrum", "POSITIVITY", "sample_autocovariance",

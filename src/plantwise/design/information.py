@@ -8,19 +8,25 @@ matrix is (Ljung 1999, Sec. 9.4; Jansson & Hjalmarsson 2005, reference [19])::
 
 and ``N I_F`` is the inverse asymptotic covariance of the estimate from ``N`` samples. It is
 affine in the autocovariances ``R_0..R_M`` of the input: :meth:`InformationModel.terms` gives
-the coefficient matrices. Impulse responses of IIR gradients are truncated once the tail is
-below ``1e-12`` of the peak.
+the coefficient matrices. The gradients are those of the models of :mod:`plantwise.models`
+at their own parameters (FIR, ARX, OE, a state space with parameterized ``A``, and the cascade
+of seed 2.10). Impulse responses of IIR gradient filters are their Markov parameters
+(:func:`plantwise.linalg.markov.markov_parameters`), truncated once the tail is below
+``1e-12`` of the peak.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
-from scipy import signal
+import scipy.sparse as sp
 
 from plantwise.errors import ModelError, StabilityError
+from plantwise.linalg.markov import markov_parameters
+from plantwise.models import ARX, FIR, OE, PolynomialModel, StateSpace
 
 __all__ = [
     "InformationModel",
@@ -47,7 +53,9 @@ class InformationModel:
     psi_e : ndarray, shape (L_e, n, p, p)
         Same for the unit-variance whitened noise (zero length for output-error structures).
     parameter_names : tuple of str
+        Names of the parameters ``theta``, e.g. the model's ``parameter_names``.
     theta0 : ndarray, shape (n,)
+        The parameter values the gradients are taken at.
     """
 
     psi_u: np.ndarray
@@ -57,14 +65,21 @@ class InformationModel:
 
     @property
     def n_params(self) -> int:
+        """Number of parameters ``n``."""
         return self.psi_u.shape[1]
 
     @property
     def n_inputs(self) -> int:
+        """Number of input channels ``m`` the spectrum acts on."""
         return self.psi_u.shape[3]
 
     def noise_information(self) -> np.ndarray:
-        """Input-independent part ``sum_k Psi_e[k] Psi_e[k]^T`` (non-zero for ARX)."""
+        """Input-independent part ``sum_k Psi_e[k] Psi_e[k]^T`` (non-zero for ARX).
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+        """
         n = self.n_params
         if self.psi_e.shape[0] == 0:
             return np.zeros((n, n))
@@ -76,6 +91,15 @@ class InformationModel:
         ``C[0] = sum_k Psi[k][:, :, a] Psi[k][:, :, b]^T`` and, for ``tau >= 1``, the lag ``tau``
         and its mirror ``-tau`` combined, ``S_tau + S_tau^T`` with
         ``S_tau[a, b] = sum_k Psi[k][:, :, a] Psi[k + tau][:, :, b]^T``.
+
+        Parameters
+        ----------
+        order : int
+            Largest lag ``M``.
+
+        Returns
+        -------
+        ndarray, shape (M + 1, m, m, n, n)
         """
         P = self.psi_u
         L = P.shape[0]
@@ -86,7 +110,22 @@ class InformationModel:
         return out
 
     def information(self, autocovariance: Any) -> np.ndarray:
-        """Per-sample information ``I_F`` for autocovariances ``R_0..R_M`` (shape (M+1, m, m))."""
+        """Per-sample information ``I_F`` for the input autocovariances ``R_0..R_M``.
+
+        Parameters
+        ----------
+        autocovariance : array_like, shape (M + 1, m, m) or (M + 1,) for one input
+            ``R_tau = E[u(t + tau) u(t)^T]``.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+
+        Raises
+        ------
+        ModelError
+            The autocovariances do not fit the number of inputs.
+        """
         R = np.asarray(autocovariance, dtype=float)
         if R.ndim == 1:
             R = R[:, None, None]
@@ -96,184 +135,347 @@ class InformationModel:
         return self.noise_information() + np.einsum("tabij,tab->ij", C, R)
 
     def white_information(self) -> np.ndarray:
-        """``I_F`` for unit white input on every channel; its null space is the set of
-        directions no bounded input spectrum can make informative."""
+        """``I_F`` for unit white input on every channel.
+
+        Its null space is the set of directions no bounded input spectrum can make informative.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+        """
         return self.information(np.eye(self.n_inputs)[None])
 
     def unidentifiable_directions(self, rtol: float = 1e-9) -> np.ndarray:
-        """Orthonormal basis (n x k) of the null space of the white-input information."""
+        """Orthonormal basis of the null space of the white-input information.
+
+        Parameters
+        ----------
+        rtol : float
+            Eigenvalues up to ``rtol`` times the largest count as zero.
+
+        Returns
+        -------
+        ndarray, shape (n, k)
+        """
         info = self.white_information()
         vals, vecs = np.linalg.eigh((info + info.T) / 2)
         return vecs[:, vals <= rtol * max(vals.max(), np.finfo(float).tiny)]
 
 
-def _impulse(num: np.ndarray, den: np.ndarray, length: int | None = None) -> np.ndarray:
-    """Impulse response of ``num(q^-1)/den(q^-1)``, truncated where the tail is negligible."""
-    num, den = np.atleast_1d(np.asarray(num, float)), np.atleast_1d(np.asarray(den, float))
-    if length is None:
-        poles = np.roots(den) if den.size > 1 else np.zeros(0)
-        rho = float(np.max(np.abs(poles))) if poles.size else 0.0
-        if rho >= 1.0:
-            raise StabilityError(f"Gradient filter has a pole of modulus {rho:.4g} >= 1; the model must be stable.")
-        length = num.size + den.size
-        if rho > 0:
-            length += int(np.ceil(np.log(_TAIL) / np.log(rho))) + 20
-        if length > _MAX_LENGTH:
-            raise StabilityError(f"Poles too close to the unit circle (modulus {rho:.6g}) for the information matrix.")
-    x = np.zeros(length)
-    x[0] = 1.0
-    return signal.lfilter(num, den, x)
+def _response(b: np.ndarray, delay: int, den: np.ndarray) -> np.ndarray:
+    """Impulse response of ``q^-delay b(q^-1) / den(q^-1)``, truncated where the tail is negligible.
+
+    The filter is realized as an OE model; its Markov parameters are the response.
+    """
+    realization = OE(b=[b], f=[den], nk=delay).to_statespace()
+    poles = np.roots(den) if den.size > 1 else np.zeros(0)
+    rho = float(np.max(np.abs(poles))) if poles.size else 0.0
+    if rho >= 1.0:
+        raise StabilityError(f"Gradient filter has a pole of modulus {rho:.4g} >= 1; the model must be stable.")
+    length = delay + b.size + den.size
+    if rho > 0:
+        length += int(np.ceil(np.log(_TAIL) / np.log(rho))) + 20
+    if length > _MAX_LENGTH:
+        raise StabilityError(f"Poles too close to the unit circle (modulus {rho:.6g}) for the information matrix.")
+    return markov_parameters(realization.A, realization.B, realization.C, realization.D, length)[:, 0, 0]
 
 
-def _delay(h: np.ndarray, k: int) -> np.ndarray:
-    return np.concatenate([np.zeros(k), h])
+def _delay(k: int) -> np.ndarray:
+    """Impulse response of the pure delay ``q^-k``."""
+    return np.concatenate([np.zeros(k), np.ones(1)])
 
 
-def _stack(responses: Sequence[np.ndarray]) -> np.ndarray:
-    L = max(r.size for r in responses)
-    return np.stack([np.pad(r, (0, L - r.size)) for r in responses])
+def _noise_variance(model: PolynomialModel) -> float:
+    lam = float(model.noise_variance)
+    if not np.isfinite(lam) or lam <= 0:
+        raise ModelError(
+            f"the model's noise_variance must be a finite positive variance for its information, got {lam!r}; "
+            "rebuild it with noise_variance=..."
+        )
+    return lam
 
 
-def _coefficients(values: Any, name: str) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float))
-    if arr.ndim != 1 or not np.all(np.isfinite(arr)):
-        raise ModelError(f"{name} must be a finite 1-D coefficient vector, got {values!r}.")
-    return arr
+def _channels(model: PolynomialModel, input: str | int | None) -> list[int]:
+    if input is None:
+        return list(range(model.n_inputs))
+    if isinstance(input, str):
+        if input not in model.input_names:
+            raise ModelError(f"the model has inputs {list(model.input_names)}; got input {input!r}.")
+        return [model.input_names.index(input)]
+    if isinstance(input, (int, np.integer)) and not isinstance(input, bool) and 0 <= input < model.n_inputs:
+        return [int(input)]
+    raise ModelError(f"input must be an input name or an index below {model.n_inputs}; got {input!r}.")
 
 
-def _check_variance(value: Any, name: str) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ModelError(f"{name} must be a finite positive noise variance, got {value!r}.")
-    return v
+def _parameter_index(model: PolynomialModel) -> dict[str, list[int]]:
+    """Positions of each polynomial's coefficients in ``model.parameters`` (``getpvec`` order)."""
+    sizes = [("a", model.na)] + [(f"b{j}", nb) for j, nb in enumerate(model.nb)]
+    sizes += [("c", model.nc), ("d", model.nd)] + [(f"f{j}", nf) for j, nf in enumerate(model.nf)]
+    out, pos = {}, 0
+    for key, size in sizes:
+        out[key] = list(range(pos, pos + size))
+        pos += size
+    return out
 
 
-def _siso(gradients_u: Sequence[np.ndarray], gradients_e: Sequence[np.ndarray], lam: float,
-          names: tuple[str, ...], theta0: np.ndarray) -> InformationModel:
-    s = 1.0 / np.sqrt(lam)
-    psi_u = (_stack(gradients_u).T * s)[:, :, None, None]
-    psi_e = (_stack(gradients_e).T)[:, :, None, None] if gradients_e else np.zeros((0, len(names), 1, 1))
-    return InformationModel(psi_u, psi_e, names, theta0)
+def _assemble(
+    model: PolynomialModel,
+    keys: list[str],
+    channels: list[int],
+    gradients: list[dict[int, np.ndarray]],
+    noise: list[np.ndarray],
+) -> InformationModel:
+    """``InformationModel`` of a single-output model from per-parameter gradient responses.
+
+    ``gradients[i]`` maps each excited input (its position in ``channels``) to the response of
+    the gradient w.r.t. parameter ``i``; ``noise[i]`` is its response to the innovation (empty
+    list: output error). Only the input part is whitened by ``1/sqrt(lambda)``.
+    """
+    s = 1.0 / np.sqrt(_noise_variance(model))
+    index = _parameter_index(model)
+    rows = [i for key in keys for i in index[key]]
+    L = max(r.size for g in gradients for r in g.values())
+    psi_u = np.zeros((L, len(rows), 1, len(channels)))
+    for i, g in enumerate(gradients):
+        for c, r in g.items():
+            psi_u[: r.size, i, 0, c] = r * s
+    if noise:
+        Le = max(r.size for r in noise)
+        psi_e = np.zeros((Le, len(rows), 1, 1))
+        for i, r in enumerate(noise):
+            psi_e[: r.size, i, 0, 0] = r
+    else:
+        psi_e = np.zeros((0, len(rows), 1, 1))
+    names = tuple(model.parameter_names[i] for i in rows)
+    return InformationModel(psi_u, psi_e, names, model.parameters[rows])
 
 
-def fir_information(b: Any, noise_variance: float, nk: int = 1) -> InformationModel:
-    """FIR ``y = sum_k b_k u(t - nk - k) + e`` (SISO): gradients ``q^{-(nk+k)}``.
+def _arx_gradients(model: ARX, input: str | int | None) -> InformationModel:
+    channels = _channels(model, input)
+    A = model.a
+    gradients: list[dict[int, np.ndarray]] = []
+    noise: list[np.ndarray] = []
+    for k in range(model.na):
+        # d y_hat / d a_(k+1) = -q^-(k+1) (sum_j B_j u_j / A  +  e / A)
+        gradients.append({c: -_response(model.b[j], model.nk[j] + k + 1, A) for c, j in enumerate(channels)})
+        noise.append(-_response(np.ones(1), k + 1, A))
+    for c, j in enumerate(channels):
+        for k in range(model.nb[j]):
+            gradients.append({c: _delay(model.nk[j] + k)})
+            noise.append(np.zeros(1))
+    keys = ["a"] + [f"b{j}" for j in channels]
+    return _assemble(model, keys, channels, gradients, noise if model.na else [])
+
+
+def fir_information(model: FIR, input: str | int | None = None) -> InformationModel:
+    """Information of an FIR model ``y = sum_j B_j(q) u_j(t - nk_j) + e``: gradients ``q^-(nk_j+k)``.
+
+    The FIR information does not depend on the coefficients, only on their number and delays.
 
     Parameters
     ----------
-    b : array_like
-        ``b_0..b_{nb-1}`` (only their number matters: the FIR information does not depend on them).
-    noise_variance : float
-        ``lambda``.
-    nk : int
-        Input delay.
+    model : FIR
+        The model at ``theta_0`` (its ``noise_variance`` is ``lambda``).
+    input : str or int, optional
+        The one input the experiment excites (the others rest at zero, so their coefficients
+        carry no information and are left out). ``None``: every input, one spectrum channel each.
+
+    Returns
+    -------
+    InformationModel
+
+    Raises
+    ------
+    ModelError
+        Not an FIR model (use :func:`arx_information`), a non-positive noise variance or an
+        unknown input.
     """
-    b = _coefficients(b, "b")
-    lam = _check_variance(noise_variance, "noise_variance")
-    grads = [_delay(np.ones(1), nk + k) for k in range(b.size)]
-    return _siso(grads, [], lam, tuple(f"b{k}" for k in range(b.size)), b)
+    if not isinstance(model, ARX) or model.na:
+        raise ModelError(f"fir_information needs an FIR model (A = 1); got {model!r}. Use arx_information for ARX.")
+    return _arx_gradients(model, input)
 
 
-def arx_information(a: Any, b: Any, noise_variance: float, nk: int = 1) -> InformationModel:
-    """ARX ``A y = B u + e`` with ``A = 1 + a_1 q^-1 + ...`` (SISO), parameters ``(a, b)``.
+def arx_information(model: ARX, input: str | int | None = None) -> InformationModel:
+    """Information of an ARX model ``A y = sum_j B_j u_j(t - nk_j) + e``, parameters ``(a, b_j)``.
 
-    Gradients ``-q^{-k} B/A`` (input part), ``-q^{-k} / A`` (noise part: ARX information is
-    positive definite even without input when ``na > 0``) and ``q^{-(nk+k)}``.
+    Gradients ``-q^-k B_j/A`` (input part), ``-q^-k / A`` (noise part: ARX information is
+    positive definite even without input when ``na > 0``) and ``q^-(nk_j + k)`` (Ljung 1999,
+    Sec. 9.4).
+
+    Parameters
+    ----------
+    model : ARX
+        The model at ``theta_0``, stable (its ``noise_variance`` is ``lambda``).
+    input : str or int, optional
+        The one input the experiment excites: the parameters are ``a`` and that input's ``b``
+        (the others rest at zero, so their coefficients carry no information and are left
+        out). ``None``: every input, one spectrum channel each.
+
+    Returns
+    -------
+    InformationModel
+
+    Raises
+    ------
+    ModelError
+        Not an ARX model, a non-positive noise variance or an unknown input.
+    StabilityError
+        ``A`` has a root on or outside the unit circle.
     """
-    a, b = _coefficients(a, "a"), _coefficients(b, "b")
-    lam = _check_variance(noise_variance, "noise_variance")
-    A = np.concatenate([[1.0], a])
-    Bq = _delay(b, nk)
-    gu = [-_impulse(_delay(Bq, k + 1), A) for k in range(a.size)]
-    gu += [_delay(np.ones(1), nk + k) for k in range(b.size)]
-    ge = [-_impulse(_delay(np.ones(1), k + 1), A) for k in range(a.size)] + [np.zeros(1)] * b.size
-    names = tuple(f"a{k + 1}" for k in range(a.size)) + tuple(f"b{k}" for k in range(b.size))
-    return _siso(gu, ge, lam, names, np.concatenate([a, b]))
+    if not isinstance(model, ARX):
+        raise ModelError(f"arx_information needs an ARX model; got {type(model).__name__}.")
+    return _arx_gradients(model, input)
 
 
-def oe_information(b: Any, f: Any, noise_variance: float, nk: int = 1) -> InformationModel:
-    """Output-error ``y = B/F u + e`` (SISO), parameters ``(b, f)``.
+def oe_information(model: OE, input: str | int | None = None) -> InformationModel:
+    """Information of an output-error model ``y = sum_j B_j/F_j u_j(t - nk_j) + e``.
 
-    Gradients ``q^{-(nk+k)} / F`` and ``-q^{-k} B / F^2``.
+    Parameters ``(b_j, f_j)``; gradients ``q^-(nk_j + k) / F_j`` and ``-q^-k B_j / F_j^2``
+    (Ljung 1999, Sec. 9.4).
+
+    Parameters
+    ----------
+    model : OE
+        The model at ``theta_0``, stable (its ``noise_variance`` is ``lambda``).
+    input : str or int, optional
+        The one input the experiment excites (the others' coefficients are left out).
+        ``None``: every input, one spectrum channel each.
+
+    Returns
+    -------
+    InformationModel
+
+    Raises
+    ------
+    ModelError
+        Not an OE model, a non-positive noise variance or an unknown input.
+    StabilityError
+        An ``F_j`` has a root on or outside the unit circle.
     """
-    b, f = _coefficients(b, "b"), _coefficients(f, "f")
-    lam = _check_variance(noise_variance, "noise_variance")
-    F = np.concatenate([[1.0], f])
-    Bq = _delay(b, nk)
-    gu = [_impulse(_delay(np.ones(1), nk + k), F) for k in range(b.size)]
-    gu += [-_impulse(_delay(Bq, k + 1), np.convolve(F, F)) for k in range(f.size)]
-    names = tuple(f"b{k}" for k in range(b.size)) + tuple(f"f{k + 1}" for k in range(f.size))
-    return _siso(gu, [], lam, names, np.concatenate([b, f]))
+    if not isinstance(model, OE):
+        raise ModelError(f"oe_information needs an OE model; got {type(model).__name__}.")
+    channels = _channels(model, input)
+    gradients: list[dict[int, np.ndarray]] = []
+    for c, j in enumerate(channels):
+        gradients += [{c: _response(np.ones(1), model.nk[j] + k, model.f[j])} for k in range(model.nb[j])]
+    for c, j in enumerate(channels):
+        F2 = np.convolve(model.f[j], model.f[j])
+        gradients += [{c: -_response(model.b[j], model.nk[j] + k + 1, F2)} for k in range(model.nf[j])]
+    keys = [f"b{j}" for j in channels] + [f"f{j}" for j in channels]
+    return _assemble(model, keys, channels, gradients, [])
 
 
-def cascade_fir_information(b1: Any, b2: Any, lambda1: float, lambda2: float) -> InformationModel:
-    """The cascade of seed 2.10: ``y1 = G1 u + e1``, ``y2 = G2 G1 u + e2``.
+def cascade_fir_information(g1: FIR, g2: FIR) -> InformationModel:
+    """The cascade of seed 2.10: ``y1 = G1 u + e1``, ``y2 = G2 G1 u + e2``, both outputs measured.
 
-    ``G_i = 1 + b_i1 q^-1 + ...`` (monic FIR), ``theta = (b1, b2)``, both outputs measured with
-    noise variances ``lambda1`` and ``lambda2``; the PEM criterion weights them by ``1/lambda_i``
-    as in seed 2.10. For first-order subsystems the information is (seed 2.10, with the two
-    off-diagonal/diagonal labels of the printed matrix put in place)::
+    ``G_i = 1 + b_i1 q^-1 + ...`` are monic FIR models (leading coefficient 1 known, no delay),
+    ``theta = (b1, b2)`` without the leading ones, and the PEM criterion weights the outputs by
+    ``1/lambda_i`` with ``lambda_i`` the noise variance of ``g_i`` (seed 2.10). For first-order
+    subsystems the information is (seed 2.10, with the two off-diagonal/diagonal labels of the
+    printed matrix put in place)::
 
         I_11 = r0/l1 + ((1 + b2^2) r0 + 2 b2 r1)/l2
         I_22 = ((1 + b1^2) r0 + 2 b1 r1)/l2
         I_12 = ((1 + b1 b2) r0 + (b1 + b2) r1)/l2
+
+    Parameters
+    ----------
+    g1 : FIR
+        ``G1`` from ``u`` to ``y1``, e.g. ``FIR(b=[[1.0, b11]], nk=0, noise_variance=lambda1)``.
+    g2 : FIR
+        ``G2`` from ``G1 u`` to ``y2`` with ``noise_variance=lambda2``.
+
+    Returns
+    -------
+    InformationModel
+        Two outputs, one input; parameters ``b1_1.., b2_1..``.
+
+    Raises
+    ------
+    ModelError
+        A subsystem is not a single-input FIR model with ``nk = 0`` and leading coefficient 1, or
+        has a non-positive noise variance.
     """
-    b1, b2 = _coefficients(b1, "b1"), _coefficients(b2, "b2")
-    l1, l2 = _check_variance(lambda1, "lambda1"), _check_variance(lambda2, "lambda2")
-    G1, G2 = np.concatenate([[1.0], b1]), np.concatenate([[1.0], b2])
-    out1 = [_delay(np.ones(1), k + 1) / np.sqrt(l1) for k in range(b1.size)] + [np.zeros(1)] * b2.size
-    out2 = [_delay(G2, k + 1) / np.sqrt(l2) for k in range(b1.size)]
-    out2 += [_delay(G1, k + 1) / np.sqrt(l2) for k in range(b2.size)]
-    psi = np.stack([_stack(out1 + out2)[: len(out1)], _stack(out1 + out2)[len(out1):]], axis=-1)
+    for name, g in (("g1", g1), ("g2", g2)):
+        if not isinstance(g, ARX) or g.na or g.n_inputs != 1 or g.nk[0] != 0 or g.b[0].size < 1 or g.b[0][0] != 1.0:
+            raise ModelError(
+                f"{name} must be a monic single-input FIR model G = 1 + b_1 q^-1 + ..., e.g. "
+                f"FIR(b=[[1.0, 0.5]], nk=0, noise_variance=1.0); got {g!r}."
+            )
+    l1, l2 = _noise_variance(g1), _noise_variance(g2)
+    G1, G2 = g1.b[0], g2.b[0]
+    b1, b2 = G1[1:], G2[1:]
+    out1 = [_delay(k + 1) / np.sqrt(l1) for k in range(b1.size)] + [np.zeros(1)] * b2.size
+    out2 = [np.concatenate([np.zeros(k + 1), G2]) / np.sqrt(l2) for k in range(b1.size)]
+    out2 += [np.concatenate([np.zeros(k + 1), G1]) / np.sqrt(l2) for k in range(b2.size)]
+    responses = out1 + out2
+    L = max(r.size for r in responses)
+    stacked = np.stack([np.pad(r, (0, L - r.size)) for r in responses])
+    psi = np.stack([stacked[: len(out1)], stacked[len(out1):]], axis=-1)
     psi_u = np.transpose(psi, (1, 0, 2))[:, :, :, None]
     names = tuple(f"b1_{k + 1}" for k in range(b1.size)) + tuple(f"b2_{k + 1}" for k in range(b2.size))
     return InformationModel(psi_u, np.zeros((0, len(names), 2, 2)), names, np.concatenate([b1, b2]))
 
 
+def _dense(M: Any) -> np.ndarray:
+    return M.toarray() if sp.issparse(M) else np.asarray(M, dtype=float)
+
+
 def state_space_information(
-    A: Callable[[np.ndarray], np.ndarray] | np.ndarray,
-    dA: Sequence[np.ndarray] | None,
-    B: Any,
-    noise_covariance: Any,
+    model: StateSpace,
+    dA: Sequence[Any] | Callable[[np.ndarray], Any],
     theta0: Any,
-    C: Any = None,
+    noise_covariance: Any,
     length: int | None = None,
 ) -> InformationModel:
-    """State space with parameterized ``A`` (seed eqs. (15)-(16)): ``x+ = A(theta) x + B u``,
-    ``y = C x + e``, ``cov e = Lambda``; output-error predictor, parameters ``theta``.
+    """State space with parameterized ``A`` (seed eqs. (15)-(16)), output-error predictor.
 
-    The gradient ``dx/dtheta_i`` obeys ``d+ = A d + (dA/dtheta_i) x``, so its impulse response
-    at lag ``k`` is ``C sum_j A^j dA_i A^{k-2-j} B``.
+    ``x+ = A(theta) x + B u``, ``y = C x + D u + e``, ``cov e = Lambda``; only ``A`` depends on
+    ``theta``. The gradient ``dx/dtheta_i`` obeys ``d+ = A d + (dA/dtheta_i) x``, so its
+    impulse response at lag ``k`` is ``C sum_j A^j dA_i A^{k-2-j} B``.
 
     Parameters
     ----------
-    A : ndarray (n_x, n_x) or callable theta -> ndarray
-        ``A(theta_0)``, or the map (then ``dA`` may be None: central differences, step 1e-6).
-    dA : sequence of ndarray or None
-        ``dA/dtheta_i`` at ``theta_0``; exact for ``A`` affine in ``theta`` (railcar).
-    B : ndarray (n_x, m)
-    noise_covariance : ndarray (p, p) or float
-    theta0 : array_like (n,)
-    C : ndarray (p, n_x), optional
-        Identity (seed eq. (16)) by default.
+    model : StateSpace
+        The discrete-time model at ``theta_0``: ``A(theta_0)``, ``B``, ``C`` (the identity
+        for seed eq. (16), every state measured).
+    dA : sequence of array_like, or callable theta -> A(theta)
+        ``dA/dtheta_i`` at ``theta_0`` (exact for ``A`` affine in ``theta``, e.g. the railcar),
+        or the map ``A(theta)``, then differentiated by central differences (step 1e-6).
+    theta0 : array_like, shape (n,)
+        The parameter values of ``model``.
+    noise_covariance : array_like, shape (p, p), or float
+        ``Lambda`` (a scalar means ``Lambda I``).
     length : int, optional
         Impulse-response length; by default until ``rho(A)^k < 1e-12``.
+
+    Returns
+    -------
+    InformationModel
+        Parameters named ``theta0``, ``theta1``, ...
+
+    Raises
+    ------
+    ModelError
+        A continuous-time model, ``dA`` of the wrong number or shape, a callable whose
+        ``A(theta_0)`` is not ``model.A``, or a covariance that is not positive definite.
+    StabilityError
+        ``A(theta_0)`` has spectral radius >= 1.
     """
-    theta0 = _coefficients(theta0, "theta0")
-    if callable(A):
-        A0 = np.asarray(A(theta0), float)
-        if dA is None:
-            h = 1e-6
-            dA = [(np.asarray(A(theta0 + h * e), float) - np.asarray(A(theta0 - h * e), float)) / (2 * h)
-                  for e in np.eye(theta0.size)]
-    else:
-        A0 = np.asarray(A, float)
-        if dA is None:
-            raise ModelError("dA (the derivatives of A) is needed when A is given as a matrix.")
+    if not isinstance(model, StateSpace) or not model.is_discrete:
+        raise ModelError("model must be a discrete-time StateSpace at theta_0; discretize it first.")
+    theta0 = np.atleast_1d(np.asarray(theta0, dtype=float))
+    if theta0.ndim != 1 or not np.all(np.isfinite(theta0)):
+        raise ModelError(f"theta0 must be a finite 1-D parameter vector, got {theta0!r}.")
+    A0, B, C = _dense(model.A), _dense(model.B), _dense(model.C)
+    if callable(dA):
+        A_of = dA
+        if not np.allclose(np.asarray(A_of(theta0), float), A0, rtol=1e-9, atol=1e-12):
+            raise ModelError("A(theta0) from the callable dA differs from model.A; build the model at theta0.")
+        h = 1e-6
+        dA = [(np.asarray(A_of(theta0 + h * e), float) - np.asarray(A_of(theta0 - h * e), float)) / (2 * h)
+              for e in np.eye(theta0.size)]
     dA = [np.asarray(d, float) for d in dA]
-    nx = A0.shape[0]
-    B = np.asarray(B, float).reshape(nx, -1)
-    C = np.eye(nx) if C is None else np.asarray(C, float)
     if len(dA) != theta0.size or any(d.shape != A0.shape for d in dA):
         raise ModelError(f"dA must hold {theta0.size} matrices of shape {A0.shape}.")
     Lam = np.atleast_2d(np.asarray(noise_covariance, float))

@@ -24,9 +24,10 @@ import numpy as np
 from scipy import stats
 
 from plantwise._optional import import_optional
-from plantwise.design.information import InformationModel
+from plantwise.design.information import InformationModel, arx_information, oe_information
 from plantwise.design.spectrum import FIRSpectrum, Spectrum, WhiteSpectrum
 from plantwise.errors import ModelError, NumericalError, StructureError
+from plantwise.models import ARX, OE
 
 __all__ = ["InputDesign", "design_input", "scenario_count"]
 
@@ -59,6 +60,9 @@ class InputDesign:
     kappa : float
         Confidence-ellipsoid size used.
     solver : str
+        The cvxpy solver used.
+    details : dict
+        Solver figures, e.g. ``least_power`` before the whitest tie-break.
     """
 
     status: str
@@ -72,10 +76,21 @@ class InputDesign:
 
     @property
     def ok(self) -> bool:
+        """True when the status starts with "optimal"."""
         return self.status.startswith("optimal")
 
     def raise_for_status(self) -> InputDesign:
-        """Return self if solved, else raise NumericalError naming the status."""
+        """Return self if solved, else raise NumericalError naming the status.
+
+        Returns
+        -------
+        InputDesign
+
+        Raises
+        ------
+        NumericalError
+            The design was not solved.
+        """
         if not self.ok:
             raise NumericalError(f"Input design not solved: status {self.status!r} ({self.solver}). "
                                  "Relax gamma or max_power, or add samples N.")
@@ -87,6 +102,24 @@ def scenario_count(n_decision: int, epsilon: float, beta: float) -> int:
 
     Calafiore & Campi (2006) bound used in seed 2.11.4:
     ``N_s >= (2/eps) ln(1/beta) + 2 d + (2 d / eps) ln(2/eps)``.
+
+    Parameters
+    ----------
+    n_decision : int
+        Number of decision variables ``d`` (e.g. ``spectrum.n_decision_variables()``).
+    epsilon : float
+        Violation probability in (0, 1).
+    beta : float
+        Confidence parameter in (0, 1).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ModelError
+        ``n_decision < 1`` or ``epsilon``, ``beta`` outside (0, 1).
     """
     if n_decision < 1 or not 0 < epsilon < 1 or not 0 < beta < 1:
         raise ModelError("scenario_count needs n_decision >= 1 and epsilon, beta in (0, 1).")
@@ -95,7 +128,7 @@ def scenario_count(n_decision: int, epsilon: float, beta: float) -> int:
 
 
 def design_input(
-    model: InformationModel,
+    model: InformationModel | ARX | OE,
     spectrum: WhiteSpectrum | FIRSpectrum,
     n_samples: int,
     gamma: float,
@@ -110,8 +143,10 @@ def design_input(
 
     Parameters
     ----------
-    model : InformationModel
-        Gradient description at ``theta_0`` (e.g. :func:`cascade_fir_information`).
+    model : InformationModel, ARX, FIR or OE
+        Gradient description at ``theta_0`` (e.g. :func:`cascade_fir_information`), or a
+        polynomial model, described at its own parameters by :func:`arx_information` or
+        :func:`oe_information` (all inputs, one spectrum channel each).
     spectrum : WhiteSpectrum or FIRSpectrum
         Parameterization; its ``n_inputs`` must match the model.
     n_samples : int
@@ -140,14 +175,20 @@ def design_input(
     Raises
     ------
     ModelError
-        ``gamma <= 0``, bad shapes, neither ``weight`` nor ``scenarios``.
+        ``gamma <= 0``, bad shapes, neither ``weight`` nor ``scenarios``, a model that is
+        neither an ``InformationModel`` nor an ARX, FIR or OE model.
     StructureError
         The information matrix is singular for every input in a direction the application
         weights: no experiment can meet the specification.
     """
     cp = import_optional("cvxpy", "convex")
+    if isinstance(model, OE):
+        model = oe_information(model)
+    elif isinstance(model, ARX):
+        model = arx_information(model)
     if not isinstance(model, InformationModel):
-        raise ModelError("model must be an InformationModel (see plantwise.design.information).")
+        raise ModelError("model must be an ARX, FIR or OE model, or an InformationModel "
+                         "(see plantwise.design.information).")
     if spectrum.n_inputs != model.n_inputs:
         raise ModelError(f"spectrum has {spectrum.n_inputs} inputs, the model {model.n_inputs}.")
     if not np.isfinite(gamma) or gamma <= 0:

@@ -14,13 +14,28 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from plantwise.errors import ModelError, NumericalError, StabilityError
+from plantwise.models import StateSpace
 from plantwise.validation import as_matrix, check_order
 
 __all__ = ["RelaxedLQ", "RelaxedLQConstraint", "is_stabilizable"]
 
 
 def is_stabilizable(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> bool:
-    """PBH test: ``rank [A - lam I, B] = n`` for every eigenvalue ``|lam| >= 1``."""
+    """PBH test: ``rank [A - lam I, B] = n`` for every eigenvalue ``|lam| >= 1``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        Discrete-time state matrix.
+    B : ndarray, shape (n, m)
+        Input matrix.
+    tol : float
+        Relative rank and unit-circle tolerance.
+
+    Returns
+    -------
+    bool
+    """
     n = A.shape[0]
     for lam in np.linalg.eigvals(A):
         if abs(lam) >= 1 - tol:
@@ -66,8 +81,9 @@ class RelaxedLQ:
 
     Parameters
     ----------
-    A, B : array_like
-        Discrete-time model ``x_{t+1} = A x_t + B u_t`` (n states, m inputs).
+    model : StateSpace
+        Discrete-time model ``x_{t+1} = A x_t + B u_t`` (n states, m inputs) whose state is
+        measured, e.g. :meth:`plantwise.models.ARX.to_nonminimal_statespace`.
     Q : array_like, shape (n, n)
         State weight, symmetric PSD.
     R : array_like, shape (m, m)
@@ -77,6 +93,8 @@ class RelaxedLQ:
 
     Attributes
     ----------
+    A, B : ndarray
+        The model's state and input matrices.
     P : ndarray
         Stabilizing solution of the discrete algebraic Riccati equation.
     K : ndarray
@@ -85,19 +103,20 @@ class RelaxedLQ:
     Raises
     ------
     ModelError
-        Shapes mismatch, Q not PSD, R not PD, or the stage cost is not jointly PSD.
+        A continuous-time model, shapes mismatch, Q not PSD, R not PD, or the stage cost is not
+        jointly PSD.
     StabilityError
         ``(A, B)`` is not stabilizable.
     NumericalError
         The Riccati equation has no stabilizing solution.
     """
 
-    def __init__(self, A, B, Q, R, S=None) -> None:
-        A = as_matrix(A, "A")
+    def __init__(self, model: StateSpace, Q, R, S=None) -> None:
+        if not isinstance(model, StateSpace) or not model.is_discrete:
+            raise ModelError("RelaxedLQ needs a discrete-time StateSpace model; discretize it first.")
+        A = as_matrix(model.A.toarray() if model.is_sparse else model.A, "A")
         n = A.shape[0]
-        if A.shape != (n, n):
-            raise ModelError(f"A must be square; got shape {A.shape}.")
-        B = as_matrix(B, "B", (n, None))
+        B = as_matrix(model.B.toarray() if model.is_sparse else model.B, "B", (n, None))
         m = B.shape[1]
         Q = as_matrix(Q, "Q", (n, n))
         R = as_matrix(R, "R", (m, m))
@@ -131,22 +150,65 @@ class RelaxedLQ:
         self.n, self.m = n, m
 
     def lq_input(self, x: np.ndarray) -> np.ndarray:
-        """LQ-optimal input ``-K x``."""
+        """LQ-optimal input ``-K x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            State.
+
+        Returns
+        -------
+        ndarray, shape (m,)
+        """
         return -self.K @ np.asarray(x, dtype=float).reshape(-1)
 
     def bellman(self, x: np.ndarray) -> float:
-        """Bellman function ``V = x' P x``."""
+        """Bellman function ``V = x' P x``.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            State.
+
+        Returns
+        -------
+        float
+        """
         x = np.asarray(x, dtype=float).reshape(-1)
         return float(x @ self.P @ x)
 
     def stage_cost(self, x: np.ndarray, u: np.ndarray) -> float:
-        """``x'Qx + x'Su + u'Ru``."""
+        """Stage cost ``x'Qx + x'Su + u'Ru``.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            State.
+        u : array_like, shape (m,)
+            Input.
+
+        Returns
+        -------
+        float
+        """
         x = np.asarray(x, dtype=float).reshape(-1)
         u = np.asarray(u, dtype=float).reshape(-1)
         return float(x @ self.Q @ x + x @ self.S @ u + u @ self.R @ u)
 
     def prediction(self, h: int) -> tuple[np.ndarray, np.ndarray]:
-        """Stacked states ``X = Phi x_t + Gamma U`` for ``x_t .. x_{t+h}``."""
+        """Stacked states ``X = Phi x_t + Gamma U`` for ``x_t .. x_{t+h}``.
+
+        Parameters
+        ----------
+        h : int
+            Horizon.
+
+        Returns
+        -------
+        Phi : ndarray, shape ((h + 1) n, n)
+        Gamma : ndarray, shape ((h + 1) n, h m)
+        """
         n, m = self.n, self.m
         Phi = np.zeros(((h + 1) * n, n))
         Gamma = np.zeros(((h + 1) * n, h * m))

@@ -6,8 +6,9 @@ the perturbation ``Delta`` that maximizes the squared difference of their predic
 over the horizon (globally, :mod:`plantwise.design.qcqp`), apply the first input, update the
 model by recursive least squares, move on.
 
-Models are SISO ARX with delay 1 written in the measured-state form
-``x_t = [y_t..y_{t-na+1}, u_{t-1}..u_{t-nb+1}]``, so state feedback needs no observer.
+Models are SISO :class:`~plantwise.models.ARX` models with delay 1, controlled in their
+non-minimal state-space form (:meth:`~plantwise.models.ARX.to_nonminimal_statespace`,
+``x_t = [y_t..y_{t-na+1}, u_{t-1}..u_{t-nb+1}]``), so state feedback needs no observer.
 """
 
 from __future__ import annotations
@@ -18,14 +19,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from plantwise.design.lq import RelaxedLQ
+from plantwise.design.lq import RelaxedLQ, RelaxedLQConstraint
 from plantwise.design.qcqp import maximize_norm_on_ellipsoid
-from plantwise.design.recursive import PredictionMonitor, RecursiveARX, arx_regressor_from_state
+from plantwise.design.recursive import PredictionMonitor, RecursiveARX
 from plantwise.errors import ModelError, PlantwiseError, StabilityError
+from plantwise.models import ARX
 from plantwise.validation import as_signal, check_order, check_rng
 
 __all__ = [
-    "arx_state_space",
     "arx_steady_state",
     "output_prediction",
     "regressor_prediction",
@@ -42,40 +43,43 @@ OBJECTIVES = ("discrimination", "information", "lq", "dither")
 """The ``objective`` values accepted by :func:`simulate_lqid`."""
 
 
-def arx_state_space(theta: np.ndarray, na: int, nb: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(A, B)`` of the ARX model in measured-state form; the output is the first state.
-
-    ``x_{t+1} = A x_t + B u_t`` with ``x_t = [y_t..y_{t-na+1}, u_{t-1}..u_{t-nb+1}]`` (deterministic
-    part of ``y_{t+1} = -sum a_i y_{t+1-i} + sum b_j u_{t+1-j}``).
-    """
-    theta = np.asarray(theta, dtype=float).reshape(-1)
-    if theta.shape != (na + nb,):
-        raise ModelError(f"theta must have na + nb = {na + nb} entries; got {theta.shape}.")
-    a, b = theta[:na], theta[na:]
-    n = na + nb - 1
-    A = np.zeros((n, n))
-    B = np.zeros((n, 1))
-    A[0, :na] = -a
-    A[0, na:] = b[1:]
-    B[0, 0] = b[0]
-    for i in range(1, na):
-        A[i, i - 1] = 1.0
-    if nb >= 2:
-        B[na, 0] = 1.0
-        for j in range(1, nb - 1):
-            A[na + j, na + j - 1] = 1.0
-    return A, B
+def _check_model(model: ARX, name: str, orders: tuple[int, int] | None = None) -> tuple[int, int]:
+    """``(na, nb)`` of an LQID model: SISO ARX, delay 1, ``na >= 1``, ``nb >= 1``, orders as given."""
+    if not isinstance(model, ARX) or model.n_inputs != 1 or model.nk != (1,) or model.na < 1 or model.nb[0] < 1:
+        raise ModelError(
+            f"{name} must be a single-input ARX model with delay nk = 1, na >= 1 and nb >= 1, e.g. "
+            f"ARX(a=[1, a1, a2], b=[[b1, b2]], nk=1); got {model!r}."
+        )
+    if orders is not None and (model.na, model.nb[0]) != orders:
+        raise ModelError(f"{name} has orders (na, nb) = {(model.na, model.nb[0])}; the plant has {orders}.")
+    return model.na, model.nb[0]
 
 
-def arx_steady_state(theta: np.ndarray, na: int, nb: int, r: float) -> tuple[np.ndarray, float]:
-    """State and input that hold the ARX model's output at ``r``: ``(x_ss, u_ss)``.
+def arx_steady_state(model: ARX, r: float) -> tuple[np.ndarray, float]:
+    """Non-minimal state and input that hold the ARX model's output at ``r``.
+
+    Parameters
+    ----------
+    model : ARX
+        SISO ARX model with delay 1.
+    r : float
+        Output reference.
+
+    Returns
+    -------
+    x_ss : ndarray, shape (na + nb - 1,)
+        Steady state of :meth:`~plantwise.models.ARX.to_nonminimal_statespace`.
+    u_ss : float
+        Steady input ``r A(1) / B(1)``.
 
     Raises
     ------
     ModelError
-        The model has (near) zero static gain, so no input holds a nonzero reference.
+        Not a SISO ARX model with delay 1, or (near) zero static gain, so no input holds a
+        nonzero reference.
     """
-    a, b = theta[:na], theta[na:]
+    na, nb = _check_model(model, "model")
+    a, b = model.a[1:], model.b[0]
     gain_den = float(np.sum(b))
     if abs(gain_den) < 1e-9 * max(1.0, float(np.sum(np.abs(b)))):
         raise ModelError("the model's static gain is zero; a constant reference cannot be tracked.")
@@ -102,29 +106,66 @@ def _state_prediction(A: np.ndarray, B: np.ndarray, h: int) -> tuple[np.ndarray,
     return Phi, Gamma
 
 
-def output_prediction(theta: np.ndarray, na: int, nb: int, h: int) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted outputs ``[y_{t+1}..y_{t+h}] = O x_t + G U`` of an ARX model (noise-free)."""
-    A, B = arx_state_space(theta, na, nb)
-    Phi, Gamma = _state_prediction(A, B, h)
-    n = A.shape[0]
-    rows = np.arange(1, h + 1) * n
-    return Phi[rows], Gamma[rows]
+def _regressor_map(na: int, nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(Sx, Su)`` with ``phi_t = Sx x_t + Su u_t`` the ARX regressor of ``y_{t+1}``.
 
-
-def regressor_prediction(theta: np.ndarray, na: int, nb: int, h: int) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked regressors ``[phi_t; ..; phi_{t+h-1}] = F x_t + E U`` predicted by an ARX model.
-
-    ``phi_s`` is the regressor of ``y_{s+1}``: ``[-y_s..-y_{s-na+1}, u_s..u_{s-nb+1}]``.
+    ``x_t`` is the non-minimal state, ``phi_t = [-y_t..-y_{t-na+1}, u_t..u_{t-nb+1}]``.
     """
-    A, B = arx_state_space(theta, na, nb)
-    Phi, Gamma = _state_prediction(A, B, h)
-    n, d = A.shape[0], na + nb
-    # phi_s = Sx x_s + Su u_s
+    n, d = na + nb - 1, na + nb
     Sx = np.zeros((d, n))
     Sx[:na, :na] = -np.eye(na)
     Sx[na + 1:, na:] = np.eye(nb - 1)
     Su = np.zeros(d)
     Su[na] = 1.0
+    return Sx, Su
+
+
+def output_prediction(model: ARX, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free predicted outputs ``[y_{t+1}..y_{t+h}] = O x_t + G U`` of an ARX model.
+
+    Parameters
+    ----------
+    model : ARX
+        SISO ARX model with delay 1.
+    h : int
+        Horizon.
+
+    Returns
+    -------
+    O : ndarray, shape (h, na + nb - 1)
+        Free response from the non-minimal state ``x_t``.
+    G : ndarray, shape (h, h)
+        Response to ``U = [u_t..u_{t+h-1}]``.
+    """
+    _check_model(model, "model")
+    ss = model.to_nonminimal_statespace()
+    Phi, Gamma = _state_prediction(ss.A, ss.B, h)
+    rows = np.arange(1, h + 1) * ss.n_states
+    return Phi[rows], Gamma[rows]
+
+
+def regressor_prediction(model: ARX, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stacked regressors ``[phi_t; ..; phi_{t+h-1}] = F x_t + E U`` predicted by an ARX model.
+
+    ``phi_s`` is the regressor of ``y_{s+1}``: ``[-y_s..-y_{s-na+1}, u_s..u_{s-nb+1}]``.
+
+    Parameters
+    ----------
+    model : ARX
+        SISO ARX model with delay 1.
+    h : int
+        Horizon.
+
+    Returns
+    -------
+    F : ndarray, shape (h (na + nb), na + nb - 1)
+    E : ndarray, shape (h (na + nb), h)
+    """
+    na, nb = _check_model(model, "model")
+    ss = model.to_nonminimal_statespace()
+    Phi, Gamma = _state_prediction(ss.A, ss.B, h)
+    n, d = ss.n_states, na + nb
+    Sx, Su = _regressor_map(na, nb)
     F = np.zeros((h * d, n))
     E = np.zeros((h * d, h))
     for s in range(h):
@@ -134,17 +175,13 @@ def regressor_prediction(theta: np.ndarray, na: int, nb: int, h: int) -> tuple[n
     return F, E
 
 
-def model_pair(
-    theta: np.ndarray, cov: np.ndarray, level: float = 0.95, weight: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+def model_pair(model: ARX, level: float = 0.95, weight: np.ndarray | None = None) -> tuple[ARX, ARX]:
     """Two models from the parameter p.d.f. ``N(theta, cov)`` along its most uncertain direction.
 
     Parameters
     ----------
-    theta : ndarray, shape (d,)
-        Parameter mean.
-    cov : ndarray, shape (d, d)
-        Parameter covariance.
+    model : ARX
+        Model with covariance: its parameters are the mean, ``model.covariance`` the covariance.
     level : float
         Probability level in (0, 1): the pair lies on the boundary of the ``level`` confidence
         ellipsoid, ``theta +- c v`` with ``c^2 = chi2_d.ppf(level) * lambda_max``.
@@ -156,12 +193,18 @@ def model_pair(
 
     Returns
     -------
-    (theta_1, theta_2) : tuple of ndarray
+    (model_1, model_2) : tuple of ARX
+        ``theta + c v`` and ``theta - c v``, without covariance.
+
+    Raises
+    ------
+    ModelError
+        ``level`` outside (0, 1) or a model without covariance.
     """
     if not (0 < level < 1):
         raise ModelError(f"level must be a probability in (0, 1); got {level!r}.")
-    theta = np.asarray(theta, dtype=float).reshape(-1)
-    cov = (np.asarray(cov, dtype=float) + np.asarray(cov, dtype=float).T) / 2
+    theta = model.parameters
+    cov = (model.covariance + model.covariance.T) / 2
     c = np.sqrt(chi2.ppf(level, theta.size))
     if weight is None:
         lam, V = np.linalg.eigh(cov)
@@ -171,35 +214,81 @@ def model_pair(
         root = V @ np.diag(np.sqrt(np.clip(lam, 0, None))) @ V.T
         _, Vw = np.linalg.eigh(root @ np.asarray(weight, dtype=float) @ root)
         step = c * root @ Vw[:, -1]
-    return theta + step, theta - step
+    return model.with_parameters(theta + step), model.with_parameters(theta - step)
 
 
-def discrimination_objective(theta_1, theta_2, na: int, nb: int, x: np.ndarray, h: int):
-    """``(M, m)`` with ``M U + m`` the difference of the two models' predicted outputs (seed Sec. 2.8)."""
-    O1, G1 = output_prediction(theta_1, na, nb, h)
-    O2, G2 = output_prediction(theta_2, na, nb, h)
+def discrimination_objective(model_1: ARX, model_2: ARX, x: np.ndarray, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(M, m)`` with ``M U + m`` the difference of two models' predicted outputs (seed Sec. 2.8).
+
+    Parameters
+    ----------
+    model_1, model_2 : ARX
+        The model pair, of equal orders.
+    x : ndarray, shape (na + nb - 1,)
+        Current non-minimal state.
+    h : int
+        Horizon.
+
+    Returns
+    -------
+    M : ndarray, shape (h, h)
+    m : ndarray, shape (h,)
+    """
+    O1, G1 = output_prediction(model_1, h)
+    O2, G2 = output_prediction(model_2, h)
     return G1 - G2, (O1 - O2) @ x
 
 
-def information_objective(theta, P: np.ndarray, na: int, nb: int, x: np.ndarray, h: int):
+def information_objective(model: ARX, x: np.ndarray, h: int) -> tuple[np.ndarray, np.ndarray]:
     """``(M, m)`` with ``||M U + m||^2 = sum_s ||P phi_s||^2`` over the horizon.
 
     ``s2 phi'P^2 phi`` is the first-order decrease of the covariance trace ``tr(s2 P)`` by one
     measurement with regressor ``phi`` (A-optimal design, linearized along the horizon), so the
     LQID perturbation maximizes the predicted decrease of the covariance trace.
+
+    Parameters
+    ----------
+    model : ARX
+        Current model with its normalized covariance ``P``.
+    x : ndarray, shape (na + nb - 1,)
+        Current non-minimal state.
+    h : int
+        Horizon.
+
+    Returns
+    -------
+    M : ndarray, shape (h (na + nb), h)
+    m : ndarray, shape (h (na + nb),)
     """
-    F, E = regressor_prediction(theta, na, nb, h)
-    W = np.kron(np.eye(h), P)
+    F, E = regressor_prediction(model, h)
+    W = np.kron(np.eye(h), model.normalized_covariance)
     return W @ E, W @ F @ x
 
 
 def lqid_input(lq: RelaxedLQ, x_dev: np.ndarray, h: int, k: float, M: np.ndarray, m_abs: np.ndarray,
-               u_offset: float = 0.0):
+               u_offset: float = 0.0) -> tuple[np.ndarray, RelaxedLQConstraint]:
     """LQID input sequence: the relaxed-LQ feasible ``U`` maximizing ``||M U + m||^2`` (global).
 
-    ``x_dev`` is the state relative to the set point, the constraint acts on deviation inputs
-    ``U - u_offset``, the objective on absolute inputs. Returns ``(U_abs, constraint)``; with
-    ``k = 0`` this is exactly the LQ trajectory.
+    Parameters
+    ----------
+    lq : RelaxedLQ
+        Controller of the current model.
+    x_dev : ndarray
+        State relative to the set point; the constraint acts on deviation inputs ``U - u_offset``.
+    h : int
+        Horizon.
+    k : float
+        Extra-cost allowance, >= 0.
+    M, m_abs : ndarray
+        Objective ``||M U + m_abs||^2`` on absolute inputs ``U``.
+    u_offset : float
+        Steady input of the set point.
+
+    Returns
+    -------
+    U_abs : ndarray, shape (h,)
+        The absolute input sequence; with ``k = 0`` exactly the LQ trajectory.
+    constraint : RelaxedLQConstraint
     """
     con = lq.constraint(x_dev, h, k)
     U_lq_abs = con.U_lq + u_offset
@@ -211,7 +300,33 @@ def lqid_input(lq: RelaxedLQ, x_dev: np.ndarray, h: int, k: float, M: np.ndarray
 
 @dataclass
 class LQIDResult:
-    """Closed-loop record of :func:`simulate_lqid` (arrays indexed by sample t)."""
+    """Closed-loop record of :func:`simulate_lqid` (arrays indexed by sample t).
+
+    Attributes
+    ----------
+    y : ndarray, shape (N + 1,)
+        Outputs ``y_0..y_N``.
+    u : ndarray, shape (N,)
+        Applied inputs.
+    r : ndarray, shape (N,)
+        References.
+    k : ndarray, shape (N,)
+        Extra-cost allowance used at each sample.
+    theta : ndarray, shape (N + 1, na + nb)
+        Estimated parameters before the first and after every sample (zeros without estimator).
+    cov_trace : ndarray, shape (N + 1,)
+        Trace of the parameter covariance along the run.
+    cost : float
+        Realized LQ cost of the true plant.
+    extra_input_energy : float
+        ``sum (R + B'PB) (u - u_LQ)^2`` of the controller's model.
+    max_constraint_violation : float
+        Largest relative violation of the relaxed-LQ constraint.
+    alarms : list of int
+        Samples at which the monitor fired.
+    estimate : ARX or None
+        The final recursive estimate with its covariance.
+    """
 
     y: np.ndarray
     u: np.ndarray
@@ -223,7 +338,7 @@ class LQIDResult:
     extra_input_energy: float
     max_constraint_violation: float
     alarms: list[int] = field(default_factory=list)
-    final_cov: np.ndarray | None = None
+    estimate: ARX | None = None
 
 
 def _schedule(value, n: int, name: str) -> np.ndarray:
@@ -235,9 +350,7 @@ def _schedule(value, n: int, name: str) -> np.ndarray:
 
 
 def simulate_lqid(
-    theta_true: np.ndarray,
-    na: int,
-    nb: int,
+    plant: ARX,
     n_samples: int,
     *,
     objective: str = "discrimination",
@@ -245,27 +358,25 @@ def simulate_lqid(
     k: float | np.ndarray | Callable[[int], float] = 0.0,
     q: float = 1.0,
     rho: float = 0.1,
-    noise_std: float = 0.05,
     reference: float | np.ndarray = 0.0,
     estimator: RecursiveARX | None = None,
-    models: tuple[np.ndarray, np.ndarray] | None = None,
-    controller_theta: np.ndarray | None = None,
+    models: tuple[ARX, ARX] | None = None,
+    controller: ARX | None = None,
     level: float = 0.95,
-    weight: Callable[[np.ndarray], np.ndarray] | None = None,
+    weight: Callable[[ARX], np.ndarray] | None = None,
     dither_std: float = 0.0,
     monitor: PredictionMonitor | None = None,
     k_raise: float | None = None,
-    theta_change: tuple[int, np.ndarray] | None = None,
+    plant_change: tuple[int, ARX] | None = None,
     rng: np.random.Generator | int = 0,
 ) -> LQIDResult:
     """Run LQID (or plain LQ, or LQ plus white dither) in closed loop with an ARX plant.
 
     Parameters
     ----------
-    theta_true : ndarray, shape (na + nb,)
-        ARX parameters of the plant ``A(q) y = B(q) u + e`` (white ``e``).
-    na, nb : int
-        ARX orders of plant and model (delay 1).
+    plant : ARX
+        The plant ``A(q) y = B(q) u + e``: SISO, delay 1, white ``e`` of variance
+        ``plant.noise_variance``. Estimator, controller and model pair have its orders.
     n_samples : int
         Length of the run.
     objective : {"discrimination", "information", "lq", "dither"}
@@ -278,22 +389,20 @@ def simulate_lqid(
         Extra-cost allowance per sample (constant, per-sample array, or function of t).
     q, rho : float
         LQ weights on the output error and on the input deviation (``Q = q e1 e1'``, ``R = rho``).
-    noise_std : float
-        Standard deviation of ``e``.
     reference : float or array
         Output reference (constant or per sample); the controller works in deviations from the
         model's steady state for it.
     estimator : RecursiveARX, optional
         Recursive model, updated every sample (modified in place). Without it the controller uses
-        ``controller_theta`` and the pair ``models`` stays fixed.
-    models : pair of ndarray, optional
+        ``controller`` and the pair ``models`` stays fixed.
+    models : pair of ARX, optional
         Fixed model pair for the discrimination objective (seed Figure 20).
-    controller_theta : ndarray, optional
-        Fixed controller model when there is no estimator (default ``theta_true``).
+    controller : ARX, optional
+        Fixed controller model when there is no estimator (default ``plant``).
     level : float
         Probability level of the model pair, see :func:`model_pair`.
     weight : callable, optional
-        ``theta -> W`` control-oriented weight for :func:`model_pair`.
+        ``model -> W`` control-oriented weight for :func:`model_pair`.
     dither_std : float
         Dither standard deviation for ``objective="dither"``.
     monitor : PredictionMonitor, optional
@@ -301,8 +410,9 @@ def simulate_lqid(
         holds, and the covariance is inflated 100 times (re-identification).
     k_raise : float, optional
         Allowance while the monitor holds (default: twice the largest scheduled ``k``).
-    theta_change : (int, ndarray), optional
-        The plant changes to these parameters at the given sample (to exercise the monitor).
+    plant_change : (int, ARX), optional
+        The plant changes to this model at the given sample (to exercise the monitor); the
+        noise keeps the variance of ``plant``.
     rng : Generator or int
         Randomness of noise and dither.
 
@@ -315,14 +425,17 @@ def simulate_lqid(
     Raises
     ------
     ModelError
-        Bad objective, orders, horizon, negative ``k``.
+        Bad objective, a model that is not a SISO ARX with delay 1 or whose orders differ from
+        the plant's, a bad horizon, negative ``k``.
+    StabilityError
+        The closed loop diverges.
     """
     if objective not in OBJECTIVES:
         raise ModelError(f"objective must be one of {OBJECTIVES}; got {objective!r}.")
-    na, nb, h = check_order(na, "na", 1), check_order(nb, "nb", 1), check_order(h, "h", 1)
+    na, nb = _check_model(plant, "plant")
+    h = check_order(h, "h", 1)
     n_samples = check_order(n_samples, "n_samples", 1)
     rng = check_rng(rng)
-    theta_true = np.asarray(theta_true, dtype=float).reshape(-1)
     ks = _schedule(k, n_samples, "k")
     if np.any(~np.isfinite(ks)) or np.any(ks < 0):
         raise ModelError("the extra-cost allowance k must be finite and >= 0 at every sample.")
@@ -333,42 +446,50 @@ def simulate_lqid(
         raise ModelError("the discrimination objective needs a fixed model pair or an estimator.")
     if dither_std < 0:
         raise ModelError(f"dither_std must be >= 0; got {dither_std!r}.")
+    controller = plant if controller is None else controller
+    _check_model(controller, "controller", (na, nb))
+    for i, m in enumerate(models or ()):
+        _check_model(m, f"models[{i}]", (na, nb))
+    if estimator is not None:
+        _check_model(estimator.model, "the estimator's model", (na, nb))
+    if plant_change is not None:
+        _check_model(plant_change[1], "plant_change", (na, nb))
     k_raise = 2 * float(np.max(ks)) if k_raise is None else float(k_raise)
     n = na + nb - 1
     Q = np.zeros((n, n))
     Q[0, 0] = q
     R = np.array([[rho]])
+    Sx, Su = _regressor_map(na, nb)
     x = np.zeros(n)
     y_hist = np.zeros(n_samples + 1)
     u_hist = np.zeros(n_samples)
     theta_hist = np.zeros((n_samples + 1, na + nb))
     tr_hist = np.zeros(n_samples + 1)
     k_used = np.zeros(n_samples)
-    noise = noise_std * rng.standard_normal(n_samples)
+    noise = np.sqrt(plant.noise_variance) * rng.standard_normal(n_samples)
     dither = dither_std * rng.standard_normal(n_samples) if objective == "dither" else np.zeros(n_samples)
-    plant = theta_true.copy()
+    true_theta = plant.parameters
     lq = None
-    lq_theta = None
+    lq_model = None
     violation = 0.0
     cost = 0.0
     extra = 0.0
     alarms: list[int] = []
-    ctrl_fixed = theta_true if controller_theta is None else np.asarray(controller_theta, dtype=float)
     if estimator is not None:
-        theta_hist[0], tr_hist[0] = estimator.theta, np.trace(estimator.covariance)
+        theta_hist[0], tr_hist[0] = estimator.parameters, np.trace(estimator.covariance)
     for t in range(n_samples):
-        if theta_change is not None and t == theta_change[0]:
-            plant = np.asarray(theta_change[1], dtype=float)
-        theta_c = estimator.theta if estimator is not None else ctrl_fixed
+        if plant_change is not None and t == plant_change[0]:
+            plant = plant_change[1]
+            true_theta = plant.parameters
+        current = estimator.model if estimator is not None else controller
         try:
-            x_ss, u_ss = arx_steady_state(theta_c, na, nb, refs[t])
-            A, B = arx_state_space(theta_c, na, nb)
-            lq = RelaxedLQ(A, B, Q, R)
-            lq_theta = theta_c.copy()
+            x_ss, u_ss = arx_steady_state(current, refs[t])
+            lq = RelaxedLQ(current.to_nonminimal_statespace(), Q, R)
+            lq_model = current
         except PlantwiseError:
             if lq is None:
                 raise
-            x_ss, u_ss = arx_steady_state(lq_theta, na, nb, refs[t])
+            x_ss, u_ss = arx_steady_state(lq_model, refs[t])
         kt = k_raise if (monitor is not None and monitor.active) else ks[t]
         if objective in ("lq", "dither"):
             kt = 0.0
@@ -377,10 +498,10 @@ def simulate_lqid(
         if kt > 0:
             if objective == "discrimination":
                 pair = models if models is not None else model_pair(
-                    estimator.theta, estimator.covariance, level, None if weight is None else weight(estimator.theta))
-                M, m = discrimination_objective(pair[0], pair[1], na, nb, x, h)
+                    current, level, None if weight is None else weight(current))
+                M, m = discrimination_objective(pair[0], pair[1], x, h)
             else:
-                M, m = information_objective(estimator.theta, estimator.P, na, nb, x, h)
+                M, m = information_objective(current, x, h)
             U, con = lqid_input(lq, x_dev, h, kt, M, m, u_ss)
             scale = max(1.0, lq.bellman(x_dev) + kt)
             violation = max(violation, con.value(U - u_ss) / scale)
@@ -389,10 +510,10 @@ def simulate_lqid(
             u = float(lq.lq_input(x_dev)[0] + u_ss)
         u += dither[t]
         extra += float(lq.Rb[0, 0]) * (u - u_ss - float(lq.lq_input(x_dev)[0])) ** 2
-        phi = arx_regressor_from_state(x, u, na, nb)
-        y_new = float(phi @ plant) + noise[t]
+        phi = Sx @ x + Su * u
+        y_new = float(phi @ true_theta) + noise[t]
         try:
-            _, u_true = arx_steady_state(plant, na, nb, refs[t])
+            _, u_true = arx_steady_state(plant, refs[t])
         except PlantwiseError:
             u_true = u_ss
         cost += q * (x[0] - refs[t]) ** 2 + rho * (u - u_true) ** 2
@@ -401,7 +522,7 @@ def simulate_lqid(
             if monitor is not None and monitor.update(z):
                 alarms.append(t)
                 estimator.inflate(100.0)
-            theta_hist[t + 1], tr_hist[t + 1] = estimator.theta, np.trace(estimator.covariance)
+            theta_hist[t + 1], tr_hist[t + 1] = estimator.parameters, np.trace(estimator.covariance)
         u_hist[t] = u
         x = np.concatenate([[y_new], x[:na - 1], [u], x[na:na + nb - 2]])[:n]
         y_hist[t + 1] = y_new
@@ -410,5 +531,5 @@ def simulate_lqid(
     return LQIDResult(
         y=y_hist, u=u_hist, r=refs, k=k_used, theta=theta_hist, cov_trace=tr_hist, cost=cost,
         extra_input_energy=extra, max_constraint_violation=violation, alarms=alarms,
-        final_cov=None if estimator is None else estimator.covariance,
+        estimate=None if estimator is None else estimator.model,
     )

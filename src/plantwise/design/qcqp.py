@@ -156,6 +156,26 @@ def maximize_norm_on_ellipsoid(M: np.ndarray, m: np.ndarray, H: np.ndarray, r: f
     """Globally maximize ``||M d + m||^2`` over ``d'Hd <= r`` (the LQID objective, seed Sec. 2.8).
 
     The returned ``value`` is ``||M d + m||^2``. See :func:`maximize_quadratic_on_ellipsoid`.
+
+    Parameters
+    ----------
+    M : ndarray, shape (p, h)
+        Linear map of the objective.
+    m : ndarray, shape (p,)
+        Offset of the objective.
+    H : ndarray, shape (h, h)
+        Symmetric positive definite shape of the ellipsoid.
+    r : float
+        Radius ``r >= 0`` of ``d'Hd <= r``.
+
+    Returns
+    -------
+    EllipsoidMaximum
+
+    Raises
+    ------
+    ModelError
+        ``M`` and ``m`` do not fit together.
     """
     M = np.atleast_2d(np.asarray(M, dtype=float))
     m = np.asarray(m, dtype=float).reshape(-1)

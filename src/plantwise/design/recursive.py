@@ -9,54 +9,60 @@ from __future__ import annotations
 import numpy as np
 
 from plantwise.errors import DataError, ModelError
-from plantwise.validation import as_matrix, check_order
+from plantwise.models import ARX
+from plantwise.validation import check_order
 
-__all__ = ["RecursiveARX", "PredictionMonitor", "arx_regressor_from_state"]
-
-
-def arx_regressor_from_state(x: np.ndarray, u: float, na: int, nb: int) -> np.ndarray:
-    """Regressor of ``y_{t+1}`` from the ARX state ``x_t = [y_t..y_{t-na+1}, u_{t-1}..u_{t-nb+1}]`` and ``u_t``."""
-    return np.concatenate([-x[:na], [u], x[na:na + nb - 1]])
+__all__ = ["RecursiveARX", "PredictionMonitor"]
 
 
 class RecursiveARX:
-    """Recursive least squares for the SISO ARX model ``A(q) y = B(q) u + e`` (delay 1).
+    """Recursive least squares for an ARX model with Gaussian parameter p.d.f. (seed Sec. 2.8).
 
-    ``y_{t+1} = -a_1 y_t - .. - a_na y_{t-na+1} + b_1 u_t + .. + b_nb u_{t-nb+1} + e_{t+1}``,
-    parameters ``theta = [a_1..a_na, b_1..b_nb]`` with Gaussian p.d.f. ``N(theta, s2 P)``.
+    ``y(t) = phi(t)' theta + e(t)`` with the ARX regressor ``phi`` and parameters ``theta`` in
+    the model's ``getpvec`` order; the p.d.f. is ``N(theta, s2 P)`` (Ljung 1999, Sec. 11.2).
 
     Parameters
     ----------
-    na, nb : int
-        Orders, ``na >= 1``, ``nb >= 1``.
-    theta0 : array_like, shape (na + nb,)
-        Prior mean.
-    P0 : array_like, shape (na + nb, na + nb)
-        Prior normalized covariance (SPD).
-    s2 : float
-        Noise variance ``s^2`` (known, or a prior guess; see ``estimate_noise``).
+    prior : ARX
+        Prior model: its parameters are the prior mean, its normalized covariance the prior
+        ``P0`` (symmetric positive definite), its noise variance ``s2`` (known, or a prior guess;
+        see ``estimate_noise``).
     forgetting : float
         Forgetting factor in (0, 1]; 1 is plain RLS.
     estimate_noise : bool
         Update ``s2`` from the a-priori prediction errors.
+
+    Attributes
+    ----------
+    parameters : ndarray, shape (d,)
+        Current parameter mean.
+    normalized_covariance : ndarray, shape (d, d)
+        Current ``P``.
+    noise_variance : float
+        Current ``s2``.
+
+    Raises
+    ------
+    ModelError
+        The prior is not an ARX model, carries no covariance, ``P0`` is not positive definite,
+        ``s2 <= 0`` or the forgetting factor is outside (0, 1].
     """
 
-    def __init__(self, na: int, nb: int, theta0, P0, s2: float = 1.0, forgetting: float = 1.0,
-                 estimate_noise: bool = False) -> None:
-        self.na = check_order(na, "na", 1)
-        self.nb = check_order(nb, "nb", 1)
-        d = self.na + self.nb
-        self.theta = np.asarray(theta0, dtype=float).reshape(-1).copy()
-        if self.theta.shape != (d,):
-            raise ModelError(f"theta0 must have na + nb = {d} entries; got {self.theta.shape}.")
-        self.P = as_matrix(P0, "P0", (d, d))
-        if np.linalg.eigvalsh((self.P + self.P.T) / 2)[0] <= 0:
-            raise ModelError("P0 must be symmetric positive definite.")
+    def __init__(self, prior: ARX, forgetting: float = 1.0, estimate_noise: bool = False) -> None:
+        if not isinstance(prior, ARX):
+            raise ModelError(f"the prior must be an ARX model; got {type(prior).__name__}.")
+        P = np.array(prior.normalized_covariance, dtype=float)
+        if np.linalg.eigvalsh((P + P.T) / 2)[0] <= 0:
+            raise ModelError("the prior's normalized covariance P0 must be symmetric positive definite.")
         if not (0 < forgetting <= 1):
             raise ModelError(f"forgetting must be in (0, 1]; got {forgetting!r}.")
+        s2 = prior.noise_variance
         if not (np.isfinite(s2) and s2 > 0):
-            raise ModelError(f"s2 must be a positive noise variance; got {s2!r}.")
-        self.s2 = float(s2)
+            raise ModelError(f"the prior's noise_variance must be positive; got {s2!r}.")
+        self._prior = prior
+        self.parameters = np.array(prior.parameters, dtype=float)
+        self.normalized_covariance = P
+        self.noise_variance = float(s2)
         self.forgetting = float(forgetting)
         self.estimate_noise = bool(estimate_noise)
         self._n = 0
@@ -64,33 +70,61 @@ class RecursiveARX:
     @property
     def covariance(self) -> np.ndarray:
         """Parameter covariance ``s2 P``."""
-        return self.s2 * self.P
+        return self.noise_variance * self.normalized_covariance
+
+    @property
+    def model(self) -> ARX:
+        """The current estimate: the prior's structure and names with the current mean, ``P`` and ``s2``."""
+        return self._prior.with_parameters(
+            self.parameters, covariance=self.normalized_covariance, noise_variance=self.noise_variance
+        )
 
     def update(self, phi: np.ndarray, y: float) -> float:
-        """Update with regressor ``phi`` and new output ``y``; return the normalized prediction error.
+        """Update with regressor ``phi`` and new output ``y``.
 
-        The normalized error ``(y - phi'theta) / sqrt(s2 (1 + phi'P phi))`` is N(0, 1) when the
-        model p.d.f. is right; :class:`PredictionMonitor` watches it.
+        Parameters
+        ----------
+        phi : array_like, shape (d,)
+            Regressor of ``y`` in the model's parameter order.
+        y : float
+            The new output.
+
+        Returns
+        -------
+        float
+            The normalized a-priori prediction error ``(y - phi'theta) / sqrt(s2 (1 + phi'P phi))``,
+            N(0, 1) when the model p.d.f. is right; :class:`PredictionMonitor` watches it.
+
+        Raises
+        ------
+        DataError
+            The regressor or the output is not finite.
         """
         phi = np.asarray(phi, dtype=float).reshape(-1)
         if not np.isfinite(y) or not np.all(np.isfinite(phi)):
             raise DataError("the regressor and the output must be finite.")
-        err = float(y - phi @ self.theta)
-        Pphi = self.P @ phi
+        err = float(y - phi @ self.parameters)
+        Pphi = self.normalized_covariance @ phi
         denom = self.forgetting + float(phi @ Pphi)
-        z = err / np.sqrt(self.s2 * (1 + float(phi @ Pphi)))
+        z = err / np.sqrt(self.noise_variance * (1 + float(phi @ Pphi)))
         gain = Pphi / denom
-        self.theta = self.theta + gain * err
-        self.P = (self.P - np.outer(gain, Pphi)) / self.forgetting
-        self.P = (self.P + self.P.T) / 2
+        self.parameters = self.parameters + gain * err
+        P = (self.normalized_covariance - np.outer(gain, Pphi)) / self.forgetting
+        self.normalized_covariance = (P + P.T) / 2
         if self.estimate_noise:
             self._n += 1
-            self.s2 += (err**2 / (1 + float(phi @ Pphi)) - self.s2) / max(self._n, 10)
+            self.noise_variance += (err**2 / (1 + float(phi @ Pphi)) - self.noise_variance) / max(self._n, 10)
         return z
 
     def inflate(self, factor: float) -> None:
-        """Multiply the covariance by ``factor`` (re-identification after a detected change)."""
-        self.P = self.P * float(factor)
+        """Multiply the covariance by ``factor`` (re-identification after a detected change).
+
+        Parameters
+        ----------
+        factor : float
+            Inflation factor (> 1 forgets).
+        """
+        self.normalized_covariance = self.normalized_covariance * float(factor)
 
 
 class PredictionMonitor:
@@ -121,7 +155,18 @@ class PredictionMonitor:
         self._left = 0
 
     def update(self, z: float) -> bool:
-        """Feed one normalized prediction error; return True on a new alarm."""
+        """Feed one normalized prediction error.
+
+        Parameters
+        ----------
+        z : float
+            Normalized prediction error, e.g. from :meth:`RecursiveARX.update`.
+
+        Returns
+        -------
+        bool
+            True on a new alarm.
+        """
         self.level = self.memory * self.level + (1 - self.memory) * z * z
         self._left = max(self._left - 1, 0)
         if self.level > self.threshold:

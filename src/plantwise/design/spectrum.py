@@ -257,7 +257,19 @@ def _psd_factor(S: np.ndarray) -> np.ndarray:
 
 
 def sample_autocovariance(u: np.ndarray, n_lags: int) -> np.ndarray:
-    """Biased sample autocovariances ``(1/N) sum_t u(t + tau) u(t)^T``, ``tau = 0..n_lags``."""
+    """Biased sample autocovariances ``(1/N) sum_t u(t + tau) u(t)^T``, ``tau = 0..n_lags``.
+
+    Parameters
+    ----------
+    u : ndarray, shape (N, m) or (N,)
+        Input signal.
+    n_lags : int
+        Largest lag.
+
+    Returns
+    -------
+    ndarray, shape (n_lags + 1, m, m)
+    """
     u = np.asarray(u, dtype=float)
     if u.ndim == 1:
         u = u[:, None]

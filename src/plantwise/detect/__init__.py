@@ -19,10 +19,10 @@ from plantwise.detect.changes import (
 )
 from plantwise.detect.detector import Alarm, DetectionResult, Detector
 from plantwise.detect.isolation import Candidate, Diagnosis, Isolator, candidates, flag_suspect, is_suspect, isolation_scores
-from plantwise.detect.residuals import ResidualGenerator, kalman_predictor, plant_innovations, unit_residuals
+from plantwise.detect.residuals import ResidualGenerator, plant_innovations, unit_residuals
 
 __all__ = [
-    "ResidualGenerator", "unit_residuals", "plant_innovations", "kalman_predictor",
+    "ResidualGenerator", "unit_residuals", "plant_innovations",
     "ChangeTest", "ChiSquareTest", "CusumTest", "GLRMeanTest", "GLRVarianceTest",
     "check_rate", "cusum_threshold", "glr_threshold",
     "Alarm", "DetectionResult", "Detector",

@@ -46,7 +46,37 @@ __all__ = [
 
 
 def check_rate(alpha: float, what: str = "false_alarm_rate") -> float:
-    """Validate a false-alarm rate (alarms per sample) in the open interval (0, 1)."""
+    """Validate a false-alarm rate (alarms per sample) in the open interval (0, 1).
+
+    Parameters
+    ----------
+    alpha : float
+        Requested false alarms per sample under no fault (the inverse of the
+        mean time between false alarms in samples), e.g. ``1e-3``.
+    what : str
+        Name of the argument, used in the error message.
+
+    Returns
+    -------
+    float
+        ``alpha`` as a float.
+
+    Raises
+    ------
+    DataError
+        ``alpha`` is not a number, or not strictly between 0 and 1.
+
+    Notes
+    -----
+    Fault detection is subtask T3.1.4 of the seed (Sec. 1, summary only). A
+    rate per sample is well defined because every test resets its statistic
+    after an alarm (Basseville & Nikiforov 1993, Sec. 4.4).
+
+    Examples
+    --------
+    >>> check_rate(1e-3)
+    0.001
+    """
     try:
         value = float(alpha)
     except (TypeError, ValueError):
@@ -66,6 +96,31 @@ def cusum_threshold(shift: float, alpha: float) -> float:
     has, by Siegmund's approximation (Basseville & Nikiforov 1993, Eq. 5.2.44), the
     mean time between false alarms ``(exp(h + 1.166 nu) - h - 1.166 nu - 1) / (nu^2 / 2)``;
     h solves ``ARL0 = 1 / alpha``.
+
+    Parameters
+    ----------
+    shift : float
+        Mean change ``nu`` the CUSUM is tuned for, in standard deviations of the
+        whitened residual.
+    alpha : float
+        False alarms per sample of this one-sided statistic, in (0, 1).
+
+    Returns
+    -------
+    float
+        Threshold ``h >= 0``; 0 when even ``h = 0`` gives a mean time between
+        false alarms of at least ``1 / alpha``.
+
+    Raises
+    ------
+    DataError
+        ``alpha`` outside (0, 1).
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection; the seed gives no method).
+    Page (1954); Basseville & Nikiforov (1993), Sec. 2.2 and Eq. 5.2.44. The
+    equation in h is solved by Brent's method on ``log ARL0``.
 
     Examples
     --------
@@ -138,6 +193,40 @@ def glr_threshold(kind: str, window: int, dim: int, alpha: float, seed: int = 0)
     ``log rate`` linear in h (Basseville & Nikiforov 1993, Sec. 5.2: GLR false-alarm
     rates decay exponentially in the threshold), from the thresholds at 1000 and 100
     events in 2 x 10^6 samples.
+
+    Parameters
+    ----------
+    kind : {"mean", "variance"}
+        Which GLR statistic (:class:`GLRMeanTest` or :class:`GLRVarianceTest`).
+    window : int
+        Longest change age W considered, in samples.
+    dim : int
+        Number of whitened residual channels the statistic sums over.
+    alpha : float
+        False alarms per sample of this statistic, in (0, 1).
+    seed : int
+        Seed of the calibration noise; results are cached per argument tuple.
+
+    Returns
+    -------
+    float
+        Threshold h of the statistic.
+
+    Raises
+    ------
+    DataError
+        ``alpha`` outside (0, 1).
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection; the seed gives no method).
+    Basseville & Nikiforov (1993), Sec. 2.4 (GLR) and 5.2 (false-alarm rates).
+    The calibration costs O(n W dim) with n up to 2 x 10^6 samples.
+
+    Examples
+    --------
+    >>> round(glr_threshold("mean", 10, 2, 1e-2), 1)
+    5.6
     """
     alpha = check_rate(alpha)
     rng = np.random.default_rng(seed)
@@ -154,7 +243,31 @@ def glr_threshold(kind: str, window: int, dim: int, alpha: float, seed: int = 0)
 # ------------------------------------------------------------------------ tests
 @dataclass(frozen=True)
 class ChangeTest:
-    """Base of the test specifications; ``groups`` limits a test to some residual groups."""
+    """Base of the test specifications; ``groups`` limits a test to some residual groups.
+
+    A specification is immutable; :class:`plantwise.detect.Detector` turns it
+    into running statistics, one per residual channel (``per_channel``) or one
+    per residual group.
+
+    Parameters
+    ----------
+    groups : tuple of str, optional
+        Residual groups (unit names, or ``"plant"``) the test watches; None
+        watches every group of the generator. Keyword only.
+
+    Attributes
+    ----------
+    name : str
+        Kind of the test, the key of its statistics and alarms (one test per
+        kind in a detector).
+    per_channel : bool
+        Whether the test has one statistic per residual channel (else one per group).
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection; the seed gives no method).
+    Basseville & Nikiforov (1993), Ch. 2 and 4.
+    """
 
     groups: tuple[str, ...] | None = field(default=None, kw_only=True)
 
@@ -162,9 +275,37 @@ class ChangeTest:
     name = "test"
 
     def threshold(self, dim: int, alpha: float) -> float:  # pragma: no cover - abstract
+        """Threshold of one statistic over ``dim`` whitened channels for ``alpha`` false alarms per sample.
+
+        Parameters
+        ----------
+        dim : int
+            Number of whitened residual channels of the statistic (1 per channel).
+        alpha : float
+            False alarms per sample of that statistic, in (0, 1).
+
+        Returns
+        -------
+        float
+            Threshold h; the statistic alarms when it exceeds h.
+        """
         raise NotImplementedError
 
     def state(self, dims: np.ndarray, channel_group: np.ndarray) -> _State:  # pragma: no cover
+        """Running statistics over groups of ``dims`` channels (used by :class:`~plantwise.detect.Detector`).
+
+        Parameters
+        ----------
+        dims : ndarray of int, shape (n_groups,)
+            Number of residual channels in each watched group.
+        channel_group : ndarray of int, shape (sum(dims),)
+            Position of each channel's group in ``dims``.
+
+        Returns
+        -------
+        _State
+            Object whose ``step(z)`` returns ``(statistic, alarm)`` per statistic.
+        """
         raise NotImplementedError
 
 
@@ -175,6 +316,30 @@ class ChiSquareTest(ChangeTest):
     Under no fault the sum is chi-square with ``m * window`` degrees of freedom
     (Basseville & Nikiforov 1993, Sec. 4.2); one test per window, so the rate per
     sample is exactly ``alpha`` with ``h = chi2.isf(alpha * window, m * window)``.
+
+    Parameters
+    ----------
+    window : int
+        Samples per window; the statistic is tested once at the end of each.
+    groups : tuple of str, optional
+        Residual groups watched (default all); keyword only.
+
+    Raises
+    ------
+    ModelError
+        ``window`` is less than 1.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection; the seed gives no method).
+    One statistic per residual group. :meth:`threshold` raises
+    :class:`~plantwise.errors.DataError` when ``alpha * window >= 1`` (a window
+    that long cannot reach the rate).
+
+    Examples
+    --------
+    >>> round(ChiSquareTest(window=20).threshold(2, 1e-3), 2)
+    60.44
     """
 
     window: int = 20
@@ -185,6 +350,25 @@ class ChiSquareTest(ChangeTest):
             raise ModelError(f"window must be a positive number of samples; got {self.window!r}.")
 
     def threshold(self, dim: int, alpha: float) -> float:
+        """``chi2.isf(alpha * window, dim * window)``; see :meth:`ChangeTest.threshold`.
+
+        Parameters
+        ----------
+        dim : int
+            Residual channels of the group.
+        alpha : float
+            False alarms per sample of the group's statistic.
+
+        Returns
+        -------
+        float
+            Threshold of the window sum of squares.
+
+        Raises
+        ------
+        DataError
+            ``alpha * window >= 1``.
+        """
         p = alpha * self.window
         if p >= 1:
             raise DataError(
@@ -204,6 +388,28 @@ class CusumTest(ChangeTest):
     ``g+ = max(0, g+ + nu z - nu^2/2)``, ``g- = max(0, g- - nu z - nu^2/2)``; the
     statistic is ``max(g+, g-)`` (Page 1954; Basseville & Nikiforov 1993, Sec. 2.2.2).
     Each side gets half the rate.
+
+    Parameters
+    ----------
+    shift : float
+        Mean change ``nu`` to detect, in standard deviations of the whitened residual.
+    groups : tuple of str, optional
+        Residual groups watched (default all); keyword only.
+
+    Raises
+    ------
+    ModelError
+        ``shift`` is not a positive finite number.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection; the seed gives no method).
+    One statistic per residual channel; thresholds by :func:`cusum_threshold`.
+
+    Examples
+    --------
+    >>> round(CusumTest(shift=1.0).threshold(1, 1e-3), 3)
+    5.75
     """
 
     shift: float = 1.0
@@ -215,6 +421,20 @@ class CusumTest(ChangeTest):
             raise ModelError(f"shift must be a positive number of standard deviations; got {self.shift!r}.")
 
     def threshold(self, dim: int, alpha: float) -> float:
+        """:func:`cusum_threshold` ``(shift, alpha / 2)``: each side of the channel gets half the rate.
+
+        Parameters
+        ----------
+        dim : int
+            Unused (one channel per statistic); kept for the common signature.
+        alpha : float
+            False alarms per sample of the channel's two-sided statistic.
+
+        Returns
+        -------
+        float
+            Threshold of ``max(g+, g-)``.
+        """
         return cusum_threshold(self.shift, alpha / 2)
 
     def state(self, dims: np.ndarray, channel_group: np.ndarray) -> _State:
@@ -227,12 +447,44 @@ class GLRMeanTest(ChangeTest):
 
     ``g_k = max_{1<=n<=W} (n / 2) ||mean(z_{k-n+1..k})||^2`` (Basseville & Nikiforov
     1993, Sec. 2.4.3, Eq. 2.4.40 with a window limit).
+
+    Parameters
+    ----------
+    window : int
+        Longest change age W considered, in samples.
+    groups : tuple of str, optional
+        Residual groups watched (default all); keyword only.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection; the seed gives no method).
+    One statistic per residual group; thresholds by Monte Carlo
+    (:func:`glr_threshold`), cached per window, dimension and rate.
+
+    Examples
+    --------
+    >>> round(GLRMeanTest(window=10).threshold(2, 1e-2), 1)
+    5.6
     """
 
     window: int = 30
     name = "glr_mean"
 
     def threshold(self, dim: int, alpha: float) -> float:
+        """:func:`glr_threshold` ``("mean", window, dim, alpha)``.
+
+        Parameters
+        ----------
+        dim : int
+            Residual channels of the group.
+        alpha : float
+            False alarms per sample of the group's statistic.
+
+        Returns
+        -------
+        float
+            Threshold of the windowed GLR statistic.
+        """
         return glr_threshold("mean", int(self.window), int(dim), float(alpha))
 
     def state(self, dims: np.ndarray, channel_group: np.ndarray) -> _State:
@@ -245,12 +497,44 @@ class GLRVarianceTest(ChangeTest):
 
     With ``v = sum ||z||^2 / (n m)`` over the last n samples,
     ``g_k = max_{2<=n<=W} (n m / 2)(v - 1 - ln v)`` (Basseville & Nikiforov 1993, Sec. 2.4).
+
+    Parameters
+    ----------
+    window : int
+        Longest change age W considered, in samples.
+    groups : tuple of str, optional
+        Residual groups watched (default all); keyword only.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection; the seed gives no method).
+    One statistic per residual group; thresholds by Monte Carlo
+    (:func:`glr_threshold`).
+
+    Examples
+    --------
+    >>> round(GLRVarianceTest(window=10).threshold(2, 1e-2), 1)
+    4.1
     """
 
     window: int = 30
     name = "glr_variance"
 
     def threshold(self, dim: int, alpha: float) -> float:
+        """:func:`glr_threshold` ``("variance", window, dim, alpha)``.
+
+        Parameters
+        ----------
+        dim : int
+            Residual channels of the group.
+        alpha : float
+            False alarms per sample of the group's statistic.
+
+        Returns
+        -------
+        float
+            Threshold of the windowed GLR statistic.
+        """
         return glr_threshold("variance", int(self.window), int(dim), float(alpha))
 
     def state(self, dims: np.ndarray, channel_group: np.ndarray) -> _State:

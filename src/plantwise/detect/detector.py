@@ -30,7 +30,32 @@ __all__ = ["Alarm", "DetectionResult", "Detector"]
 
 @dataclass(frozen=True)
 class Alarm:
-    """One alarm: sample index and time, the test, and the residual channel or group that fired."""
+    """One alarm: sample index and time, the test, and the residual channel or group that fired.
+
+    Attributes
+    ----------
+    index : int
+        Sample number in the record (0 at the first sample after a reset).
+    time : float
+        Timestamp of the sample, s.
+    test : str
+        Kind of the test that fired (``"chi2"``, ``"cusum"``, ``"glr_mean"``,
+        ``"glr_variance"``).
+    group : str
+        Residual group (unit name, or ``"plant"``) of the statistic.
+    signal : str
+        The residual channel (``"unit:output"``) of a per-channel test (CUSUM);
+        the group name for group tests.
+    statistic : float
+        Value of the statistic at the alarm (it is reset afterwards).
+    threshold : float
+        Threshold it exceeded.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection). Alarms are events of a
+    reset statistic (Basseville & Nikiforov 1993, Sec. 4.4).
+    """
 
     index: int
     time: float
@@ -43,7 +68,28 @@ class Alarm:
 
 @dataclass(frozen=True)
 class DetectionResult:
-    """Batch result: whitened residuals, statistics per test, alarms and diagnoses."""
+    """Batch result: whitened residuals, statistics per test, alarms and diagnoses.
+
+    Attributes
+    ----------
+    residuals : ndarray, shape (N, n_residuals)
+        Whitened residuals (zero mean, identity covariance under no fault), in
+        the generator's residual order.
+    statistics : dict of str to ndarray
+        Test kind to its statistics, shape (N, n_statistics): one column per
+        channel for CUSUM, per watched group otherwise; zero during warm-up.
+    alarms : list of Alarm
+        Every alarm, in sample order.
+    diagnoses : list of Diagnosis
+        One isolation per alarm episode that ran ``diagnosis_window`` samples
+        before the record ended.
+    first_alarm : Alarm or None
+        The first alarm, if any.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection and isolation).
+    """
 
     residuals: np.ndarray
     statistics: dict[str, np.ndarray]
@@ -52,10 +98,17 @@ class DetectionResult:
 
     @property
     def first_alarm(self) -> Alarm | None:
+        """The first alarm of the record, or None."""
         return self.alarms[0] if self.alarms else None
 
     def alarm_indices(self) -> np.ndarray:
-        """Distinct samples with at least one alarm."""
+        """Distinct samples with at least one alarm.
+
+        Returns
+        -------
+        ndarray of int
+            Sorted sample indices.
+        """
         return np.unique([a.index for a in self.alarms]).astype(int)
 
 
@@ -86,12 +139,49 @@ class Detector:
     ------
     DataError
         ``false_alarm_rate`` outside (0, 1).
+    ModelError
+        No test, two tests of one kind, or a test naming a group the generator
+        does not have.
+    NumericalError
+        The predicted residual covariance of a group is not positive definite.
 
     Notes
     -----
-    Alarms are events: an alarmed statistic is reset, so the rate is alarms per
-    sample (the inverse of the mean time between false alarms, Basseville &
-    Nikiforov 1993, Sec. 4.4).
+    Seed Sec. 1, subtask T3.1.4 (fault detection in large-scale systems; the
+    seed reports no method). Alarms are events: an alarmed statistic is reset,
+    so the rate is alarms per sample (the inverse of the mean time between
+    false alarms, Basseville & Nikiforov 1993, Sec. 4.4). Isolation follows
+    Gertler (1998), Ch. 4 (:mod:`plantwise.detect.isolation`).
+
+    Examples
+    --------
+    Two tanks in series, every signal measured; the level sensor of the second
+    tank gets a bias of 0.1 at sample 200:
+
+    >>> import numpy as np
+    >>> from plantwise.models import StateSpace
+    >>> from plantwise.plant import Plant
+    >>> from plantwise.detect import CusumTest, Detector, unit_residuals
+    >>> tank = StateSpace([[0.9]], [[0.1]], [[1.0]], input_names=["inflow"], output_names=["level"])
+    >>> plant = Plant("tanks", Ts=1.0)
+    >>> plant.add_input("feed")
+    >>> plant.add_submodel("tank1", tank)
+    >>> plant.add_submodel("tank2", tank)
+    >>> plant.connect("tank1.inflow", "feed")
+    >>> plant.connect("tank2.inflow", "tank1.level")
+    >>> plant.add_output("level1", "tank1.level")
+    >>> plant.add_output("level2", "tank2.level")
+    >>> rng = np.random.default_rng(0)
+    >>> feed = rng.standard_normal(400)
+    >>> levels = plant.global_model().simulate(feed[:, None])
+    >>> levels[200:, 1] += 0.1
+    >>> signals = np.column_stack([feed, levels]) + 0.01 * rng.standard_normal((400, 3))
+    >>> generator = unit_residuals(plant, {"feed": 0.01, "tank1.level": 0.01, "tank2.level": 0.01})
+    >>> result = Detector(generator, [CusumTest(shift=1.0)], false_alarm_rate=1e-3).run(signals)
+    >>> result.first_alarm.index, result.first_alarm.signal
+    (200, 'tank2:level')
+    >>> result.diagnoses[0].ties
+    ('unit:tank2', 'sensor:tank2.level')
     """
 
     def __init__(
@@ -170,6 +260,15 @@ class Detector:
         Detector
             ``self``, whitening with the estimates; thresholds stay those of the
             requested rate, which now hold for the calibrated residuals.
+
+        Raises
+        ------
+        DataError
+            Missing channels, non-finite values, or another sample time.
+        InsufficientDataError
+            Fewer than ``10 n_residuals + 10`` samples after ``skip``.
+        NumericalError
+            The estimated covariance of a group is singular.
         """
         s = self._signal_matrix(data)
         skip = self.warmup if skip is None else int(skip)
@@ -260,12 +359,20 @@ class Detector:
         sample : mapping or array
             Values of every signal of the generator (names or generator order).
         time : float, optional
-            Timestamp; must increase by about ``Ts`` (gaps and repeats are refused).
+            Timestamp, s; must increase from sample to sample (None: the
+            previous one plus ``Ts``, starting at 0).
+
+        Returns
+        -------
+        list of Alarm
+            Alarms raised at this sample (empty during ``warmup``); a diagnosis
+            completed at this sample is appended to ``self.diagnoses``.
 
         Raises
         ------
         DataError
-            Missing (NaN) channels, or a timestamp not after the previous one.
+            Missing (NaN) or unknown channels, a wrong number of values, or a
+            timestamp not after the previous one.
         """
         s = self._sample_vector(sample)
         t = self._check_time(time)
@@ -344,7 +451,19 @@ class Detector:
         data : IOData or ndarray (N, n_signals)
             Record with every signal of the generator.
         time : sequence of float, optional
-            Timestamps of an array record (IOData carries its own).
+            Timestamps of an array record, s, increasing (IOData carries its
+            own; default ``k * Ts``).
+
+        Returns
+        -------
+        DetectionResult
+            Whitened residuals, statistics, alarms and diagnoses of the record.
+
+        Raises
+        ------
+        DataError
+            Missing channels or non-finite values, another sample time, several
+            experiments in one IOData, or timestamps of the wrong length or order.
         """
         s = self._signal_matrix(data)
         if isinstance(data, IOData):
@@ -377,6 +496,14 @@ class Detector:
         return {t.name: s.h.copy() for t, s in zip(self.tests, self._states)}
 
     def describe(self) -> dict[str, Any]:
+        """The detector's settings, JSON-safe.
+
+        Returns
+        -------
+        dict
+            ``false_alarm_rate``, ``alpha_per_statistic``, ``groups``,
+            ``residuals`` and ``thresholds`` (test kind to a list).
+        """
         return {
             "false_alarm_rate": self.false_alarm_rate,
             "alpha_per_statistic": self.alpha_per_statistic,

@@ -29,7 +29,24 @@ SUSPECT_PREFIX = "SUSPECT:"
 
 @dataclass(frozen=True)
 class Candidate:
-    """A fault hypothesis: ``kind`` ``"unit"`` (its dynamics or actuators) or ``"sensor"``."""
+    """A fault hypothesis: ``kind`` ``"unit"`` (its dynamics or actuators) or ``"sensor"``.
+
+    Attributes
+    ----------
+    kind : {"unit", "sensor"}
+        A fault inside a unit (its dynamics or actuators) or in a sensor.
+    name : str
+        Unit name, or measured signal name (``"feed"``, ``"tank1.level"``).
+    signature : frozenset of int
+        Positions (in the generator's residual order) of the residuals the
+        fault can reach (Gertler 1998, Ch. 4, structured residuals).
+    label : str
+        ``"kind:name"``, the key of the candidate in :class:`Diagnosis` scores.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection and isolation).
+    """
 
     kind: str
     name: str
@@ -37,6 +54,7 @@ class Candidate:
 
     @property
     def label(self) -> str:
+        """``"kind:name"``, e.g. ``"unit:boiler2"``."""
         return f"{self.kind}:{self.name}"
 
 
@@ -80,6 +98,42 @@ def candidates(generator: ResidualGenerator) -> list[Candidate]:
 
     The plant-wide innovations (group ``"plant"``) depend on every sensor and unit
     and carry no isolating information, so they are left out of the signatures.
+
+    Parameters
+    ----------
+    generator : ResidualGenerator
+        From :func:`~plantwise.detect.unit_residuals` (possibly stacked with
+        :func:`~plantwise.detect.plant_innovations`).
+
+    Returns
+    -------
+    list of Candidate
+        One ``"unit"`` candidate per unit group, in group order, then one
+        ``"sensor"`` candidate per measured signal that reaches a unit residual,
+        in the generator's signal order.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault isolation). Structured residuals:
+    Gertler (1998), Ch. 4. A unit's signature is its own residuals; a sensor's
+    is every residual whose unit reads or outputs that signal.
+
+    Examples
+    --------
+    >>> from plantwise.models import StateSpace
+    >>> from plantwise.plant import Plant
+    >>> from plantwise.detect import unit_residuals
+    >>> tank = StateSpace([[0.9]], [[0.1]], [[1.0]], input_names=["inflow"], output_names=["level"])
+    >>> plant = Plant("tanks", Ts=1.0)
+    >>> plant.add_input("feed")
+    >>> plant.add_submodel("tank1", tank)
+    >>> plant.add_submodel("tank2", tank)
+    >>> plant.connect("tank1.inflow", "feed")
+    >>> plant.connect("tank2.inflow", "tank1.level")
+    >>> generator = unit_residuals(plant, {"feed": 0.01, "tank1.level": 0.01, "tank2.level": 0.01})
+    >>> [(c.label, sorted(c.signature)) for c in candidates(generator)]  # doctest: +NORMALIZE_WHITESPACE
+    [('unit:tank1', [0]), ('unit:tank2', [1]), ('sensor:feed', [0]),
+     ('sensor:tank1.level', [0, 1]), ('sensor:tank2.level', [1])]
     """
     units = [g for g in generator.groups if g != "plant"]
     index = {g: k for k, g in enumerate(generator.groups)}
@@ -98,6 +152,34 @@ class Isolator:
     A residual whose excess z-score is below ``z_low`` counts as silent (3.5 is about
     the 1e-3 tail of the chi-square excess for 60 samples), above ``z_high`` as fired,
     linearly in between.
+
+    Parameters
+    ----------
+    generator : ResidualGenerator
+        The residual generator whose candidates are scored (:func:`candidates`).
+    z_low, z_high : float
+        Excess z-scores at which a residual's degree of firing starts to rise
+        from 0 and reaches 1.
+
+    Attributes
+    ----------
+    candidates : list of Candidate
+        The fault hypotheses, in :func:`candidates` order.
+    local : ndarray of int
+        Residual positions that appear in some signature (the unit residuals).
+    signatures : ndarray, shape (n_candidates, local.size)
+        0/1 signature matrix over ``local``.
+
+    Raises
+    ------
+    ModelError
+        Unless ``0 <= z_low < z_high``.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault isolation). Structured residuals with
+    fuzzy evaluation of their firing (Gertler 1998, Ch. 4; the module notes give
+    the score).
     """
 
     def __init__(self, generator: ResidualGenerator, z_low: float = 3.5, z_high: float = 7.0) -> None:
@@ -113,7 +195,20 @@ class Isolator:
             self.signatures[i, [position[j] for j in c.signature]] = 1.0
 
     def scores(self, z: np.ndarray) -> tuple[dict[str, float], dict[str, float]]:
-        """``(scores, evidence)`` from whitened residuals ``z`` (n, n_r), scores best first."""
+        """``(scores, evidence)`` from whitened residuals ``z`` (n, n_r), scores best first.
+
+        Parameters
+        ----------
+        z : ndarray, shape (n, n_residuals)
+            Whitened residuals of the diagnosis window, in the generator's order.
+
+        Returns
+        -------
+        scores : dict of str to float
+            Candidate label to score in [0, 1], best first (stable order on ties).
+        evidence : dict of str to float
+            Residual name to its chi-square excess z-score ``(E_j - n) / sqrt(2 n)``.
+        """
         n = z.shape[0]
         excess = (np.sum(z * z, axis=0) - n) / np.sqrt(2.0 * n)
         zeta = np.clip((excess[self.local] - self.z_low) / (self.z_high - self.z_low), 0.0, 1.0)
@@ -133,6 +228,54 @@ def isolation_scores(
     """Scores of every candidate from whitened residuals ``z`` (n, n_r) of a diagnosis window.
 
     One-off form of :class:`Isolator`; returns ``(scores, evidence)``, scores best first.
+
+    Parameters
+    ----------
+    z : ndarray, shape (n, n_residuals)
+        Whitened residuals over the diagnosis window, in the generator's order.
+    generator : ResidualGenerator
+        The generator that produced them.
+    z_low, z_high : float
+        Excess z-scores between which a residual's degree of firing rises from
+        0 to 1.
+
+    Returns
+    -------
+    scores : dict of str to float
+        Candidate label (``"unit:tank2"``, ``"sensor:feed"``) to score in [0, 1],
+        best first.
+    evidence : dict of str to float
+        Residual name to its chi-square excess z-score over the window.
+
+    Raises
+    ------
+    ModelError
+        Unless ``0 <= z_low < z_high``.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault isolation); Gertler (1998), Ch. 4.
+    Candidates with equal signatures get equal scores (not isolable).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from plantwise.models import StateSpace
+    >>> from plantwise.plant import Plant
+    >>> from plantwise.detect import unit_residuals
+    >>> tank = StateSpace([[0.9]], [[0.1]], [[1.0]], input_names=["inflow"], output_names=["level"])
+    >>> plant = Plant("tanks", Ts=1.0)
+    >>> plant.add_input("feed")
+    >>> plant.add_submodel("tank1", tank)
+    >>> plant.add_submodel("tank2", tank)
+    >>> plant.connect("tank1.inflow", "feed")
+    >>> plant.connect("tank2.inflow", "tank1.level")
+    >>> generator = unit_residuals(plant, {"feed": 0.01, "tank1.level": 0.01, "tank2.level": 0.01})
+    >>> z = np.random.default_rng(0).standard_normal((40, 2))
+    >>> z[:, 1] += 3.0  # only tank2's residual fires
+    >>> scores, evidence = isolation_scores(z, generator)
+    >>> list(scores)[:2], scores["unit:tank2"]
+    (['unit:tank2', 'sensor:tank2.level'], 1.0)
     """
     return Isolator(generator, z_low, z_high).scores(z)
 
@@ -163,10 +306,44 @@ def flag_suspect(store: object, name: str, reason: str) -> int:
     model (the active one, else the latest) with the note ``"SUSPECT: <reason>"``; the
     active tag is left where it was, so :meth:`ModelStore.get` returns what it did.
 
+    Parameters
+    ----------
+    store : ModelStore
+        The model store (:class:`plantwise.store.ModelStore`, or any object with
+        its ``get`` and ``put``).
+    name : str
+        Stored model name, e.g. the unit a diagnosis invalidated.
+    reason : str
+        Why the model is suspect; non-empty, it goes into the version note.
+
+    Returns
+    -------
+    int
+        Version number of the marker.
+
     Raises
     ------
     StoreError
-        ``name`` is not in the store.
+        ``name`` is not in the store, or ``reason`` is empty.
+
+    Notes
+    -----
+    Seed Sec. 1, subtasks T3.1.1 (self-maintaining models) and T3.1.4 (fault
+    detection): a unit whose residual contradicts its own model's uncertainty
+    (model invalidation, :attr:`Diagnosis.invalidated`) is flagged for
+    re-identification.
+
+    Examples
+    --------
+    >>> from plantwise.models import ARX
+    >>> from plantwise.store import ModelStore
+    >>> store = ModelStore("sqlite://")
+    >>> store.put("tank2", ARX(a=[1, -0.9], b=[[0.1]]))
+    1
+    >>> flag_suspect(store, "tank2", "residual inconsistent with the model")
+    2
+    >>> is_suspect(store, "tank2")
+    True
     """
     model = store.get(name)
     if not isinstance(reason, str) or not reason:
@@ -175,6 +352,29 @@ def flag_suspect(store: object, name: str, reason: str) -> int:
 
 
 def is_suspect(store: object, name: str) -> bool:
-    """Whether the latest version of ``name`` is a suspect marker (:func:`flag_suspect`)."""
+    """Whether the latest version of ``name`` is a suspect marker (:func:`flag_suspect`).
+
+    Parameters
+    ----------
+    store : ModelStore
+        The model store (or any object with its ``versions``).
+    name : str
+        Stored model name.
+
+    Returns
+    -------
+    bool
+        True when the newest version's note starts with ``"SUSPECT:"``; storing
+        a re-identified model clears it.
+
+    Raises
+    ------
+    StoreError
+        ``name`` is not in the store.
+
+    Notes
+    -----
+    Seed Sec. 1, subtasks T3.1.1 and T3.1.4; see :func:`flag_suspect`.
+    """
     versions = store.versions(name)
     return bool(versions) and versions[-1].note.startswith(SUSPECT_PREFIX)

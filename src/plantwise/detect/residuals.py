@@ -30,11 +30,12 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from plantwise.errors import DataError, ModelError, NumericalError, StructureError
+from plantwise.errors import DataError, ModelError, StructureError
+from plantwise.linalg.kalman import kalman_gain
 from plantwise.models import StateSpace
 from plantwise.plant import Plant
 
-__all__ = ["ResidualGenerator", "unit_residuals", "plant_innovations", "kalman_predictor"]
+__all__ = ["ResidualGenerator", "unit_residuals", "plant_innovations"]
 
 
 @dataclass(frozen=True)
@@ -74,22 +75,55 @@ class ResidualGenerator:
 
     @property
     def n_states(self) -> int:
+        """Number of filter states (all groups)."""
         return self.F.shape[0]
 
     @property
     def n_residuals(self) -> int:
+        """Number of residual channels."""
         return len(self.residuals)
 
     def initial_state(self) -> np.ndarray:
+        """The filter state at start-up: zero, shape (n_states,)."""
         return np.zeros(self.n_states)
 
     def step(self, x: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One sample: residual ``r = H x + J s`` and the next state."""
+        """One sample: residual ``r = H x + J s`` and the next state.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n_states,)
+            Filter state before the sample.
+        s : ndarray, shape (n_signals,)
+            Measured signals of the sample, in :attr:`signals` order.
+
+        Returns
+        -------
+        x_next : ndarray, shape (n_states,)
+            Filter state after the sample.
+        r : ndarray, shape (n_residuals,)
+            Residuals of the sample (not whitened).
+        """
         r = self.H @ x + self.J @ s
         return self.F @ x + self.G @ s, r
 
     def run(self, s: np.ndarray, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals of a whole record ``s`` (N, n_s); returns ``(r, x_end)``."""
+        """Residuals of a whole record ``s`` (N, n_s); returns ``(r, x_end)``.
+
+        Parameters
+        ----------
+        s : ndarray, shape (N, n_signals)
+            Measured signals in :attr:`signals` order.
+        x0 : ndarray, shape (n_states,), optional
+            Initial filter state (default zero).
+
+        Returns
+        -------
+        r : ndarray, shape (N, n_residuals)
+            Residuals (not whitened).
+        x_end : ndarray, shape (n_states,)
+            Filter state after the last sample.
+        """
         x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float).copy()
         # Simulating the filter as one sparse model in time would be faster, but the
         # same arithmetic as :meth:`step` keeps batch and online results identical.
@@ -99,7 +133,19 @@ class ResidualGenerator:
         return out, x
 
     def stack(self, other: ResidualGenerator) -> ResidualGenerator:
-        """Both banks side by side on the union of their measured signals."""
+        """Both banks side by side on the union of their measured signals.
+
+        Parameters
+        ----------
+        other : ResidualGenerator
+            Another bank, e.g. :func:`plant_innovations` next to :func:`unit_residuals`.
+
+        Returns
+        -------
+        ResidualGenerator
+            Signals of ``self`` then the new ones of ``other``; residuals, groups
+            and covariance blocks of ``self`` then ``other``.
+        """
         signals = self.signals + tuple(n for n in other.signals if n not in self.signals)
         index = {n: k for k, n in enumerate(signals)}
 
@@ -118,38 +164,6 @@ class ResidualGenerator:
             np.concatenate([self.group_index, other.group_index + len(self.groups)]),
             cov, self.sources + other.sources,
         )
-
-
-def kalman_predictor(
-    A: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Steady-state one-step Kalman predictor gain and innovation covariance.
-
-    Solves ``P = A P A^T + Q - (A P C^T + S)(C P C^T + R)^-1 (A P C^T + S)^T``
-    (Anderson & Moore 1979, Sec. 5.5, correlated noise) and returns
-    ``K = (A P C^T + S) Sigma^-1`` and ``Sigma = C P C^T + R``.
-
-    Raises
-    ------
-    NumericalError
-        The Riccati equation has no stabilizing solution (an unobservable unstable mode).
-    """
-    n, p = A.shape[0], C.shape[0]
-    S = np.zeros((n, p)) if S is None else S
-    if n == 0:
-        return np.zeros((0, p)), R.copy()
-    try:
-        P = sla.solve_discrete_are(A.T, C.T, Q, R, s=S)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise NumericalError(
-            f"the Kalman filter Riccati equation has no stabilizing solution ({exc}); "
-            "check that every unstable mode is observable from the measured outputs, "
-            "or add process noise on it."
-        ) from None
-    sigma = C @ P @ C.T + R
-    sigma = (sigma + sigma.T) / 2
-    K = np.linalg.solve(sigma, (A @ P @ C.T + S).T).T
-    return K, sigma
 
 
 def _check_sensors(sensors: Mapping[str, float]) -> dict[str, float]:
@@ -178,7 +192,7 @@ def _filter_block(
     Q = Gw @ Sig @ Gw.T + (0.0 if Q_extra is None else Q_extra)
     R = Gv @ Sig @ Gv.T
     S = Gw @ Sig @ Gv.T
-    K, cov = kalman_predictor(A, C, Q, R, S)
+    K, cov = kalman_gain(A, C, Q, R, S)
     F = A - K @ C
     G = B @ Mu + K @ (My - D @ Mu)
     return F, G, -C, My - D @ Mu, cov
@@ -221,14 +235,38 @@ def unit_residuals(
     Raises
     ------
     StructureError
-        A requested unit reads an unmeasured signal or has no measured output.
+        A requested unit is switched off, reads an unmeasured signal or has no
+        measured output; or no unit can be monitored.
+    ModelError
+        The plant is continuous-time, or a ``predictors`` entry has the wrong shapes.
+    DataError
+        A sensor's standard deviation is not positive and finite.
+    NumericalError
+        A unit's Riccati equation has no stabilizing solution.
 
     Notes
     -----
-    Gertler (1998), Sec. 3.2, residuals from input-output models; the unit's inputs
+    Seed Sec. 2.1 (the interconnection L by signal names) and Sec. 1, subtask
+    T3.1.4 (fault detection in large-scale systems). Gertler (1998), Sec. 3.2,
+    residuals from input-output models; the unit's inputs
     are ``u_m = L_uw w_m + L_uy y_m`` with measured sources, so a fault outside the
     unit and its sensors cannot reach its residual. Noise covariances follow from the
     sensor noise as in the module notes.
+
+    Examples
+    --------
+    >>> from plantwise.models import StateSpace
+    >>> from plantwise.plant import Plant
+    >>> tank = StateSpace([[0.9]], [[0.1]], [[1.0]], input_names=["inflow"], output_names=["level"])
+    >>> plant = Plant("tanks", Ts=1.0)
+    >>> plant.add_input("feed")
+    >>> plant.add_submodel("tank1", tank)
+    >>> plant.add_submodel("tank2", tank)
+    >>> plant.connect("tank1.inflow", "feed")
+    >>> plant.connect("tank2.inflow", "tank1.level")
+    >>> generator = unit_residuals(plant, {"feed": 0.01, "tank1.level": 0.01, "tank2.level": 0.01})
+    >>> generator.residuals, generator.signals
+    (('tank1:level', 'tank2:level'), ('feed', 'tank1.level', 'tank2.level'))
     """
     if plant.Ts is None:
         raise ModelError("residual generation needs a discrete-time plant; build it with Ts (e.g. boiler_house(Ts=0.2)).")
@@ -334,15 +372,53 @@ def plant_innovations(
 
     Parameters
     ----------
-    plant, sensors
-        As in :func:`unit_residuals`; every external input must be measured.
-    process_noise : ndarray, optional
-        Extra state noise covariance of the global model.
+    plant : Plant
+        Discrete-time plant with identified submodels.
+    sensors : mapping of str to float
+        Measured signals and their sensor-noise standard deviations, as in
+        :func:`unit_residuals`; every external input must be measured, and at
+        least one submodel output (``"unit.signal"``).
+    process_noise : ndarray, shape (n_states, n_states), optional
+        Extra state noise covariance of the global model (states in
+        :meth:`Plant.global_model` order).
+
+    Returns
+    -------
+    ResidualGenerator
+        One group ``"plant"`` with a residual ``plant:unit.signal`` per measured
+        submodel output; every residual depends on every sensor.
+
+    Raises
+    ------
+    StructureError
+        An external input is not measured, a sensor is neither an external input
+        nor a submodel output, or no submodel output is measured.
+    NumericalError
+        The filter's Riccati equation has no stabilizing solution (an unstable
+        mode not observable from the measured outputs).
 
     Notes
     -----
-    Basseville & Nikiforov (1993), Sec. 3.2.4 (innovations of the Kalman filter as
-    the residual of a state-space model); Anderson & Moore (1979), Ch. 5.
+    Seed Sec. 2.1 (the plant-wide model from submodels and L) and Sec. 1,
+    subtask T3.1.4 (fault detection). Basseville & Nikiforov (1993), Sec. 3.2.4
+    (innovations of the Kalman filter as the residual of a state-space model);
+    Anderson & Moore (1979), Ch. 5. The filter is dense on the global model:
+    its cost grows with the cube of the plant's states.
+
+    Examples
+    --------
+    >>> from plantwise.models import StateSpace
+    >>> from plantwise.plant import Plant
+    >>> tank = StateSpace([[0.9]], [[0.1]], [[1.0]], input_names=["inflow"], output_names=["level"])
+    >>> plant = Plant("tanks", Ts=1.0)
+    >>> plant.add_input("feed")
+    >>> plant.add_submodel("tank1", tank)
+    >>> plant.add_submodel("tank2", tank)
+    >>> plant.connect("tank1.inflow", "feed")
+    >>> plant.connect("tank2.inflow", "tank1.level")
+    >>> innovations = plant_innovations(plant, {"feed": 0.01, "tank1.level": 0.01, "tank2.level": 0.01})
+    >>> innovations.residuals, innovations.covariance.shape
+    (('plant:tank1.level', 'plant:tank2.level'), (2, 2))
     """
     sensors = _check_sensors(sensors)
     missing = [w for w in plant.inputs if w not in sensors]

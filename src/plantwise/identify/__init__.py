@@ -1,8 +1,18 @@
-"""Estimators: least squares (ARX, FIR), subspace methods (MOESP, N4SID, CVA) and P4SID with prior information."""
+"""Estimators: least squares (ARX, FIR), subspace methods (MOESP, N4SID, CVA), P4SID with prior information,
+grey-box and cascade methods.
+
+Every estimator is called ``estimator(data, structure, *, <options>, execution=...)``, returns an
+:class:`Estimate` (or a documented subclass) made by :func:`make_estimate`, and is listed in
+:data:`ESTIMATORS` (:func:`get_estimator` looks one up by name).
+"""
 
 from plantwise.identify import priors
-from plantwise.identify.arx import arx, arx_regressor, fir, information_criteria
+from plantwise.identify.arx import arx, arx_regressor, fir
+from plantwise.identify.estimate import information_criteria, json_safe, make_estimate, state_space_figures
+from plantwise.identify.registry import ESTIMATORS, EstimatorSpec, OptionSpec, get_estimator, register_estimator
+from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.identify.cascade import (
+    CascadeEstimate,
     CascadeModel,
     cascade_criterion,
     cascade_form_residual,
@@ -15,11 +25,11 @@ from plantwise.identify.cascade import (
     is_cascade_form,
     refine_cascade,
 )
-from plantwise.identify.greybox import GreyBoxModel, GreyBoxResult, greyest
-from plantwise.identify.p4sid import MarkovPosterior, P4sidResult, markov_posterior, p4sid
+from plantwise.identify.greybox import GreyBoxEstimate, GreyBoxModel, greyest
+from plantwise.identify.p4sid import MarkovPosterior, P4sidEstimate, markov_posterior, p4sid
 from plantwise.identify.subspace import (
     InputEstimate,
-    SubspaceResult,
+    SubspaceEstimate,
     cva,
     input_regression,
     moesp,
@@ -29,10 +39,14 @@ from plantwise.identify.subspace import (
 )
 
 __all__ = [
-    "CascadeModel", "cascade_realization", "cascade_form_residual", "is_cascade_form", "cascade_method1",
-    "cascade_method2", "cascade_two_step", "cascade_simo", "cascade_hinf", "cascade_criterion", "refine_cascade",
-    "arx", "fir", "arx_regressor", "information_criteria",
-    "p4sid", "markov_posterior", "P4sidResult", "MarkovPosterior", "priors",
-    "subspace_id", "moesp", "n4sid", "cva", "select_order", "SubspaceResult", "input_regression", "InputEstimate",
-    "greyest", "GreyBoxModel", "GreyBoxResult",
+    "CascadeModel", "CascadeEstimate", "cascade_realization", "cascade_form_residual", "is_cascade_form",
+    "cascade_method1", "cascade_method2", "cascade_two_step", "cascade_simo", "cascade_hinf", "cascade_criterion",
+    "refine_cascade",
+    "ESTIMATORS", "get_estimator", "register_estimator", "EstimatorSpec", "OptionSpec",
+    "Estimate", "ParameterCovariance", "NoiseDescription", "make_estimate", "information_criteria", "json_safe",
+    "state_space_figures",
+    "arx", "fir", "arx_regressor",
+    "p4sid", "markov_posterior", "P4sidEstimate", "MarkovPosterior", "priors",
+    "subspace_id", "moesp", "n4sid", "cva", "select_order", "SubspaceEstimate", "input_regression", "InputEstimate",
+    "greyest", "GreyBoxModel", "GreyBoxEstimate",
 ]

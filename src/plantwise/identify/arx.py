@@ -4,23 +4,27 @@ For each output, the MISO model ``A(q) y = sum_j B_j(q) u_j(t - nk_j) + e`` is
 linear in theta, ``y(t) = phi(t)^T theta + e(t)``, so theta is the least-squares
 solution and, for white Gaussian e, theta_hat ~ N(theta, s^2 (Phi^T Phi)^-1)
 (Ljung 1999, Sec. 7.3 and 9.2; seed Sec. 2.2 for the normalized covariance P).
+Both estimators return an :class:`plantwise.models.Estimate` per output, made by
+:func:`plantwise.identify.make_estimate`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from scipy import linalg
 
 from plantwise.data import IOData, as_iodata
-from plantwise.errors import DataError, ExcitationError, InsufficientDataError
-from plantwise.models.polynomial import ARX, FIR, nrmse_fit
-from plantwise.models.provenance import Provenance
+from plantwise.errors import DataError, ExcitationError, InsufficientDataError, StructureError
+from plantwise.identify.estimate import make_estimate
+from plantwise.identify.registry import register_estimator
+from plantwise.models.estimate import Estimate, NoiseDescription
+from plantwise.models.polynomial import ARX, FIR
 from plantwise.validation import check_order, check_orders_per_input
 
-__all__ = ["arx", "fir", "arx_regressor", "information_criteria"]
+__all__ = ["arx", "fir", "arx_regressor"]
 
 _RCOND = 1e-10
 
@@ -62,25 +66,40 @@ def arx_regressor(
     return phi, y[t0:].copy()
 
 
-def information_criteria(loss: float, n_samples: int, n_params: int) -> tuple[float, float]:
-    """Akaike's FPE and raw AIC for a scalar output (Ljung 1999, Sec. 16.4).
+def _arx_orders(orders: Any, m: int) -> tuple[int, tuple[int, ...], tuple[int, ...]]:
+    """(na, nb, nk) from a tuple ``(na, nb[, nk])`` or a mapping ``{"na", "nb"[, "nk"]}``."""
+    if isinstance(orders, Mapping):
+        unknown = sorted(set(orders) - {"na", "nb", "nk"})
+        if unknown or not {"na", "nb"} <= set(orders):
+            raise StructureError(
+                f"ARX orders need the keys 'na' and 'nb' (and optionally 'nk'); got {sorted(orders)}."
+            )
+        na, nb, nk = orders["na"], orders["nb"], orders.get("nk", 1)
+    elif isinstance(orders, (tuple, list)) and len(orders) in (2, 3):
+        na, nb, nk = (*orders, 1) if len(orders) == 2 else orders
+    else:
+        raise StructureError(
+            f"ARX orders must be (na, nb, nk), (na, nb) or a mapping {{'na': .., 'nb': .., 'nk': ..}}; got {orders!r}."
+        )
+    return check_order(na, "na", 0), check_orders_per_input(nb, m, "nb", 0), check_orders_per_input(nk, m, "nk", 0)
 
-    ``FPE = V (1 + d/N) / (1 - d/N)`` and
-    ``AIC = N log V + 2 d + N (log(2 pi) + 1)``, as MATLAB's ``fpe`` and ``aic``.
-    """
-    ratio = n_params / n_samples
-    fpe = loss * (1 + ratio) / (1 - ratio) if ratio < 1 else float("inf")
-    aic = n_samples * np.log(loss) + 2 * n_params + n_samples * (np.log(2 * np.pi) + 1)
-    return float(fpe), float(aic)
+
+def _fir_orders(orders: Any, m: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(nb, nk) from ``nb`` or ``(nb, nk)``; nb may itself be one value per input."""
+    if isinstance(orders, tuple) and len(orders) == 2:
+        nb, nk = orders
+    else:
+        nb, nk = orders, 1
+    return check_orders_per_input(nb, m, "nb", 0), check_orders_per_input(nk, m, "nk", 0)
 
 
+@register_estimator("arx", structure="orders (na, nb, nk) or {'na', 'nb', 'nk'}")
 def arx(
     data: IOData | tuple[Any, Any],
-    na: int,
-    nb: int | Sequence[int],
-    nk: int | Sequence[int] = 1,
+    orders: tuple[Any, ...] | Mapping[str, Any],
+    *,
     output: str | int | None = None,
-) -> ARX | tuple[ARX, ...]:
+) -> Estimate | tuple[Estimate, ...]:
     """Estimate an ARX model by least squares, with the parameter covariance.
 
     Parameters
@@ -88,24 +107,27 @@ def arx(
     data : IOData or tuple (y, u)
         Estimation data; multi-experiment data are used together without
         regressors crossing experiment boundaries.
-    na : int
-        Order of A(q).
-    nb : int or sequence of int
-        Number of B coefficients per input.
-    nk : int or sequence of int, default 1
-        Delay per input in samples (0: direct feedthrough).
+    orders : tuple (na, nb, nk) or (na, nb), or mapping {"na", "nb", "nk"}
+        As MATLAB's ``arx(data, [na nb nk])``: the order na of A(q), the number of
+        B coefficients per input (an int or one per input) and the delay per input in
+        samples (default 1; 0 is direct feedthrough).
     output : str or int, optional
         Output to model. By default every output gets its own MISO model.
 
     Returns
     -------
-    ARX or tuple of ARX
-        One model per output (a single model when the data have one output or
-        ``output`` is given), carrying ``normalized_covariance`` P, the noise
-        variance s^2 = ||e||^2 / (N - d) and a :class:`Provenance`.
+    Estimate or tuple of Estimate
+        One estimate per output (a single one when the data have one output or
+        ``output`` is given). ``model`` is the :class:`plantwise.models.ARX`, carrying
+        the normalized covariance P and the noise variance s^2 = ||e||^2 / (N - d);
+        ``covariance`` is s^2 P with the model's ``parameter_names``; ``noise.covariance``
+        is s^2 (the noise model 1/A(q) is the model's own); ``provenance`` has the loss,
+        fit, FPE and AIC of the one-step residuals.
 
     Raises
     ------
+    StructureError
+        If ``orders`` is not of one of the forms above, or nb/nk have the wrong length.
     InsufficientDataError
         If there are not more equations than parameters.
     ExcitationError
@@ -117,56 +139,78 @@ def arx(
     -----
     The normal equations are never formed: theta = R^-1 Q^T y from the QR
     factorization of the stacked regressor, and P = R^-1 R^-T. Cost
-    O(N d^2) with d = na + sum(nb). See Ljung (1999), Sec. 7.3 and 9.2.
+    O(N d^2) with d = na + sum(nb). See Ljung (1999), Sec. 7.3 and 9.2;
+    seed Sec. 2.2 for the normalized covariance P that merging uses.
 
     Examples
     --------
     >>> import numpy as np
-    >>> from plantwise.data import IOData, as_iodata
+    >>> from plantwise.data import IOData
     >>> from plantwise.identify import arx
     >>> from plantwise.models import ARX
     >>> rng = np.random.default_rng(0)
     >>> u = rng.standard_normal(2000)
     >>> true = ARX(a=[1, -0.8], b=[[0.5]], nk=1)
     >>> y = true.simulate(u[:, None], e=0.1 * rng.standard_normal(2000))
-    >>> model = arx(IOData(y, u), na=1, nb=1, nk=1)
-    >>> np.round(model.parameters, 2)
+    >>> fit = arx(IOData(y, u), (1, 1, 1))
+    >>> np.round(fit.model.parameters, 2)
     array([-0.8,  0.5])
+    >>> fit.covariance.names
+    ('a1', 'b[u0]1')
     """
     data = as_iodata(data)
-    m = data.n_inputs
-    na = check_order(na, "na", 0)
-    nb_t = check_orders_per_input(nb, m, "nb", 0)
-    nk_t = check_orders_per_input(nk, m, "nk", 0)
-    if output is None:
-        outputs = list(range(data.n_outputs))
-    else:
-        outputs = [_output_index(data, output)]
-    models = tuple(_arx_miso(data, k, na, nb_t, nk_t) for k in outputs)
-    return models[0] if len(models) == 1 else models
+    na, nb, nk = _arx_orders(orders, data.n_inputs)
+    return _estimates("arx", data, na, nb, nk, output)
 
 
+@register_estimator("fir", structure="orders nb or (nb, nk)")
 def fir(
     data: IOData | tuple[Any, Any],
-    nb: int | Sequence[int],
-    nk: int | Sequence[int] = 1,
+    orders: int | Sequence[int] | tuple[Any, Any],
+    *,
     output: str | int | None = None,
-) -> FIR | tuple[FIR, ...]:
-    """Estimate an FIR model by least squares; :func:`arx` with ``na = 0``."""
-    models = arx(data, 0, nb, nk, output)
-    if isinstance(models, tuple):
-        return tuple(_as_fir(m) for m in models)
-    return _as_fir(models)
+) -> Estimate | tuple[Estimate, ...]:
+    """Estimate an FIR model by least squares: :func:`arx` with ``na = 0``.
+
+    Parameters
+    ----------
+    data : IOData or tuple (y, u)
+        Estimation data.
+    orders : int, list of int, or tuple (nb, nk)
+        Number of impulse-response coefficients (an int, or a list with one per input),
+        or a pair ``(nb, nk)`` with the delays as well (default 1). A tuple of two is
+        always ``(nb, nk)``; give per-input coefficient counts as a list.
+    output : str or int, optional
+        Output to model; every output by default.
+
+    Returns
+    -------
+    Estimate or tuple of Estimate
+        As for :func:`arx`, with a :class:`plantwise.models.FIR` model and method ``"fir"``.
+
+    Raises
+    ------
+    StructureError, InsufficientDataError, ExcitationError
+        As for :func:`arx`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = np.random.default_rng(1).standard_normal(500)
+    >>> y = np.r_[0.0, 0.5 * u[:-1]] + np.r_[0.0, 0.0, 0.2 * u[:-2]]
+    >>> np.round(fir((y, u), (2, 1)).model.parameters, 6)
+    array([0.5, 0.2])
+    """
+    data = as_iodata(data)
+    nb, nk = _fir_orders(orders, data.n_inputs)
+    return _estimates("fir", data, 0, nb, nk, output)
 
 
-def _as_fir(model: ARX) -> FIR:
-    prov = model.provenance
-    return FIR(
-        b=model.b, nk=model.nk, Ts=model.Ts, noise_variance=model.noise_variance,
-        covariance=model.normalized_covariance, input_names=model.input_names,
-        output_name=model.output_name,
-        provenance=Provenance(**{**prov.to_dict(), "method": "fir", "sources": ()}),
-    )
+def _estimates(method: str, data: IOData, na: int, nb: tuple[int, ...], nk: tuple[int, ...],
+               output: str | int | None) -> Estimate | tuple[Estimate, ...]:
+    outputs = list(range(data.n_outputs)) if output is None else [_output_index(data, output)]
+    estimates = tuple(_arx_miso(method, data, k, na, nb, nk) for k in outputs)
+    return estimates[0] if len(estimates) == 1 else estimates
 
 
 def _output_index(data: IOData, output: str | int) -> int:
@@ -181,8 +225,8 @@ def _output_index(data: IOData, output: str | int) -> int:
 
 
 def _arx_miso(
-    data: IOData, k: int, na: int, nb: tuple[int, ...], nk: tuple[int, ...]
-) -> ARX:
+    method: str, data: IOData, k: int, na: int, nb: tuple[int, ...], nk: tuple[int, ...]
+) -> Estimate:
     blocks = [arx_regressor(exp.y[:, k], exp.u, na, nb, nk) for exp in data.experiments]
     phi = np.vstack([b[0] for b in blocks])
     target = np.concatenate([b[1] for b in blocks])
@@ -200,26 +244,16 @@ def _arx_miso(
     r_inv = linalg.solve_triangular(r, np.eye(d))
     p_norm = r_inv @ r_inv.T
     residual = target - phi @ theta
-    ssr = float(residual @ residual)
-    loss = ssr / n_rows
-    fpe, aic = information_criteria(loss, n_rows, d)
-    provenance = Provenance(
-        method="arx",
-        options={"na": na, "nb": list(nb), "nk": list(nk), "output": data.output_names[k]},
-        data_fingerprint=data.fingerprint(),
-        n_samples=n_rows,
-        loss=loss,
-        fit_percent=nrmse_fit(target, phi @ theta),
-        fpe=fpe,
-        aic=aic,
-    )
-    polys_a = np.r_[1.0, theta[:na]]
+    s2 = float(residual @ residual) / (n_rows - d)
     splits = np.cumsum([na, *nb])
     polys_b = [theta[splits[j] : splits[j + 1]] for j in range(len(nb))]
-    return ARX(
-        a=polys_a, b=polys_b, nk=nk, Ts=data.Ts, noise_variance=ssr / (n_rows - d),
-        covariance=(p_norm + p_norm.T) / 2, input_names=data.input_names,
-        output_name=data.output_names[k], provenance=provenance,
+    common = {"nk": nk, "Ts": data.Ts, "noise_variance": s2, "covariance": (p_norm + p_norm.T) / 2,
+              "input_names": data.input_names, "output_names": [data.output_names[k]]}
+    model = FIR(b=polys_b, **common) if method == "fir" else ARX(a=np.r_[1.0, theta[:na]], b=polys_b, **common)
+    options = {"na": na, "nb": list(nb), "nk": list(nk), "output": data.output_names[k]}
+    return make_estimate(
+        method, options, data, model, n_params=d, residuals=[residual], targets=[target],
+        covariance=(model.covariance, model.parameter_names), noise=NoiseDescription(covariance=[[s2]]),
     )
 
 

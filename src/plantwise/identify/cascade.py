@@ -23,12 +23,17 @@ Methods (all start from PO-MOESP, :func:`plantwise.identify.moesp`):
   with balanced reduction of G2 to its expected order).
 - :func:`cascade_criterion`: the validation criterion V of seed eq. (9);
   :func:`refine_cascade`: structured output-error / prediction-error refinement (seed Sec. 2.9.2).
+
+Every method is registered (:data:`plantwise.identify.ESTIMATORS`), takes IOData or ``(y, u)``,
+its orders as one structure argument and ``horizon`` (the PO-MOESP block rows) as an option, and
+returns a :class:`CascadeEstimate` whose ``model`` is a :class:`CascadeModel`.
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -36,12 +41,17 @@ from scipy import linalg, optimize, signal
 
 from plantwise.data import IOData, as_iodata
 from plantwise.errors import ConvergenceError, DataError, ModelError, NumericalError, PlantwiseWarning, StructureError
+from plantwise.identify.estimate import make_estimate
+from plantwise.identify.registry import register_estimator
 from plantwise.identify.subspace import moesp
+from plantwise.linalg.regression import fixed_pair_regression
 from plantwise.models import Provenance, StateSpace
+from plantwise.models.estimate import Estimate, NoiseDescription
 from plantwise.validation import check_order
 
 __all__ = [
     "CascadeModel",
+    "CascadeEstimate",
     "cascade_realization",
     "cascade_form_residual",
     "is_cascade_form",
@@ -58,47 +68,174 @@ _FORM_TOL = 1e-10
 _FIT_TOL = 1e-6  # relative residual of noise-free-looking data above which "no cascade fits" is raised
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CascadeModel:
-    """An identified cascade y1 = G1 u, y2 = G2 G1 u.
+    """An identified cascade y1 = G1 u, y2 = G2 G1 u (seed Sec. 2.9).
 
     Attributes
     ----------
-    g1, g2 : StateSpace
-        The subsystems (SISO); G2's input is G1's output.
-    method : str
-        Which estimator produced them.
-    criterion : float
-        Value of the weighted output-error criterion (seed eq. (8)) on the estimation data,
-        normalized by the number of samples; NaN where not computed.
-    noise_variances : tuple of float
-        The weights (lambda1, lambda2) used.
-    transform : ndarray or None
-        Method 1: the similarity transform T (x_G3 = T [x2; x1]) of seed eq. (7).
+    g1 : StateSpace
+        G1 (SISO, input ``input_names[0]``, output ``output_names[0]``).
+    g2 : StateSpace or None
+        G2 (SISO, input ``output_names[0]``, output ``output_names[1]``); None for the
+        unstructured SIMO baseline (:func:`cascade_simo`), whose G2 exists only as the ratio of
+        its two responses.
+    system : StateSpace or None
+        The realization from u to (y1, y2) when it is not the cascade form of (g1, g2) (the
+        SIMO baseline); None otherwise.
+    input_names : tuple of str
+        The input u.
+    output_names : tuple of str
+        The outputs (y1, y2).
+    provenance : Provenance or None
+        How the cascade was estimated (also on ``g1`` and ``g2``).
     """
 
     g1: StateSpace
-    g2: StateSpace
-    method: str
-    criterion: float = float("nan")
-    noise_variances: tuple[float, float] = (1.0, 1.0)
-    transform: np.ndarray | None = field(default=None, repr=False)
+    g2: StateSpace | None
+    system: StateSpace | None = field(default=None, repr=False)
+    input_names: tuple[str, ...] = ("u",)
+    output_names: tuple[str, ...] = ("y1", "y2")
+    provenance: Provenance | None = None
+
+    def __post_init__(self) -> None:
+        for g, name in ((self.g1, "g1"), (self.g2, "g2")):
+            if (g is not None or name == "g1") and not (
+                    isinstance(g, StateSpace) and g.n_inputs == 1 and g.n_outputs == 1):
+                raise ModelError(f"{name} must be a single-input single-output StateSpace.")
+        if self.g2 is None and self.system is None:
+            raise ModelError("a cascade model needs g2, or the realization system from u to (y1, y2).")
+        if self.system is not None and (self.system.n_inputs, self.system.n_outputs) != (1, 2):
+            raise ModelError("system must have one input and two outputs (y1, y2).")
+        object.__setattr__(self, "input_names", tuple(str(n) for n in self.input_names))
+        object.__setattr__(self, "output_names", tuple(str(n) for n in self.output_names))
+        if len(self.input_names) != 1 or len(self.output_names) != 2 or len(set(self.output_names)) != 2:
+            raise ModelError(f"a cascade has one input and two distinct outputs; got inputs {self.input_names} "
+                             f"and outputs {self.output_names}.")
 
     @property
     def n1(self) -> int:
+        """Order of G1."""
         return self.g1.n_states
 
     @property
-    def n2(self) -> int:
-        return self.g2.n_states
+    def n2(self) -> int | None:
+        """Order of G2 (None for the SIMO baseline)."""
+        return None if self.g2 is None else self.g2.n_states
+
+    @property
+    def n_states(self) -> int:
+        """Order of the realization from u to (y1, y2)."""
+        return self.realization().n_states
+
+    @property
+    def n_inputs(self) -> int:
+        """One input."""
+        return 1
+
+    @property
+    def n_outputs(self) -> int:
+        """Two outputs (y1, y2)."""
+        return 2
+
+    @property
+    def Ts(self) -> float | None:
+        """Sample time in seconds."""
+        return self.g1.Ts
 
     def realization(self) -> StateSpace:
-        """The cascade-form realization (seed eq. (3)), outputs (y1, y2)."""
-        return cascade_realization(self.g1, self.g2)
+        """The realization from u to (y1, y2): cascade form (seed eq. (3)) or the SIMO system.
+
+        Returns
+        -------
+        StateSpace
+            With the cascade's signal names and provenance.
+        """
+        system = cascade_realization(self.g1, self.g2) if self.system is None else self.system
+        return system.with_names(input_names=self.input_names, output_names=self.output_names
+                                 ).with_provenance(self.provenance)
 
     def simulate(self, u: Any) -> np.ndarray:
-        """Noise-free outputs [y1, y2], shape (N, 2)."""
+        """Noise-free outputs [y1, y2] from zero initial state.
+
+        Parameters
+        ----------
+        u : array_like (N,) or (N, 1)
+            The input.
+
+        Returns
+        -------
+        ndarray, shape (N, 2)
+        """
         return self.realization().simulate(u)
+
+    def with_names(self, input_names: Sequence[str] | None = None,
+                   output_names: Sequence[str] | None = None) -> CascadeModel:
+        """The cascade with new signal names, passed on to G1 (u -> y1) and G2 (y1 -> y2).
+
+        Parameters
+        ----------
+        input_names : sequence of one str, optional
+            The input u; kept if left out.
+        output_names : sequence of two str, optional
+            The outputs (y1, y2); kept if left out.
+
+        Returns
+        -------
+        CascadeModel
+        """
+        u = tuple(self.input_names if input_names is None else input_names)
+        y = tuple(self.output_names if output_names is None else output_names)
+        if len(u) != 1 or len(y) != 2:
+            raise ModelError(f"a cascade has one input and two outputs; got {list(u)} and {list(y)}.")
+        g1 = self.g1.with_names(input_names=u, output_names=y[:1])
+        g2 = None if self.g2 is None else self.g2.with_names(input_names=y[:1], output_names=y[1:])
+        return replace(self, g1=g1, g2=g2, input_names=u, output_names=y)
+
+    def with_provenance(self, provenance: Provenance | None) -> CascadeModel:
+        """A copy that records ``provenance``, on G1, G2 and the realization alike.
+
+        Parameters
+        ----------
+        provenance : Provenance or None
+            How the cascade was estimated.
+
+        Returns
+        -------
+        CascadeModel
+        """
+        return replace(
+            self, g1=self.g1.with_provenance(provenance),
+            g2=None if self.g2 is None else self.g2.with_provenance(provenance),
+            system=None if self.system is None else self.system.with_provenance(provenance), provenance=provenance,
+        )
+
+
+@dataclass(frozen=True, eq=False, repr=False, kw_only=True)
+class CascadeEstimate(Estimate):
+    """A cascade estimate (seed Sec. 2.9): the :class:`~plantwise.models.Estimate` of a :class:`CascadeModel`.
+
+    ``model`` is the :class:`CascadeModel`; ``covariance`` is None (the subspace steps give no
+    parameter covariance); ``noise.covariance`` is the sample covariance of the output errors
+    (y1, y2) on the estimation data. The provenance's loss and fit are those of the output
+    (simulation) errors from zero initial state, the errors of criterion V (seed eq. (9)) on
+    the estimation data; FPE and AIC count ``2 (n1 + n2)`` transfer-function coefficients
+    (``3 n3`` for the SIMO baseline).
+
+    Attributes
+    ----------
+    criterion : float
+        Weighted output-error criterion (seed eq. (8)) on the estimation data, divided by the
+        number of samples; NaN where the method does not compute it.
+    noise_variances : tuple of float
+        The weights (lambda1, lambda2) of criterion (8).
+    transform : ndarray or None
+        Method 1: the similarity transform T of seed eq. (7) (x_G3 = T [x2; x1]).
+    """
+
+    criterion: float = float("nan")
+    noise_variances: tuple[float, float] = (1.0, 1.0)
+    transform: np.ndarray | None = None
 
 
 # ------------------------------------------------------------------ cascade form
@@ -107,6 +244,16 @@ def cascade_realization(g1: StateSpace, g2: StateSpace) -> StateSpace:
 
     States [x2; x1], outputs (y1, y2). With D1 = D2 = 0 this is exactly eq. (3); a non-zero D2
     adds D2 C1 to the x1 columns of the y2 row (the form check then reports it).
+
+    Parameters
+    ----------
+    g1, g2 : StateSpace
+        The SISO subsystems (G2's input is G1's output), with one sample time.
+
+    Returns
+    -------
+    StateSpace
+        One input, outputs ``("y1", "y2")``, states ``x2_k`` then ``x1_k``.
 
     Raises
     ------
@@ -132,9 +279,19 @@ def cascade_realization(g1: StateSpace, g2: StateSpace) -> StateSpace:
 def cascade_form_residual(model: StateSpace, n1: int) -> dict[str, float]:
     """How far a realization (outputs (y1, y2), states [x2; x1]) is from cascade form (seed eq. (3)).
 
-    Returns the largest absolute entry of each block that must vanish (``A21`` = A[x1, x2],
-    ``B2`` = B[x2], ``C12`` = C[y1, x2], ``C21`` = C[y2, x1]) and ``rank_A12``, the second
-    singular value of the coupling block A[x2, x1] relative to the first (B2 C1 has rank one).
+    Parameters
+    ----------
+    model : StateSpace
+        One input, outputs (y1, y2), states ordered [x2; x1].
+    n1 : int
+        Order of G1 (the last n1 states).
+
+    Returns
+    -------
+    dict of str to float
+        The largest absolute entry of each block that must vanish (``A21`` = A[x1, x2],
+        ``B2`` = B[x2], ``C12`` = C[y1, x2], ``C21`` = C[y2, x1]) and ``rank_A12``, the second
+        singular value of the coupling block A[x2, x1] relative to the first (B2 C1 has rank one).
     """
     if not isinstance(model, StateSpace) or model.n_inputs != 1 or model.n_outputs != 2:
         raise ModelError("the model must be a StateSpace with one input and two outputs (y1, y2).")
@@ -155,7 +312,21 @@ def cascade_form_residual(model: StateSpace, n1: int) -> dict[str, float]:
 
 
 def is_cascade_form(model: StateSpace, n1: int, tol: float = _FORM_TOL) -> bool:
-    """True if every zero block of seed eq. (3) is below ``tol`` (see :func:`cascade_form_residual`)."""
+    """True if every zero block of seed eq. (3) is below ``tol`` (see :func:`cascade_form_residual`).
+
+    Parameters
+    ----------
+    model : StateSpace
+        One input, outputs (y1, y2), states ordered [x2; x1].
+    n1 : int
+        Order of G1.
+    tol : float, default 1e-10
+        Largest admissible entry of the zero blocks (and rank-one residual).
+
+    Returns
+    -------
+    bool
+    """
     return max(cascade_form_residual(model, n1).values()) <= tol
 
 
@@ -172,7 +343,14 @@ def _check_data(data: Any) -> IOData:
     return data
 
 
-def _check_orders(n1: int, n3: int) -> tuple[int, int, int]:
+def _pair(orders: Any, names: str) -> tuple[Any, Any]:
+    if not isinstance(orders, (tuple, list)) or len(orders) != 2:
+        raise StructureError(f"orders must be a pair ({names}); got {orders!r}.")
+    return orders[0], orders[1]
+
+
+def _check_orders(orders: Any) -> tuple[int, int, int]:
+    n1, n3 = _pair(orders, "n1, n3")
     n1 = check_order(n1, "n1", 1)
     n3 = check_order(n3, "n3", 2)
     if n3 <= n1:
@@ -188,7 +366,7 @@ def _siso(data: IOData, k: int) -> IOData:
 
 
 def _fit(data: IOData, order: int, horizon: int) -> StateSpace:
-    return moesp(data, order, horizon, method="hankel", feedthrough=False, stochastic=False).model
+    return moesp(data, order, horizon=horizon, method="hankel", feedthrough=False, stochastic=False).model
 
 
 def _variances(data: IOData, g1: StateSpace, g3: StateSpace) -> tuple[float, float]:
@@ -211,35 +389,35 @@ def _linear_b1(A: np.ndarray, C: np.ndarray, n1: int, data: IOData, lam: tuple[f
                ) -> tuple[np.ndarray, np.ndarray]:
     """B1 (and the initial state) minimizing criterion (8) for a cascade (A, C): linear least squares.
 
+    The one B/D/x0 regression (:func:`plantwise.linalg.regression.fixed_pair_regression`) with
+    the x2 rows of B fixed at zero, no feedthrough and the outputs weighted by 1/sqrt(lambda).
     Returns (B1, weighted residual vector).
     """
-    n = A.shape[0]
-    n2 = n - n1
-    N = data.n_samples
-    cols = []
-    for r in range(n1):
-        b = np.zeros((n, 1))
-        b[n2 + r] = 1.0
-        cols.append(StateSpace(A, b, C, Ts=1.0).simulate(data.u))
-    free = StateSpace(A, np.zeros((n, 1)), C, Ts=1.0)
-    zero = np.zeros((N, 1))
-    cols.extend(free.simulate(zero, x0=np.eye(n)[k]) for k in range(n))
-    w = 1.0 / np.sqrt(np.asarray(lam))
-    phi = np.stack(cols, axis=2) * w[None, :, None]
-    target = data.y * w[None, :]
-    theta = linalg.lstsq(phi.reshape(-1, phi.shape[2]), target.reshape(-1))[0]
-    return theta[:n1].reshape(n1, 1), (target - phi @ theta).reshape(-1)
+    n2 = A.shape[0] - n1
+    fit = fixed_pair_regression(A, C, [(data.u, data.y)], feedthrough=False, free_rows=range(n2, A.shape[0]),
+                                output_weights=1.0 / np.sqrt(np.asarray(lam)))
+    return fit.B[n2:], fit.criterion
 
 
-def _models(A: np.ndarray, C: np.ndarray, B1: np.ndarray, n1: int, Ts: float, method: str,
-            options: dict[str, Any]) -> tuple[StateSpace, StateSpace]:
+def _subsystems(A: np.ndarray, C: np.ndarray, B1: np.ndarray, n1: int, Ts: float) -> tuple[StateSpace, StateSpace]:
     n2 = A.shape[0] - n1
     c1 = C[0:1, n2:]
     b2 = A[:n2, n2:] @ linalg.pinv(c1)
-    prov = Provenance(method=method, options=options)
-    g1 = StateSpace(A[n2:, n2:], B1, c1, Ts=Ts, input_names=["u"], output_names=["y1"], provenance=prov)
-    g2 = StateSpace(A[:n2, :n2], b2, C[1:2, :n2], Ts=Ts, input_names=["y1"], output_names=["y2"], provenance=prov)
-    return g1, g2
+    return StateSpace(A[n2:, n2:], B1, c1, Ts=Ts), StateSpace(A[:n2, :n2], b2, C[1:2, :n2], Ts=Ts)
+
+
+def _estimate(method: str, options: dict[str, Any], data: IOData, model: CascadeModel, *, n_params: int,
+              criterion: float = float("nan"), noise_variances: tuple[float, float] = (1.0, 1.0),
+              transform: np.ndarray | None = None) -> CascadeEstimate:
+    """The estimate of a cascade method: provenance from the output errors on the estimation data."""
+    model = model.with_names(input_names=data.input_names, output_names=data.output_names)
+    errors = data.y - model.simulate(data.u)
+    return make_estimate(
+        method, options, data, model, n_params=n_params, residuals=[errors], targets=[data.y],
+        noise=NoiseDescription(covariance=errors.T @ errors / errors.shape[0]),
+        diagnostics={"covariance": "none: the subspace steps of the cascade methods give no parameter covariance"},
+        cls=CascadeEstimate, criterion=criterion, noise_variances=noise_variances, transform=transform,
+    )
 
 
 def _eigen_split(A3: np.ndarray, A1: np.ndarray) -> np.ndarray:
@@ -316,27 +494,27 @@ def _method1_cascade(A3: np.ndarray, C3: np.ndarray, T: np.ndarray, n1: int, alp
     return A, C
 
 
+@register_estimator("cascade_method1", structure="orders (n1, n3): the orders of G1 and of G3 = G2 G1")
 def cascade_method1(
-    data: Any,
-    n1: int,
-    n3: int,
-    horizon: int = 10,
+    data: IOData | tuple[Any, Any],
+    orders: tuple[int, int],
     *,
+    horizon: int = 10,
     noise_variances: Any = None,
     n_starts: int = 20,
     rng: np.random.Generator | int | None = 0,
     refine: bool = False,
-) -> CascadeModel:
+) -> CascadeEstimate:
     """Indirect method (seed Sec. 2.9.4, Method 1): transform G3 to cascade form.
 
     Parameters
     ----------
     data : IOData or (y, u)
         One input u, outputs (y1, y2).
-    n1, n3 : int
-        Orders of G1 and of G3 = G2 G1; n2 = n3 - n1 >= 1.
-    horizon : int
-        PO-MOESP horizon for G1 and G3.
+    orders : (int, int)
+        ``(n1, n3)``: the orders of G1 and of G3 = G2 G1; n2 = n3 - n1 >= 1.
+    horizon : int, default 10
+        PO-MOESP horizon (block rows) for G1 and G3.
     noise_variances : (lambda1, lambda2), optional
         Weights of criterion (8); by default the residual variances of the two subspace fits.
     n_starts : int
@@ -350,8 +528,9 @@ def cascade_method1(
 
     Returns
     -------
-    CascadeModel
-        With ``transform`` T of eq. (7) (x_G3 = T [x2; x1]).
+    CascadeEstimate
+        Its ``model`` the :class:`CascadeModel`, its ``transform`` T of eq. (7)
+        (x_G3 = T [x2; x1]), ``criterion`` the value of (8) per sample.
 
     Raises
     ------
@@ -378,7 +557,7 @@ def cascade_method1(
     Step 3: A2, C2 from the blocks of T^-1 A3 T and C3 T.
     """
     data = _check_data(data)
-    n1, n3, n2 = _check_orders(n1, n3)
+    n1, n3, n2 = _check_orders(orders)
     n_starts = check_order(n_starts, "n_starts", 1)
     g1_hat = _fit(_siso(data, 0), n1, horizon)
     g3_hat = _fit(_siso(data, 1), n3, horizon)
@@ -444,9 +623,11 @@ def cascade_method1(
     B1, r = _linear_b1(A, C, n1, data, lam)
     crit = float(np.sum(r**2) / data.n_samples)
     _check_fit(crit, data, g1_hat, g3_hat, lam)
-    g1, g2 = _models(A, C, B1, n1, data.Ts, "cascade_method1", {"n1": n1, "n3": n3, "horizon": horizon})
-    model = CascadeModel(g1, g2, "method1", crit, lam, T)
-    return refine_cascade(model, data, noise_variances=lam) if refine else model
+    options = {"orders": [n1, n3], "horizon": horizon, "noise_variances": noise_variances, "n_starts": n_starts,
+               "rng": rng, "refine": False}
+    estimate = _estimate("cascade_method1", options, data, CascadeModel(*_subsystems(A, C, B1, n1, data.Ts)),
+                         n_params=2 * n3, criterion=crit, noise_variances=lam, transform=T)
+    return refine_cascade(estimate, data, noise_variances=lam) if refine else estimate
 
 
 def _check_fit(crit: float, data: IOData, g1: StateSpace, g3: StateSpace, lam: tuple[float, float]) -> None:
@@ -467,19 +648,19 @@ def _simo_observability(data: IOData, order: int, horizon: int) -> np.ndarray:
     """PO-MOESP estimate of the extended observability matrix Gamma (rows: time blocks of (y1, y2))."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)  # an unstable SIMO A is judged by the caller
-        result = moesp(data, order, horizon, method="hankel", stochastic=False, input_estimate="moesp")
+        result = moesp(data, order, horizon=horizon, method="hankel", stochastic=False, input_estimate="moesp")
     return result.observability
 
 
+@register_estimator("cascade_method2", structure="orders (n1, n3): the orders of G1 and of G3 = G2 G1, n3 = n1 + 1")
 def cascade_method2(
-    data: Any,
-    n1: int = 1,
-    n3: int = 2,
-    horizon: int = 10,
+    data: IOData | tuple[Any, Any],
+    orders: tuple[int, int],
     *,
+    horizon: int = 10,
     noise_variances: Any = None,
     refine: bool = False,
-) -> CascadeModel:
+) -> CascadeEstimate:
     """Direct method (seed Sec. 2.9.4, Method 2): least squares on the SIMO observability matrix.
 
     Applies to a first-order second subsystem, n2 = n3 - n1 = 1 (the seed's case n1 = n2 = 1, and
@@ -489,14 +670,20 @@ def cascade_method2(
     ----------
     data : IOData or (y, u)
         One input u, outputs (y1, y2).
-    n1, n3 : int
-        Orders of G1 and of the SIMO system; n3 - n1 must be 1.
-    horizon : int
-        PO-MOESP horizon r of the extended observability matrix.
+    orders : (int, int)
+        ``(n1, n3)``: the orders of G1 and of the SIMO system; n3 - n1 must be 1 (the seed's
+        case is ``(1, 2)``).
+    horizon : int, default 10
+        PO-MOESP horizon r (block rows) of the extended observability matrix.
     noise_variances : (lambda1, lambda2), optional
         Weights of the B1 regression; by default the SIMO fit's residual variances.
     refine : bool
         Refine with :func:`refine_cascade`.
+
+    Returns
+    -------
+    CascadeEstimate
+        Its ``model`` the :class:`CascadeModel`, ``criterion`` the value of (8) per sample.
 
     Raises
     ------
@@ -516,7 +703,7 @@ def cascade_method2(
     Step 5: B2 = chi' C1^+, C2 = eta_{1,2}; B1 (and the initial state) by linear regression.
     """
     data = _check_data(data)
-    n1, n3, n2 = _check_orders(n1, n3)
+    n1, n3, n2 = _check_orders(orders)
     if n2 != 1:
         raise StructureError(
             f"Method 2 (direct) applies only to a first-order second subsystem (n2 = n3 - n1 = 1, seed "
@@ -541,43 +728,101 @@ def cascade_method2(
     e = data.y - simo.simulate(data.u)
     lam = _weights(noise_variances, tuple(float(v) for v in np.maximum(np.mean(e**2, axis=0), 1e-300)))
     B1, r = _linear_b1(A, C, n1, data, lam)
-    g1, g2 = _models(A, C, B1, n1, data.Ts, "cascade_method2", {"n1": n1, "n3": n3, "horizon": horizon})
-    model = CascadeModel(g1, g2, "method2", float(np.sum(r**2) / data.n_samples), lam)
-    return refine_cascade(model, data, noise_variances=lam) if refine else model
+    options = {"orders": [n1, n3], "horizon": horizon, "noise_variances": noise_variances, "refine": False}
+    estimate = _estimate("cascade_method2", options, data, CascadeModel(*_subsystems(A, C, B1, n1, data.Ts)),
+                         n_params=2 * n3, criterion=float(np.sum(r**2) / data.n_samples), noise_variances=lam)
+    return refine_cascade(estimate, data, noise_variances=lam) if refine else estimate
 
 
 # ------------------------------------------------------------------ baselines
-def cascade_two_step(data: Any, n1: int, n2: int, horizon: int = 10, *, u2: str = "filtered") -> CascadeModel:
+@register_estimator("cascade_two_step", structure="orders (n1, n2): the orders of G1 and of G2")
+def cascade_two_step(
+    data: IOData | tuple[Any, Any],
+    orders: tuple[int, int],
+    *,
+    horizon: int = 10,
+    u2: str = "filtered",
+) -> CascadeEstimate:
     """Two-step baseline (seed Sec. 2.9.2): G1 from (u, y1), then G2 from (u2_hat, y2).
 
-    ``u2="filtered"``: u2_hat = G1_hat u; ``u2="output"``: u2_hat = y1 (errors-in-variables: biased
-    when lambda1 is not small).
+    Parameters
+    ----------
+    data : IOData or (y, u)
+        One input u, outputs (y1, y2).
+    orders : (int, int)
+        ``(n1, n2)``: the orders of G1 and of G2.
+    horizon : int, default 10
+        PO-MOESP horizon (block rows) of both fits.
+    u2 : {"filtered", "output"}, default "filtered"
+        G2's input: ``"filtered"`` u2_hat = G1_hat u; ``"output"`` u2_hat = y1
+        (errors-in-variables: biased when lambda1 is not small).
+
+    Returns
+    -------
+    CascadeEstimate
+        Its ``model`` the :class:`CascadeModel` (criterion (8) not computed).
     """
     data = _check_data(data)
+    n1, n2 = _pair(orders, "n1, n2")
     n1, n2 = check_order(n1, "n1", 1), check_order(n2, "n2", 1)
     if u2 not in ("filtered", "output"):
         raise ModelError(f"u2 must be 'filtered' or 'output'; got {u2!r}.")
     g1 = _fit(_siso(data, 0), n1, horizon)
     x = g1.simulate(data.u) if u2 == "filtered" else data.y[:, [0]]
     g2 = _fit(IOData(data.y[:, [1]], x, Ts=data.Ts, allow_constant=True), n2, horizon)
-    g1 = g1.with_names(input_names=["u"], output_names=["y1"])
-    g2 = g2.with_names(input_names=["y1"], output_names=["y2"])
-    return CascadeModel(g1, g2, f"two_step_{u2}")
+    options = {"orders": [n1, n2], "horizon": horizon, "u2": u2}
+    return _estimate("cascade_two_step", options, data, CascadeModel(g1, g2), n_params=2 * (n1 + n2))
 
 
-def cascade_simo(data: Any, n3: int, horizon: int = 10) -> StateSpace:
-    """SIMO PO-MOESP of order n3 from u to (y1, y2), without the cascade structure (baseline)."""
+@register_estimator("cascade_simo", structure="order n3 of the SIMO system from u to (y1, y2)")
+def cascade_simo(data: IOData | tuple[Any, Any], n3: int, *, horizon: int = 10) -> CascadeEstimate:
+    """SIMO PO-MOESP of order n3 from u to (y1, y2), without the cascade structure (baseline).
+
+    Parameters
+    ----------
+    data : IOData or (y, u)
+        One input u, outputs (y1, y2).
+    n3 : int
+        Order of the SIMO system.
+    horizon : int, default 10
+        PO-MOESP horizon (block rows).
+
+    Returns
+    -------
+    CascadeEstimate
+        Its ``model`` a :class:`CascadeModel` whose ``system`` is the SIMO model, ``g1`` its
+        y1 row (order n3) and ``g2`` None (G2 is only the ratio of the two responses).
+    """
     data = _check_data(data)
-    return _fit(data, check_order(n3, "n3", 1), horizon)
+    n3 = check_order(n3, "n3", 1)
+    simo = _fit(data, n3, horizon)
+    A, B, C, D = (np.asarray(M) for M in (simo.A, simo.B, simo.C, simo.D))
+    model = CascadeModel(StateSpace(A, B, C[:1], D[:1], Ts=data.Ts), None, system=simo)
+    return _estimate("cascade_simo", {"n3": n3, "horizon": horizon}, data, model, n_params=3 * n3)
 
 
-def cascade_hinf(data: Any, n1: int, n3: int, horizon: int = 10) -> CascadeModel:
+@register_estimator("cascade_hinf", structure="orders (n1, n3): the orders of G1 and of G3 = G2 G1")
+def cascade_hinf(data: IOData | tuple[Any, Any], orders: tuple[int, int], *, horizon: int = 10) -> CascadeEstimate:
     """H-infinity model matching (seed eq. (2), ref. [34]) with balanced reduction of G2 to n3 - n1.
 
     G2_hat = arg inf_{Q in RH_inf} ||G3_hat - Q G1_hat||_inf. When G1_hat has all its (finite) zeros
     strictly inside the unit circle and G3_hat's relative degree is at least G1_hat's, Q = G3_hat
     G1_hat^-1 is stable and proper and attains the infimum 0; its order is n3 + (number of zeros of
     G1_hat) (the seed: "typically n1 + n3"). It is then reduced to n2 = n3 - n1 by balanced truncation.
+
+    Parameters
+    ----------
+    data : IOData or (y, u)
+        One input u, outputs (y1, y2).
+    orders : (int, int)
+        ``(n1, n3)``: the orders of G1 and of G3 = G2 G1.
+    horizon : int, default 10
+        PO-MOESP horizon (block rows) of the fits of G1 and G3.
+
+    Returns
+    -------
+    CascadeEstimate
+        Its ``model`` the :class:`CascadeModel` (criterion (8) not computed).
 
     Raises
     ------
@@ -588,7 +833,7 @@ def cascade_hinf(data: Any, n1: int, n3: int, horizon: int = 10) -> CascadeModel
     from plantwise.reduce import balanced_truncation
 
     data = _check_data(data)
-    n1, n3, n2 = _check_orders(n1, n3)
+    n1, n3, n2 = _check_orders(orders)
     g1 = _fit(_siso(data, 0), n1, horizon)
     g3 = _fit(_siso(data, 1), n3, horizon)
     with warnings.catch_warnings():
@@ -609,44 +854,76 @@ def cascade_hinf(data: Any, n1: int, n3: int, horizon: int = 10) -> CascadeModel
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", signal.BadCoefficients)
         q = StateSpace(*signal.tf2ss(num_q, den_q), Ts=data.Ts)
-    g2 = balanced_truncation(q, n2).model.with_names(input_names=["y1"], output_names=["y2"])
-    return CascadeModel(g1.with_names(input_names=["u"], output_names=["y1"]), g2, "hinf")
+    g2 = balanced_truncation(q, n2).model
+    return _estimate("cascade_hinf", {"orders": [n1, n3], "horizon": horizon}, data, CascadeModel(g1, g2),
+                     n_params=2 * n3)
 
 
 # ------------------------------------------------------------------ validation and refinement
-def cascade_criterion(model: CascadeModel | StateSpace, data: Any) -> float:
+def cascade_criterion(model: CascadeEstimate | CascadeModel | StateSpace, data: Any) -> float:
     """Prediction error V of seed eq. (9) on (validation) data, from zero initial state.
 
-    V = (1/N) sum_t (y1 - G1 u)^2 + (y2 - G1 G2 u)^2; ``model`` is a :class:`CascadeModel` or any
-    StateSpace with one input and outputs (y1, y2) (e.g. :func:`cascade_simo`).
+    Parameters
+    ----------
+    model : CascadeEstimate, CascadeModel or StateSpace
+        A cascade estimate or model, or any StateSpace with one input and outputs (y1, y2).
+    data : IOData or (y, u)
+        One input u, outputs (y1, y2).
+
+    Returns
+    -------
+    float
+        V = (1/N) sum_t (y1 - G1 u)^2 + (y2 - G2 G1 u)^2.
     """
     data = _check_data(data)
-    if isinstance(model, CascadeModel):
-        y = model.simulate(data.u)
-    elif isinstance(model, StateSpace) and model.n_inputs == 1 and model.n_outputs == 2:
-        y = model.simulate(data.u)
-    else:
-        raise ModelError("model must be a CascadeModel or a StateSpace with one input and two outputs (y1, y2).")
-    return float(np.sum((data.y - y) ** 2) / data.n_samples)
+    if isinstance(model, CascadeEstimate):
+        model = model.model
+    if not (isinstance(model, CascadeModel)
+            or (isinstance(model, StateSpace) and model.n_inputs == 1 and model.n_outputs == 2)):
+        raise ModelError("model must be a cascade estimate or model, or a StateSpace with one input and two "
+                         "outputs (y1, y2).")
+    return float(np.sum((data.y - model.simulate(data.u)) ** 2) / data.n_samples)
 
 
-def refine_cascade(model: CascadeModel, data: Any, *, noise_variances: Any = None, max_nfev: int = 200
-                   ) -> CascadeModel:
-    """Structured prediction-error refinement (seed Sec. 2.9.2), started from ``model``.
+def refine_cascade(estimate: CascadeEstimate, data: Any, *, noise_variances: Any = None, max_nfev: int = 200
+                   ) -> CascadeEstimate:
+    """Structured prediction-error refinement (seed Sec. 2.9.2), started from ``estimate``.
 
     Minimizes criterion (8), sum (y1 - G1 u)^2 / lambda1 + (y2 - G2 G1 u)^2 / lambda2, over A1, B1,
     A2, B2, C2 (C1 fixed, D = 0) by Levenberg-Marquardt. With white Gaussian e1, e2 of known
     variances this output-error criterion is the negative log-likelihood, so the minimizer is the
     (statistically optimal) structured ML/PEM estimate.
 
+    Parameters
+    ----------
+    estimate : CascadeEstimate
+        A structured start (any cascade method but the SIMO baseline).
+    data : IOData or (y, u)
+        The estimation data.
+    noise_variances : (lambda1, lambda2), optional
+        Weights of (8); by default the start's.
+    max_nfev : int, default 200
+        Evaluations per parameter of the Levenberg-Marquardt search.
+
+    Returns
+    -------
+    CascadeEstimate
+        The start's method, with ``refine=True`` and the weights in its options; the start is
+        kept where the search does not improve it.
+
     Raises
     ------
+    ModelError
+        ``estimate`` is not a structured cascade estimate.
     ConvergenceError
-        The optimizer fails (the start is kept only if it is not worse).
+        The optimizer fails.
     """
+    if not isinstance(estimate, CascadeEstimate) or estimate.model.g2 is None:
+        raise ModelError("refine_cascade takes a structured CascadeEstimate (from cascade_method1, cascade_method2, "
+                         "cascade_two_step or cascade_hinf); the SIMO baseline has no G2 to refine.")
     data = _check_data(data)
-    lam = _weights(noise_variances, model.noise_variances)
-    g1, g2 = model.g1, model.g2
+    lam = _weights(noise_variances, estimate.noise_variances)
+    g1, g2 = estimate.model.g1, estimate.model.g2
     A1, B1, C1 = (np.asarray(M, dtype=float) for M in (g1.A, g1.B, g1.C))
     A2, B2, C2 = (np.asarray(M, dtype=float) for M in (g2.A, g2.B, g2.C))
     n1, n2 = A1.shape[0], A2.shape[0]
@@ -655,10 +932,8 @@ def refine_cascade(model: CascadeModel, data: Any, *, noise_variances: Any = Non
 
     def unpack(p: np.ndarray) -> tuple[StateSpace, StateSpace]:
         a1, b1, a2, b2, c2 = np.split(p, np.cumsum(sizes)[:-1])
-        return (StateSpace(a1.reshape(n1, n1), b1.reshape(n1, 1), C1, Ts=data.Ts, input_names=["u"],
-                           output_names=["y1"]),
-                StateSpace(a2.reshape(n2, n2), b2.reshape(n2, 1), c2.reshape(1, n2), Ts=data.Ts,
-                           input_names=["y1"], output_names=["y2"]))
+        return (StateSpace(a1.reshape(n1, n1), b1.reshape(n1, 1), C1, Ts=data.Ts),
+                StateSpace(a2.reshape(n2, n2), b2.reshape(n2, 1), c2.reshape(1, n2), Ts=data.Ts))
 
     def residual(p: np.ndarray) -> np.ndarray:
         h1, h2 = unpack(p)
@@ -672,6 +947,9 @@ def refine_cascade(model: CascadeModel, data: Any, *, noise_variances: Any = Non
     except (ValueError, linalg.LinAlgError) as exc:
         raise ConvergenceError(f"the structured PEM refinement failed ({exc}); use the subspace estimate.") from exc
     p = res.x if np.sum(res.fun**2) <= np.sum(residual(p0) ** 2) else p0
-    h1, h2 = unpack(p)
     crit = float(np.sum(residual(p) ** 2) / data.n_samples)
-    return CascadeModel(h1, h2, model.method + "+pem", crit, lam, model.transform)
+    options = {**estimate.provenance.options, "refine": True, "noise_variances": list(lam),
+               "refine_max_nfev": max_nfev}
+    return _estimate(estimate.provenance.method, options, data, CascadeModel(*unpack(p)),
+                     n_params=2 * (n1 + n2), criterion=crit,
+                     noise_variances=lam, transform=estimate.transform)

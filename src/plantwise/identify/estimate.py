@@ -14,11 +14,15 @@ from typing import Any
 
 import numpy as np
 
+from plantwise.data import IOData
+from plantwise.data.sources import as_chunk_source
 from plantwise.errors import ModelError
+from plantwise.linalg import as_execution
+from plantwise.linalg.kalman import innovations
 from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.models.provenance import Provenance
 
-__all__ = ["make_estimate", "information_criteria", "json_safe"]
+__all__ = ["make_estimate", "information_criteria", "json_safe", "state_space_figures"]
 
 
 def information_criteria(loss: float, n_samples: int, n_params: int, n_outputs: int = 1) -> tuple[float, float]:
@@ -57,8 +61,17 @@ def information_criteria(loss: float, n_samples: int, n_params: int, n_outputs: 
 def json_safe(value: Any) -> Any:
     """``value`` with arrays, tuples and NumPy scalars turned into JSON-safe lists and numbers.
 
-    Objects with a ``describe()`` method (priors) are replaced by its result; any other object
-    by its ``repr``, so that provenance never holds a live object.
+    Parameters
+    ----------
+    value : object
+        Options of an estimator (mappings, sequences, arrays, numbers, priors, ...).
+
+    Returns
+    -------
+    object
+        The same structure of dicts, lists, numbers, strings and None. Objects with a
+        ``describe()`` method (priors) are replaced by its result; any other object by its
+        ``repr``, so that provenance never holds a live object.
     """
     if isinstance(value, Mapping):
         return {str(k): json_safe(v) for k, v in value.items()}
@@ -73,6 +86,60 @@ def json_safe(value: Any) -> Any:
     if hasattr(value, "describe"):
         return json_safe(value.describe())
     return repr(value)
+
+
+def state_space_figures(data: Any, model: Any, K: Any = None, execution: Any = None) -> dict[str, Any]:
+    """The residual figures of a state-space estimate, as keywords for :func:`make_estimate`.
+
+    The residuals are the one-step prediction errors of the Kalman predictor
+    ``x+ = (A - K C) x + (B - K D) u + K y`` (Ljung 1999, Sec. 4.3), or the simulation errors
+    ``y - G u`` without K, from a zero state at the start of every experiment.
+
+    Parameters
+    ----------
+    data : IOData or chunk source
+        The estimation data.
+    model : StateSpace
+        The estimated deterministic part (A, B, C, D).
+    K : ndarray (n, l), optional
+        Kalman gain; None gives the simulation errors.
+    execution : Execution, optional
+        Chunk size and progress bar for a chunk source.
+
+    Returns
+    -------
+    dict
+        In memory: ``residuals`` and ``targets`` per experiment. For a chunk source: ``n_samples``,
+        ``loss``, ``fit_percent`` and ``n_outputs`` from one more serial pass over it, running the
+        predictor chunk by chunk (its state carried over) and accumulating ``E^T E`` and the
+        outputs' mean and centred sum of squares (the pairwise update of Chan, Golub & LeVeque
+        1983), so the figures equal the in-memory ones up to rounding.
+    """
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (model.A, model.B, model.C, model.D))
+    K = np.zeros((A.shape[0], C.shape[0])) if K is None else np.asarray(K, dtype=float)
+    if isinstance(data, IOData):
+        experiments = data.experiments
+        return {"residuals": [innovations(A, B, C, D, K, exp.u, exp.y)[0] for exp in experiments],
+                "targets": [exp.y for exp in experiments]}
+    execution = as_execution(execution)
+    source = as_chunk_source(data, execution.chunk_size, progress=execution.progress)
+    l = C.shape[0]
+    gram = np.zeros((l, l))
+    count, mean, m2 = 0, np.zeros(l), np.zeros(l)
+    for exp in source.experiments:
+        x = None
+        for u, y in exp.chunks(source.chunk_size):
+            e, x = innovations(A, B, C, D, K, u, y, x)
+            gram += e.T @ e
+            k, chunk_mean = y.shape[0], y.mean(axis=0)
+            delta, total = chunk_mean - mean, count + k
+            m2 += ((y - chunk_mean) ** 2).sum(axis=0) + delta**2 * count * k / total
+            mean += delta * k / total
+            count = total
+    loss = float(gram[0, 0] / count) if l == 1 else float(np.linalg.det(gram / count))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fits = 100.0 * (1.0 - np.sqrt(np.diag(gram)) / np.sqrt(m2))
+    return {"n_samples": count, "loss": loss, "fit_percent": float(np.mean(fits)), "n_outputs": l}
 
 
 def _fingerprint(data: Any) -> str | None:

@@ -46,10 +46,13 @@ from plantwise.errors import (
     ModelError,
     PlantwiseError,
 )
-from plantwise.models import Provenance, StateSpace, nrmse_fit
+from plantwise.identify.estimate import make_estimate
+from plantwise.identify.registry import register_estimator
+from plantwise.models import StateSpace, nrmse_fit
+from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.validation import check_names, check_order, check_rng, check_sample_time
 
-__all__ = ["GreyBoxModel", "GreyBoxResult", "greyest"]
+__all__ = ["GreyBoxModel", "GreyBoxEstimate", "greyest"]
 
 _NOISE_MODELS = ("kalman", "none")
 _INITIAL_STATES = ("estimate", "zero", "kalman")
@@ -255,11 +258,34 @@ class GreyBoxModel:
         return out
 
     def matrices(self, values: Mapping[str, float] | None = None) -> tuple[np.ndarray, ...]:
-        """Discrete-time ``(A, B, C, D)`` at ``values`` (missing parameters at their initial values)."""
+        """Discrete-time ``(A, B, C, D)`` at ``values`` (missing parameters at their initial values).
+
+        Parameters
+        ----------
+        values : mapping of str to float, optional
+            Values of (some of) the physical parameters.
+
+        Returns
+        -------
+        tuple of ndarray
+            ``(A, B, C, D)``, ZOH-discretized for a continuous model.
+        """
         return self._evaluate(self._values(values))
 
     def statespace(self, values: Mapping[str, float] | None = None, continuous: bool = False) -> StateSpace:
-        """The model at ``values`` as a StateSpace: discrete (``Ts``), or as the function returns it."""
+        """The model at ``values`` as a StateSpace: discrete (``Ts``), or as the function returns it.
+
+        Parameters
+        ----------
+        values : mapping of str to float, optional
+            Values of (some of) the physical parameters (the others at their initial values).
+        continuous : bool, default False
+            Return the function's continuous-time model (for a continuous grey-box model).
+
+        Returns
+        -------
+        StateSpace
+        """
         values = self._values(values)
         A, B, C, D = self._raw(values) if continuous else self._evaluate(values)
         return StateSpace(
@@ -580,67 +606,50 @@ class _Criterion:
 
 
 # ---------------------------------------------------------------------- result
-@dataclass(frozen=True, eq=False)
-class GreyBoxResult:
-    """A grey-box estimate from :func:`greyest`.
+@dataclass(frozen=True, eq=False, repr=False, kw_only=True)
+class GreyBoxEstimate(Estimate):
+    """A grey-box estimate from :func:`greyest` (seed Sec. 2.6).
+
+    The :class:`~plantwise.models.Estimate` fields hold the discrete-time deterministic part
+    (``model``), the covariance of the estimated quantities with their names (``covariance``:
+    free physical parameters, ``K[state,output]``, ``x0[state]`` with ``@e`` per experiment),
+    the innovation gain K and the covariance of the one-step prediction errors (``noise``) and
+    the provenance; ``diagnostics`` holds ``cost`` (criterion at the optimum,
+    ``0.5 ||r||^2`` of the scaled outputs), ``optimizer`` (the
+    :func:`scipy.optimize.least_squares` report of the best start), ``n_starts`` and
+    ``n_converged``.
 
     Attributes
     ----------
-    model : StateSpace
-        Deterministic part (A, B, C, D), discrete-time, with provenance (method "greyest").
     continuous_model : StateSpace or None
         The function's continuous-time model at the estimate (continuous grey-box models).
     parameters : dict
         All physical parameters (fixed ones at their given values).
-    parameter_names : tuple of str
-        Names of the estimated quantities, in the order of ``estimate`` and ``covariance``:
-        free physical parameters, ``K[state,output]``, ``x0[state]`` (``@e`` per experiment).
     estimate : ndarray
-        The estimated free vector.
-    covariance : ndarray
-        ``sigma^2 (J^T J)^{-1}`` at the optimum, ``sigma^2 = RSS / (rows - p)``.
-    K : ndarray (n, l)
-        Innovation gain of the ARMAX-type predictor (zeros if not estimated).
-    noise_covariance : ndarray (l, l)
-        Covariance of the one-step prediction errors on the estimation data.
+        The estimated free vector, in the order of ``covariance.names``.
     x0 : tuple of ndarray
         Initial state of each experiment (for x0="kalman", the state where the simulation starts).
     fit_sim, fit_pred1 : ndarray (l,)
         NRMSE fit in % of simulation and one-step prediction on the estimation data.
     kstep_error : ndarray (l,) or None
-        RMS of the ``horizon``-step prediction error on the estimation data, output units.
-    cost : float
-        Criterion at the optimum, ``0.5 ||r||^2`` (scaled outputs).
-    report : scipy.optimize.OptimizeResult
-        The optimizer's report of the best start.
-    n_starts, n_converged : int
-        Starting points tried and how many of them converged.
-    mix, horizon, horizon_weight : float, int or None, float
-        The criterion's weights and k.
+        RMS of the ``prediction_horizon``-step prediction error on the estimation data, output units.
+    mix, prediction_horizon, horizon_weight : float, int or None, float
+        The criterion's weights w and v and the prediction horizon k.
     output_scale : ndarray (l,)
         The fixed output scale the errors were divided by.
     greybox : GreyBoxModel
         The structure that was estimated.
     """
 
-    model: StateSpace
     continuous_model: StateSpace | None
     parameters: dict[str, float]
-    parameter_names: tuple[str, ...]
     estimate: np.ndarray
-    covariance: np.ndarray
-    K: np.ndarray
-    noise_covariance: np.ndarray
     x0: tuple[np.ndarray, ...]
     fit_sim: np.ndarray
     fit_pred1: np.ndarray
     kstep_error: np.ndarray | None
-    cost: float
-    report: Any
-    n_starts: int
-    n_converged: int
     mix: float
-    horizon: int | None
+    prediction_horizon: int | None
     horizon_weight: float
     output_scale: np.ndarray
     greybox: GreyBoxModel
@@ -648,26 +657,38 @@ class GreyBoxResult:
     @property
     def std(self) -> dict[str, float]:
         """Standard deviation of every estimated quantity, by name."""
-        return dict(zip(self.parameter_names, np.sqrt(np.diag(self.covariance)).tolist()))
+        return self.covariance.std()
 
     def intervals(self, level: float = 0.95) -> dict[str, tuple[float, float]]:
-        """Two-sided normal confidence intervals of the estimated quantities at ``level``."""
+        """Two-sided normal confidence intervals of the estimated quantities.
+
+        Parameters
+        ----------
+        level : float in (0, 1), default 0.95
+            Confidence level.
+
+        Returns
+        -------
+        dict of str to (float, float)
+            ``estimate -+ z std`` by name, ``z`` the normal quantile of ``0.5 + level / 2``.
+        """
         from scipy.stats import norm
 
         if not 0 < level < 1:
             raise ModelError(f"level must be in (0, 1); got {level!r}.")
         z = float(norm.ppf(0.5 + level / 2))
-        std = np.sqrt(np.diag(self.covariance))
-        return {k: (float(v - z * s), float(v + z * s)) for k, v, s in zip(self.parameter_names, self.estimate, std)}
+        std = np.sqrt(np.diag(self.covariance.matrix))
+        return {k: (float(v - z * s), float(v + z * s))
+                for k, v, s in zip(self.covariance.names, self.estimate, std)}
 
-    def predict(self, data: IOData, horizon: int | None = None, x0: Any = "estimate") -> np.ndarray:
-        """Simulation (``horizon=None``), one-step (1) or k-step prediction on ``data``.
+    def predict(self, data: Any, prediction_horizon: int | None = None, x0: Any = "estimate") -> np.ndarray:
+        """Simulation (``prediction_horizon=None``), one-step (1) or k-step prediction on ``data``.
 
         Parameters
         ----------
-        data : IOData
+        data : IOData or (y, u)
             Single-experiment data with the model's inputs and outputs.
-        horizon : int or None
+        prediction_horizon : int or None
             Prediction horizon k >= 1; None for the open-loop simulation.
         x0 : "estimate", "zero" or array (n,)
             Initial state; "estimate" fits it to this prediction's errors by linear least
@@ -681,7 +702,8 @@ class GreyBoxResult:
         if len(experiments) != 1:
             raise DataError("predict takes single-experiment data; iterate over data.experiments.")
         y, u = experiments[0]
-        term = "sim" if horizon is None else ("pred" if check_order(horizon, "horizon", 1) == 1 else "kstep")
+        k = None if prediction_horizon is None else check_order(prediction_horizon, "prediction_horizon", 1)
+        term = "sim" if k is None else ("pred" if k == 1 else "kstep")
         A, B, C, D = (np.asarray(M) for M in (self.model.A, self.model.B, self.model.C, self.model.D))
         n, l = A.shape[0], C.shape[0]
         problem = f"x0 must be 'estimate', 'zero' or {n} finite numbers; got {x0!r}."
@@ -701,7 +723,7 @@ class GreyBoxResult:
             P = n
             derivs = (np.zeros((P, n, n)), np.zeros((P, n, u.shape[1])), np.zeros((P, l, n)),
                       np.zeros((P, l, u.shape[1])), np.zeros((P, n, l)), np.eye(n))
-        yhat, free = _responses(A, B, C, D, self.K, y, u, start, False, 0, (term,), horizon, derivs)[term]
+        yhat, free = _responses(A, B, C, D, self.K, y, u, start, False, 0, (term,), k, derivs)[term]
         if free is not None:
             s = self.output_scale
             G = (free / s[None, None, :]).transpose(0, 2, 1).reshape(-1, n)
@@ -709,16 +731,39 @@ class GreyBoxResult:
             yhat = yhat + np.einsum("tpl,p->tl", free, x_ls)
         return yhat
 
-    def compare(self, data: IOData, horizon: int | None = None, x0: Any = "estimate") -> np.ndarray:
-        """NRMSE fit in % per output of :meth:`predict` on single-experiment ``data``."""
-        yhat = self.predict(data, horizon, x0)
-        return np.array([nrmse_fit(data.y[:, i], yhat[:, i]) for i in range(yhat.shape[1])])
+    def compare(self, data: Any, prediction_horizon: int | None = None, x0: Any = "estimate") -> np.ndarray:
+        """NRMSE fit in % per output of :meth:`predict` on single-experiment ``data``.
+
+        Parameters
+        ----------
+        data : IOData or (y, u)
+            Single-experiment validation data.
+        prediction_horizon : int or None
+            As in :meth:`predict`.
+        x0 : "estimate", "zero" or array (n,)
+            As in :meth:`predict`.
+
+        Returns
+        -------
+        ndarray, shape (l,)
+        """
+        yhat = self.predict(data, prediction_horizon, x0)
+        y = _check_data(data, self.model)[0][0]
+        return np.array([nrmse_fit(y[:, i], yhat[:, i]) for i in range(yhat.shape[1])])
 
 
 # ---------------------------------------------------------------------- estimation
-def _check_data(data: Any, model: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+def _as_data(data: Any, model: Any) -> IOData:
+    """``data`` as IOData; arrays ``(y, u)`` are taken at the model's sample time."""
+    if isinstance(data, tuple) and len(data) == 2:
+        return IOData(data[0], data[1], Ts=model.Ts if model.Ts is not None else 1.0, allow_constant=True)
     if not isinstance(data, IOData):
-        raise DataError(f"data must be an IOData; got {type(data).__name__}.")
+        raise DataError(f"data must be an IOData or a tuple (y, u) of arrays; got {type(data).__name__}.")
+    return data
+
+
+def _check_data(data: Any, model: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    data = _as_data(data, model)
     m, l = model.n_inputs, model.n_outputs
     if data.n_inputs != m or data.n_outputs != l:
         raise DataError(
@@ -774,14 +819,14 @@ def _frequency_start(model: GreyBoxModel, init: StateSpace) -> dict[str, float]:
         )
     nyquist = math.pi / model.Ts
     omega = np.logspace(math.log10(nyquist) - 3, math.log10(0.98 * nyquist), _FREQUENCY_POINTS)
-    G0 = init.freqresp(omega)
+    G0 = init.freqresp(omega).response
     weight = np.maximum(np.max(np.abs(G0), axis=0), np.finfo(float).tiny)
     free = model.free
     lo = np.array([model.bounds[k][0] for k in free])
     hi = np.array([model.bounds[k][1] for k in free])
 
     def residual(x: np.ndarray) -> np.ndarray:
-        G = model.statespace(dict(zip(free, x.tolist()))).freqresp(omega)
+        G = model.statespace(dict(zip(free, x.tolist()))).freqresp(omega).response
         diff = ((G - G0) / weight).ravel()
         return np.concatenate([diff.real, diff.imag])
 
@@ -817,12 +862,13 @@ def _covariance(J: np.ndarray, rss: float, names: Sequence[str]) -> np.ndarray:
     return sigma2 * inv / np.outer(norms, norms)
 
 
+@register_estimator("greyest", structure="a GreyBoxModel (the physical parameterization theta -> (A, B, C, D))")
 def greyest(
-    data: IOData,
+    data: IOData | tuple[Any, Any],
     model: GreyBoxModel,
-    mix: float = 0.5,
-    horizon: int | None = None,
     *,
+    mix: float = 0.5,
+    prediction_horizon: int | None = None,
     horizon_weight: float = 1.0,
     starts: Sequence[Mapping[str, float]] = (),
     n_starts: int = 0,
@@ -831,7 +877,7 @@ def greyest(
     burn_in: int | None = None,
     max_nfev: int | None = None,
     tol: float = 1e-8,
-) -> GreyBoxResult:
+) -> GreyBoxEstimate:
     """Estimate a grey-box model by the mixed output-error / ARMAX criterion (seed Sec. 2.6).
 
     Minimizes, over the free physical parameters, the innovation gain K and the initial
@@ -845,14 +891,16 @@ def greyest(
 
     Parameters
     ----------
-    data : IOData
-        Estimation data; several experiments are fitted jointly (one initial state each).
+    data : IOData or (y, u)
+        Estimation data; the experiments of multi-experiment data are fitted jointly (one
+        initial state each). Arrays are taken at the model's sample time.
     model : GreyBoxModel
         Structure, initial values, bounds and fixed parameters.
     mix : float in [0, 1], default 0.5
         Weight w of the simulation (output-error) term; 1 is pure OE, 0 pure ARMAX.
-    horizon : int, optional
-        Adds the k-step prediction error with k = ``horizon`` (weight ``horizon_weight``).
+    prediction_horizon : int, optional
+        Adds the k-step prediction error with k = ``prediction_horizon`` (weight
+        ``horizon_weight``; the MPC-relevant horizon, not the block rows of the subspace methods).
     horizon_weight : float, default 1.0
         Weight v of the k-step term.
     starts : sequence of mappings
@@ -874,8 +922,11 @@ def greyest(
 
     Returns
     -------
-    GreyBoxResult
-        The best (lowest cost) converged start.
+    GreyBoxEstimate
+        The best (lowest cost) converged start. Its provenance's loss and fit are those of the
+        one-step prediction errors ``y - y_pred1`` on the estimation data (for w = 1 without a
+        horizon, K = 0 and these are the simulation errors), over the samples counted (after
+        ``burn_in`` for x0="kalman"); FPE and AIC count every estimated quantity.
 
     Raises
     ------
@@ -907,7 +958,7 @@ def greyest(
     OE, white output noise) and for w = 0 (the innovations model holds) this is the classical
     asymptotic covariance of the prediction-error estimate; for a mix, the stacked errors are
     correlated and the figure is a scale-free indication only. K is estimated only when the
-    criterion has a prediction term (w < 1 or a horizon); for w = 1 it is zero, and the k-step
+    criterion has a prediction term (w < 1 or a prediction horizon); for w = 1 it is zero, and the k-step
     predictor of the OE model is its simulation.
 
     *Starts.* The first start is the model's initial values (or the frequency-response fit to
@@ -935,6 +986,7 @@ def greyest(
     """
     if not isinstance(model, GreyBoxModel):
         raise ModelError(f"model must be a GreyBoxModel; got {type(model).__name__}.")
+    data = _as_data(data, model)
     experiments = _check_data(data, model)
     try:
         w = float(mix)
@@ -942,7 +994,7 @@ def greyest(
         raise ModelError(f"mix must be a number in [0, 1]; got {mix!r}.") from None
     if not 0.0 <= w <= 1.0:
         raise ModelError(f"mix must be in [0, 1] (1: output error, 0: ARMAX); got {mix!r}.")
-    k = None if horizon is None else check_order(horizon, "horizon", 1)
+    k = None if prediction_horizon is None else check_order(prediction_horizon, "prediction_horizon", 1)
     v = float(horizon_weight)
     if not (math.isfinite(v) and v >= 0):
         raise ModelError(f"horizon_weight must be a finite number >= 0; got {horizon_weight!r}.")
@@ -951,7 +1003,7 @@ def greyest(
     if model.x0 == "kalman" and not has_prediction:
         raise ModelError(
             "x0='kalman' starts the simulation from the Kalman predictor, whose gain is estimated only "
-            "with a prediction term; use mix < 1, a horizon, or x0='estimate' for a pure OE fit."
+            "with a prediction term; use mix < 1, a prediction_horizon, or x0='estimate' for a pure OE fit."
         )
     n = model.n_states
     t0 = 0
@@ -1048,46 +1100,37 @@ def greyest(
     kstep_error = None
     if k is not None:
         kstep_error = np.sqrt(np.mean((y_all - stacked_term("kstep")) ** 2, axis=0))
-    fit_pred = fits("pred")
-    provenance = Provenance(
-        method="greyest",
-        options={
-            "mix": w, "horizon": k, "horizon_weight": v if k is not None else None, "noise": model.noise,
-            "x0": model.x0, "burn_in": t0 if model.x0 == "kalman" else None, "continuous": model.continuous,
-            "free": list(model.free), "fixed": list(model.fixed), "parameters": values,
-            "output_scale": scale.tolist(), "n_starts": len(candidates),
-        },
-        data_fingerprint=data.fingerprint(),
-        n_samples=int(y_all.shape[0]),
-        loss=float(r @ r) / r.size,
-        fit_percent=float(np.mean(fit_pred)),
-    )
     A, B, C, D = model._evaluate(values)
     estimated = StateSpace(A, B, C, D, Ts=data.Ts, input_names=input_names, output_names=output_names,
-                           state_names=model.state_names, name=model.name, provenance=provenance)
+                           state_names=model.state_names, name=model.name)
     continuous_model = None
     if model.continuous:
         continuous_model = StateSpace(*model._raw(values), Ts=None, input_names=input_names,
                                       output_names=output_names, state_names=model.state_names, name=model.name)
-    return GreyBoxResult(
-        model=estimated,
+    options = {
+        "mix": w, "prediction_horizon": k, "horizon_weight": v if k is not None else None, "noise": model.noise,
+        "x0": model.x0, "burn_in": t0 if model.x0 == "kalman" else None, "continuous": model.continuous,
+        "free": list(model.free), "fixed": list(model.fixed), "initial": model.initial, "parameters": values,
+        "output_scale": scale.tolist(), "n_starts": len(candidates), "init": init is not None,
+        "max_nfev": max_nfev, "tol": tol,
+    }
+    return make_estimate(
+        "greyest", options, data, estimated, n_params=crit.n_params,
+        residuals=[innovations], targets=[y_all],
+        covariance=ParameterCovariance(cov, crit.names),
+        noise=NoiseDescription(K=K, covariance=innovations.T @ innovations / innovations.shape[0]),
+        diagnostics={"cost": float(best.cost), "optimizer": best, "n_starts": len(candidates),
+                     "n_converged": len(candidates) - len(failures)},
+        cls=GreyBoxEstimate,
         continuous_model=continuous_model,
         parameters=values,
-        parameter_names=crit.names,
         estimate=x.copy(),
-        covariance=cov,
-        K=K,
-        noise_covariance=innovations.T @ innovations / innovations.shape[0],
         x0=tuple(x0s),
         fit_sim=fits("sim"),
-        fit_pred1=fit_pred,
+        fit_pred1=fits("pred"),
         kstep_error=kstep_error,
-        cost=float(best.cost),
-        report=best,
-        n_starts=len(candidates),
-        n_converged=len(candidates) - len(failures),
         mix=w,
-        horizon=k,
+        prediction_horizon=k,
         horizon_weight=v,
         output_scale=scale,
         greybox=model,

@@ -25,8 +25,11 @@ The four steps of the seed's outline:
    model's exact static gains.
 
 The posterior covariance treats the Hankel columns as independent, which overstates the
-information of overlapping windows (by up to the horizon); soft priors' ``std`` compete with
+information of overlapping windows (by up to the future window f); soft priors' ``std`` compete with
 the data on that scale.
+
+Only the future window f (``future``) is a window length here; ``horizon`` means the number of
+block rows in the subspace family (:mod:`plantwise.identify.subspace`).
 """
 
 from __future__ import annotations
@@ -38,18 +41,24 @@ from typing import Any
 import numpy as np
 from scipy import linalg, optimize
 
+from plantwise.data import IOData, as_chunk_source, as_iodata
 from plantwise.errors import ExcitationError, ModelError
+from plantwise.identify.estimate import make_estimate, state_space_figures
 from plantwise.identify.priors import (
     Layout,
     Prior,
     PriorTerms,
     TimeConstant,
 )
-from plantwise.linalg import hankel_gram
-from plantwise.models import Provenance, StateSpace
+from plantwise.identify.registry import register_estimator
+from plantwise.identify.subspace import pass_keywords
+from plantwise.linalg import Execution, as_execution, hankel_gram
+from plantwise.linalg.markov import markov_parameters
+from plantwise.models import StateSpace
+from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.validation import check_order
 
-__all__ = ["P4sidResult", "p4sid", "markov_posterior", "MarkovPosterior"]
+__all__ = ["P4sidEstimate", "p4sid", "markov_posterior", "MarkovPosterior"]
 
 _HARD_WEIGHT = 1e6
 # Relative floor on the posterior covariance's eigenvalues in the realization metric: it bounds the
@@ -61,7 +70,7 @@ _EXACT = 1e-13  # relative variance below which a posterior direction is a hard 
 
 @dataclass(frozen=True)
 class MarkovPosterior:
-    """Posterior of the Markov parameters, per output.
+    """Posterior of the Markov parameters, per output (seed Sec. 2.4, step 3).
 
     Attributes
     ----------
@@ -79,7 +88,7 @@ class MarkovPosterior:
     n_columns : int
         Hankel columns of the data.
     layout : Layout
-        Channel names, horizon and sample time of theta.
+        Channel names, future window and sample time of theta.
     constraints : tuple of (C, d)
         The hard priors of each output, C theta_o = d.
     """
@@ -94,20 +103,38 @@ class MarkovPosterior:
     constraints: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
     def static_gain(self) -> np.ndarray:
-        """Sum of the posterior Markov parameters, (l, m)."""
+        """Sum of the posterior Markov parameters.
+
+        Returns
+        -------
+        ndarray (l, m)
+            The static gains of the posterior mean over the future window.
+        """
         return self.mean.sum(axis=0)
 
 
-@dataclass(frozen=True)
-class P4sidResult:
-    """The realized model and the posterior it came from."""
+@dataclass(frozen=True, eq=False, repr=False)
+class P4sidEstimate(Estimate):
+    """The realized model, the posterior it came from and the prior.
 
-    model: StateSpace
-    posterior: MarkovPosterior
-    prior: tuple[Prior, ...]
+    An :class:`plantwise.models.Estimate` whose ``covariance`` is the posterior covariance of
+    the Markov parameters (block-diagonal over outputs, names ``h{k}[y,u]``) and whose
+    ``noise`` is empty (P4SID estimates no noise model).
+
+    Attributes
+    ----------
+    posterior : MarkovPosterior
+        Mean and covariance of the Markov parameters h_0..h_{f-1}.
+    prior : tuple of Prior
+        The prior information used.
+    """
+
+    posterior: MarkovPosterior | None = None
+    prior: tuple[Prior, ...] = ()
 
     @property
     def markov_covariance(self) -> tuple[np.ndarray, ...]:
+        """Posterior covariance of theta_o = [h_0[o, :], ..., h_{f-1}[o, :]] per output o."""
         return self.posterior.covariance
 
 
@@ -244,19 +271,47 @@ def _constrained_lstsq(M: np.ndarray, r: np.ndarray, C: np.ndarray, d: np.ndarra
     return x_p + Z @ linalg.lstsq(M @ Z, r - M @ x_p)[0]
 
 
-def markov_posterior(gram: Any, prior: Sequence[Prior] = (), Ts: float = 1.0, past: int | None = None,
+def markov_posterior(gram: Any, prior: Sequence[Prior] = (), *, Ts: float = 1.0, past: int | None = None,
                      input_names: Sequence[str] | None = None, output_names: Sequence[str] | None = None
                      ) -> MarkovPosterior:
-    """Steps 1-3 of P4SID: the posterior of the Markov parameters from a block-Hankel Gram.
+    """Steps 1-3 of P4SID (seed Sec. 2.4): the posterior of the Markov parameters from a block-Hankel Gram.
 
-    ``gram`` is a :class:`plantwise.linalg.GramResult` with horizon i: the future window's
-    Markov parameters h_0..h_{i-1} are estimated, conditioned on the last ``past`` samples
-    before it (default i).
+    Parameters
+    ----------
+    gram : GramResult
+        :func:`plantwise.linalg.hankel_gram` of the data with horizon i = the future window f:
+        the Markov parameters h_0..h_{f-1} are estimated.
+    prior : sequence of Prior
+        :mod:`plantwise.identify.priors` descriptions.
+    Ts : float, default 1
+        Sample time (for priors stated in seconds).
+    past : int, optional
+        The future window is conditioned on the last ``past`` samples before it (default f).
+    input_names, output_names : sequence of str, optional
+        Channel names the priors refer to (default: the Gram's, else ``u0``.., ``y0``..).
+
+    Returns
+    -------
+    MarkovPosterior
+        Posterior mean and covariance per output, the data-only estimate, residual variances,
+        the chosen hyperparameters and the hard constraints.
+
+    Raises
+    ------
+    ModelError
+        A past window longer than the future one, contradictory hard priors, or a prior naming
+        a channel the data do not have.
+    ExcitationError
+        Data and prior together leave the impulse response undetermined.
+
+    References
+    ----------
+    P. Trnka and V. Havlena, Automatica 45(4), 2009 (steps 1-3 of their algorithm).
     """
     i, m, l = gram.horizon, gram.n_inputs, gram.n_outputs
     past = i if past is None else check_order(past, "past", 1)
     if past > i:
-        raise ModelError(f"past window {past} is longer than the Gram's horizon {i}.")
+        raise ModelError(f"past window {past} is longer than the future window {i}; shorten it.")
     layout = Layout(tuple(input_names or gram.input_names or [f"u{j}" for j in range(m)]),
                     tuple(output_names or gram.output_names or [f"y{o}" for o in range(l)]), i, float(Ts))
     Guu, Guy, Gyy = _conditional_gram(gram.gram, m, l, i, past)
@@ -310,16 +365,6 @@ def _ho_kalman(h: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return A, R[:, :m], O[:l]
 
 
-def _markov(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, f: int) -> np.ndarray:
-    out = np.empty((f, C.shape[0], B.shape[1]))
-    out[0] = D
-    X = B
-    for k in range(1, f):
-        out[k] = C @ X
-        X = A @ X
-    return out
-
-
 def _whitener(cov: np.ndarray) -> np.ndarray:
     """W with W^T W the posterior precision, small eigenvalues of cov floored; directions of zero
     variance (the hard constraints, imposed exactly by :func:`_input_matrices`) get no weight."""
@@ -364,7 +409,7 @@ def _realize(post: MarkovPosterior, n: int, prior: Sequence[Prior]) -> tuple[np.
     def residual(x: np.ndarray) -> np.ndarray:
         A, C = unpack(x)
         B, D = _input_matrices(A, C, post, whiteners)
-        h = _markov(A, B, C, D, f)
+        h = markov_parameters(A, B, C, D, f)
         res = [W @ (h[:, o, :].ravel() - post.mean[:, o, :].ravel()) for o, W in enumerate(whiteners)]
         top = float(np.max(np.abs(linalg.eigvals(A))))
         penalty = _HARD_WEIGHT * (max(0.0, top - hi) + max(0.0, lo - top)) * max(1.0, np.linalg.norm(target))
@@ -384,7 +429,7 @@ def _input_matrices(A: np.ndarray, C: np.ndarray, post: MarkovPosterior,
     model. A hard row on the Markov parameters maps through that linear map; a hard row that is
     a combination of channel sums (a static gain, gain ratio or zero gain) is imposed on the
     model's exact static gains D + C (I - A)^-1 B instead of the truncated sums, so the response
-    beyond the horizon does not fight it."""
+    beyond the future window does not fight it."""
     f, l, m = post.mean.shape
     n = A.shape[0]
     nb = n * m  # x = [vec(B) row-major (n, m); vec(D) row-major (l, m)]
@@ -420,18 +465,17 @@ def _input_matrices(A: np.ndarray, C: np.ndarray, post: MarkovPosterior,
     return x[:nb].reshape(n, m), x[nb:].reshape(l, m)
 
 
+@register_estimator("p4sid", structure="order n", data_forms=("iodata", "arrays", "chunks"))
 def p4sid(
     data: Any,
     order: int,
-    horizon: int = 20,
-    prior: Sequence[Prior] | Prior = (),
     *,
+    prior: Sequence[Prior] | Prior = (),
+    future: int = 20,
     past: int | None = None,
     Ts: float | None = None,
-    chunk_size: int | None = None,
-    client: Any = None,
-    progress: bool = False,
-) -> P4sidResult:
+    execution: Execution | None = None,
+) -> P4sidEstimate:
     """Identify a state-space model with prior information on its impulse response (seed Sec. 2.4).
 
     Parameters
@@ -440,66 +484,79 @@ def p4sid(
         As for :func:`plantwise.identify.subspace_id`; only the block-Hankel Gram is formed.
     order : int
         State dimension n; at most min(l r, m (f - 1 - r)) with r = (f - 1) // 2.
-    horizon : int
-        Future window f; the Markov parameters h_0..h_{f-1} are estimated, so gain priors
-        need f * Ts beyond the settling time.
+    prior : Prior or sequence of Prior
+        :mod:`plantwise.identify.priors` descriptions; none gives an ordinary (weighted)
+        subspace estimate.
+    future : int, default 20
+        Future window f (>= 3); the Markov parameters h_0..h_{f-1} are estimated, so gain
+        priors need f * Ts beyond the settling time.
     past : int, optional
         Past window p <= f (default f): samples of past inputs and outputs that carry the
         predictor's state; a few times the order suffices, and a short one keeps more degrees
         of freedom on short records.
-    prior : Prior or sequence of Prior
-        :mod:`plantwise.identify.priors` descriptions; none gives an ordinary (weighted)
-        subspace estimate.
     Ts : float, optional
         Sample time (default: the data's, else 1).
+    execution : Execution, optional
+        Chunk size, Dask client/scheduler/local cluster and progress bar of the Gram pass.
 
     Returns
     -------
-    P4sidResult
-        ``model`` (StateSpace with provenance recording the prior) and ``posterior`` (mean and
-        covariance of the Markov parameters).
+    P4sidEstimate
+        ``model`` (StateSpace), ``posterior`` (mean and covariance of the Markov parameters),
+        ``prior``, ``covariance`` (the posterior covariance with names ``h{k}[y,u]``),
+        ``diagnostics`` (hyperparameters per output, Hankel columns, windows) and
+        ``provenance`` (options with the prior's descriptions; loss and fit of the realized
+        model's simulation errors from a zero state, for a chunk source from a second serial
+        pass; n (m + l) + l m parameters for FPE/AIC).
 
     Raises
     ------
     ModelError
-        An order beyond what the horizon allows, contradictory hard priors, a prior naming a
-        channel the data do not have.
+        An order beyond what the future window allows, contradictory hard priors, a prior naming
+        a channel the data do not have.
     ExcitationError
         Data and prior together leave the impulse response undetermined.
     InsufficientDataError
-        Records shorter than twice the horizon.
+        Records shorter than twice the future window.
+    DataError
+        NaN or inf in the data.
 
     References
     ----------
     P. Trnka and V. Havlena, "Subspace like identification incorporating prior information",
     Automatica 45(4), 1086-1091, 2009.
     """
-    from plantwise.data import IOData
-
     priors = (prior,) if isinstance(prior, Prior) else tuple(prior)
     for p in priors:
         if not isinstance(p, Prior):
             raise ModelError(f"prior entries must be plantwise.identify.priors objects; got {type(p).__name__}.")
-    horizon = check_order(horizon, "horizon", 3)
+    execution = as_execution(execution)
+    future = check_order(future, "future", 3)
     order = check_order(order, "order", 1)
-    gram = hankel_gram(data, horizon, chunk_size=chunk_size, client=client, progress=progress)
+    if isinstance(data, tuple):
+        data = as_iodata(data)
+    gram = hankel_gram(as_chunk_source(data), future, **pass_keywords(execution))
     m, l = gram.n_inputs, gram.n_outputs
-    r = (horizon - 1) // 2
-    limit = min(l * r, m * (horizon - 1 - r))
+    r = (future - 1) // 2
+    limit = min(l * r, m * (future - 1 - r))
     if order > limit:
-        raise ModelError(f"order {order} is larger than the horizon {horizon} allows (at most {limit} for "
-                         f"{m} inputs and {l} outputs); lengthen the horizon.")
+        raise ModelError(f"order {order} is larger than the future window {future} allows (at most {limit} for "
+                         f"{m} inputs and {l} outputs); lengthen the future window.")
+    in_memory = isinstance(data, IOData)
     if Ts is None:
-        Ts = data.Ts if isinstance(data, IOData) else 1.0
-    post = markov_posterior(gram, priors, Ts, past,
-                            data.input_names if isinstance(data, IOData) else None,
-                            data.output_names if isinstance(data, IOData) else None)
+        Ts = data.Ts if in_memory else 1.0
+    post = markov_posterior(gram, priors, Ts=Ts, past=past,
+                            input_names=data.input_names if in_memory else None,
+                            output_names=data.output_names if in_memory else None)
     A, B, C, D = _realize(post, order, priors)
-    provenance = Provenance(method="p4sid", options={"order": order, "horizon": horizon,
-                                                     "prior": [p.describe() for p in priors],
-                                                     "hyperparameters": list(post.hyperparameters)},
-                            data_fingerprint=data.fingerprint() if isinstance(data, IOData) else None,
-                            n_samples=gram.n_columns)
-    model = StateSpace(A, B, C, D, Ts=Ts, input_names=post.layout.inputs, output_names=post.layout.outputs,
-                       provenance=provenance)
-    return P4sidResult(model, post, priors)
+    model = StateSpace(A, B, C, D, Ts=Ts, input_names=post.layout.inputs, output_names=post.layout.outputs)
+    names = [f"h{k}[{y},{u}]" for y in post.layout.outputs for k in range(future) for u in post.layout.inputs]
+    options = {"order": order, "future": future, "past": past, "Ts": Ts, "prior": list(priors)}
+    diagnostics = {"hyperparameters": post.hyperparameters, "n_columns": post.n_columns, "future": future,
+                   "past": future if past is None else past}
+    return make_estimate(
+        "p4sid", options, data, model, n_params=order * (m + l) + l * m,
+        **state_space_figures(data, model, None, execution),
+        covariance=ParameterCovariance(linalg.block_diag(*post.covariance), names), noise=NoiseDescription(),
+        diagnostics=diagnostics, cls=P4sidEstimate, posterior=post, prior=priors,
+    )

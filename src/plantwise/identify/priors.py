@@ -8,8 +8,8 @@ predictor's input part. Every prior here becomes, for the outputs it concerns, e
   exactly (hard, ``std=None``: the limit of infinite confidence), or
 - a Gaussian kernel prior theta_o ~ N(0, K) on some channels.
 
-Static gains are sums of the Markov parameters over the horizon, so a gain prior needs a
-horizon longer than the settling time (the part of the response beyond it is not counted).
+Static gains are sums of the Markov parameters over the future window, so a gain prior needs a
+future window longer than the settling time (the part of the response beyond it is not counted).
 
 The classes are plain descriptions; :meth:`Prior.terms` turns one into rows and kernels for
 a given layout, with the channel names checked there.
@@ -42,29 +42,95 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Layout:
-    """Where h_k[o, j] sits in theta_o: index k * m + j."""
+    """Where h_k[o, j] sits in theta_o: index k * m + j.
+
+    Attributes
+    ----------
+    inputs, outputs : tuple of str
+        Channel names the priors refer to.
+    future : int
+        The future window f: theta_o holds h_0..h_{f-1}.
+    Ts : float
+        Sample time (priors stated in seconds are converted with it).
+    """
 
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
-    horizon: int
+    future: int
     Ts: float
 
     @property
     def size(self) -> int:
-        return self.horizon * len(self.inputs)
+        """Length m f of theta_o."""
+        return self.future * len(self.inputs)
 
     def index(self, k: int, j: int) -> int:
+        """Position of h_k[o, j] in theta_o.
+
+        Parameters
+        ----------
+        k : int
+            Lag, 0 <= k < f.
+        j : int
+            Input index.
+
+        Returns
+        -------
+        int
+            ``k * m + j``.
+        """
         return k * len(self.inputs) + j
 
     def input(self, name: str | int | None, what: str) -> list[int]:
+        """Indices of the input ``name`` (all inputs for None).
+
+        Parameters
+        ----------
+        name : str, int or None
+            Input name or index.
+        what : str
+            The prior asking, for the error message.
+
+        Returns
+        -------
+        list of int
+
+        Raises
+        ------
+        ModelError
+            If the data have no such input; the message lists the inputs.
+        """
         return _resolve(name, self.inputs, what, "input")
 
     def output(self, name: str | int | None, what: str) -> list[int]:
+        """Indices of the output ``name`` (all outputs for None); as :meth:`input`.
+
+        Parameters
+        ----------
+        name : str, int or None
+            Output name or index.
+        what : str
+            The prior asking, for the error message.
+
+        Returns
+        -------
+        list of int
+        """
         return _resolve(name, self.outputs, what, "output")
 
     def channel_rows(self, j: int) -> np.ndarray:
-        """Indices of h_0[o, j] .. h_{f-1}[o, j] in theta_o."""
-        return np.arange(self.horizon) * len(self.inputs) + j
+        """Indices of h_0[o, j] .. h_{f-1}[o, j] in theta_o.
+
+        Parameters
+        ----------
+        j : int
+            Input index.
+
+        Returns
+        -------
+        ndarray of int, shape (f,)
+        """
+        return np.arange(self.future) * len(self.inputs) + j
 
 
 def _resolve(name: str | int | None, names: Sequence[str], what: str, kind: str) -> list[int]:
@@ -80,7 +146,19 @@ def _resolve(name: str | int | None, names: Sequence[str], what: str, kind: str)
 
 @dataclass
 class PriorTerms:
-    """Rows C theta = d (soft with ``std`` or hard) and kernels, for one output."""
+    """Rows C theta = d (soft with ``std`` or hard) and kernels, for one output.
+
+    Attributes
+    ----------
+    soft_C, soft_d, soft_std : lists
+        Soft pseudo-measurements ``C theta = d + N(0, std^2)``.
+    hard_C, hard_d : lists
+        Hard constraints ``C theta = d``.
+    kernels : list of (indices, K)
+        Gaussian priors ``theta[indices] ~ N(0, c K)``, c chosen by marginal likelihood.
+    auto_smooth : list of ndarray
+        Difference rows whose level is chosen by marginal likelihood.
+    """
 
     soft_C: list[np.ndarray]
     soft_d: list[float]
@@ -92,9 +170,30 @@ class PriorTerms:
 
     @classmethod
     def empty(cls) -> PriorTerms:
+        """No terms yet.
+
+        Returns
+        -------
+        PriorTerms
+        """
         return cls([], [], [], [], [], [], [])
 
     def row(self, C: np.ndarray, d: float, std: float | None) -> None:
+        """Add the row ``C theta = d``: soft with ``std``, hard for None.
+
+        Parameters
+        ----------
+        C : ndarray (m f,)
+            The row.
+        d : float
+            Its value.
+        std : float or None
+            Standard deviation (None: exactly).
+
+        Returns
+        -------
+        None
+        """
         if std is None:
             self.hard_C.append(C)
             self.hard_d.append(float(d))
@@ -105,12 +204,47 @@ class PriorTerms:
 
 
 class Prior:
-    """Base class: a description that adds rows or kernels to the terms of each output."""
+    """Base class: a description that adds rows or kernels to the terms of each output.
+
+    Attributes
+    ----------
+    input, output : str, int or None
+        The channel a prior concerns (None: every one), where the prior has them.
+    std : float or None
+        Standard deviation of a soft prior (None: hard), where the prior has one.
+    """
 
     def terms(self, layout: Layout, output: int, out: PriorTerms) -> None:
+        """Add this prior's rows and kernels for ``output`` to ``out``.
+
+        Parameters
+        ----------
+        layout : Layout
+            Channel names, future window and sample time of theta.
+        output : int
+            The output o whose theta_o the terms constrain.
+        out : PriorTerms
+            Collects the terms (modified in place).
+
+        Returns
+        -------
+        None
+
+        Raises
+        ------
+        ModelError
+            The prior names a channel the data do not have, or does not fit the window.
+        """
         raise NotImplementedError
 
     def describe(self) -> dict[str, Any]:
+        """A JSON-safe description for provenance.
+
+        Returns
+        -------
+        dict
+            ``{"kind": <class name>, <its fields that are not None>}``.
+        """
         return {"kind": type(self).__name__, **{k: v for k, v in asdict(self).items() if v is not None}}
 
     def _check_std(self, std: float | None) -> None:
@@ -130,7 +264,17 @@ def _gain_row(layout: Layout, j: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class StaticGain(Prior):
-    """The static gain of channel input -> output is ``gain`` (sum of the Markov parameters)."""
+    """The static gain of channel input -> output is ``gain`` (sum of the Markov parameters).
+
+    Parameters
+    ----------
+    input, output : str or int
+        The channel.
+    gain : float
+        Its static gain.
+    std : float, optional
+        Standard deviation (soft prior); hard if omitted.
+    """
 
     input: str | int
     output: str | int
@@ -148,7 +292,15 @@ class StaticGain(Prior):
 
 @dataclass(frozen=True)
 class ZeroGain(Prior):
-    """The channel input -> output has no static effect (gain zero)."""
+    """The channel input -> output has no static effect (gain zero).
+
+    Parameters
+    ----------
+    input, output : str or int
+        The channel.
+    std : float, optional
+        Standard deviation of the gain (soft prior); hard if omitted.
+    """
 
     input: str | int
     output: str | int
@@ -159,6 +311,7 @@ class ZeroGain(Prior):
 
     @property
     def gain(self) -> float:
+        """The stated gain, 0."""
         return 0.0
 
     def terms(self, layout: Layout, output: int, out: PriorTerms) -> None:
@@ -167,7 +320,19 @@ class ZeroGain(Prior):
 
 @dataclass(frozen=True)
 class GainRatio(Prior):
-    """G_numerator(1) = ratio * G_denominator(1) on ``output`` (e.g. the boiler's Fuel2Steam)."""
+    """G_numerator(1) = ratio * G_denominator(1) on ``output`` (e.g. the boiler's Fuel2Steam).
+
+    Parameters
+    ----------
+    output : str or int
+        The output.
+    numerator, denominator : str or int
+        Two different inputs.
+    ratio : float
+        The gain ratio.
+    std : float, optional
+        Standard deviation of G_num(1) - ratio G_den(1) in output units; hard if omitted.
+    """
 
     output: str | int
     numerator: str | int
@@ -192,7 +357,15 @@ class GainRatio(Prior):
 
 @dataclass(frozen=True)
 class NoFeedthrough(Prior):
-    """h(0) = 0 on the given channels (all by default)."""
+    """h(0) = 0 on the given channels (all by default).
+
+    Parameters
+    ----------
+    input, output : str or int, optional
+        The channels (every one by default).
+    std : float, optional
+        Standard deviation of h(0) (soft prior); hard if omitted.
+    """
 
     input: str | int | None = None
     output: str | int | None = None
@@ -212,7 +385,12 @@ class NoFeedthrough(Prior):
 class Smooth(Prior):
     """A smooth step response: its second differences h_{k+1} - h_k are ~ N(0, std^2).
 
-    ``std="auto"`` chooses the level by maximizing the marginal likelihood of the data.
+    Parameters
+    ----------
+    std : float or "auto"
+        The level; ``"auto"`` chooses it by maximizing the marginal likelihood of the data.
+    input, output : str or int, optional
+        The channels (every one by default).
     """
 
     std: float | str = "auto"
@@ -232,7 +410,7 @@ class Smooth(Prior):
             return
         for j in inputs:
             rows = layout.channel_rows(j)
-            for k in range(1, layout.horizon - 1):  # h_0 is left free (feedthrough has its own prior)
+            for k in range(1, layout.future - 1):  # h_0 is left free (feedthrough has its own prior)
                 C = np.zeros(layout.size)
                 C[rows[k + 1]], C[rows[k]] = 1.0, -1.0
                 if self.std == "auto":
@@ -246,6 +424,15 @@ class SettlingTime(Prior):
     """The response of input -> output has settled after ``time`` seconds: h_k ~ N(0, std^2) beyond it.
 
     States "fast response from steam demand" in numbers.
+
+    Parameters
+    ----------
+    input, output : str or int
+        The channel.
+    time : float
+        Settling time in seconds (must lie within the future window).
+    std : float, optional
+        Standard deviation of the Markov parameters after it; zero (hard) if omitted.
     """
 
     input: str | int
@@ -260,10 +447,10 @@ class SettlingTime(Prior):
         (j,) = layout.input(self.input, "SettlingTime")
         if self._outputs(layout, output, self.output):
             first = int(np.floor(self.time / layout.Ts)) + 1  # the first sample after ``time``
-            if first >= layout.horizon:
-                raise ModelError(f"SettlingTime {self.time} s is beyond the horizon ({layout.horizon} samples of "
-                                 f"{layout.Ts} s); lengthen the horizon.")
-            for k in range(first, layout.horizon):
+            if first >= layout.future:
+                raise ModelError(f"SettlingTime {self.time} s is beyond the future window ({layout.future} samples of "
+                                 f"{layout.Ts} s); lengthen the future window.")
+            for k in range(first, layout.future):
                 C = np.zeros(layout.size)
                 C[layout.index(k, j)] = 1.0
                 out.row(C, 0.0, self.std)
@@ -276,6 +463,13 @@ class TimeConstant(Prior):
     h_k ~ N(0, K) with K[k, k'] = c lambda^max(k, k') and lambda = exp(-Ts / tau_hi): responses
     decaying no slower than tau_hi, smooth (Chen, Ohlsson & Ljung, Automatica 2012). The scale c
     is chosen by marginal likelihood. A lower bound is checked on the realized model's poles.
+
+    Parameters
+    ----------
+    tau : float or (float, float)
+        Time constant in seconds, or the range (lo, hi).
+    input, output : str or int, optional
+        The channels (every one by default).
     """
 
     tau: float | tuple[float, float]
@@ -284,6 +478,7 @@ class TimeConstant(Prior):
 
     @property
     def bounds(self) -> tuple[float, float]:
+        """(lo, hi) in seconds; a ModelError unless 0 < lo <= hi < inf."""
         lo, hi = (self.tau, self.tau) if np.ndim(self.tau) == 0 else tuple(self.tau)
         if not (0 < lo <= hi and np.isfinite(hi)):
             raise ModelError(f"TimeConstant: need 0 < lo <= hi; got {self.tau!r}.")
@@ -295,7 +490,7 @@ class TimeConstant(Prior):
         if not self._outputs(layout, output, self.output):
             return
         lam = np.exp(-layout.Ts / hi)
-        k = np.arange(layout.horizon)
+        k = np.arange(layout.future)
         K = lam ** np.maximum.outer(k, k)
         for j in inputs:
             out.kernels.append((layout.channel_rows(j), K))
@@ -303,11 +498,17 @@ class TimeConstant(Prior):
 
 @dataclass(frozen=True)
 class Stable(Prior):
-    """Input/output stability: the impulse response decays within the horizon (TC kernel with
-    lambda^f = 0.01), and the realized model must be stable."""
+    """Input/output stability: the impulse response decays within the future window (TC kernel with
+    lambda^f = 0.01), and the realized model must be stable.
+
+    Parameters
+    ----------
+    input, output : str or int, optional
+        The channels (every one by default).
+    """
 
     input: str | int | None = None
     output: str | int | None = None
 
     def terms(self, layout: Layout, output: int, out: PriorTerms) -> None:
-        TimeConstant(layout.Ts * layout.horizon / np.log(100.0), self.input, self.output).terms(layout, output, out)
+        TimeConstant(layout.Ts * layout.future / np.log(100.0), self.input, self.output).terms(layout, output, out)

@@ -22,7 +22,17 @@ _NO_DEFAULT = inspect.Parameter.empty
 
 @dataclass(frozen=True)
 class OptionSpec:
-    """One keyword-only option of an estimator: its name, default and annotation (as written)."""
+    """One keyword-only option of an estimator: its name, default and annotation (as written).
+
+    Attributes
+    ----------
+    name : str
+        The keyword.
+    default : object
+        Its default (``inspect.Parameter.empty`` if it has none: see :attr:`required`).
+    annotation : str
+        The type annotation as written in the signature ("" without one).
+    """
 
     name: str
     default: Any
@@ -101,10 +111,24 @@ def register_estimator(
         What the second positional argument is, in words.
     data_forms : tuple of str
         Data forms the estimator accepts (see :class:`EstimatorSpec`).
+
+    Returns
+    -------
+    callable
+        The decorator; it returns ``function`` unchanged after registering it.
+
+    Raises
+    ------
+    StructureError
+        If another function is registered under ``name``, or ``function`` does not take
+        exactly ``(data, structure)`` positionally.
     """
 
     def decorate(function: Callable[..., Any]) -> Callable[..., Any]:
-        if name in _REGISTRY and _REGISTRY[name].function is not function:
+        known = _REGISTRY.get(name)
+        # A module imported twice (doctest collection) registers the same function again: that is no clash.
+        if known is not None and (known.function.__module__, known.function.__qualname__) != (
+                function.__module__, function.__qualname__):
             raise StructureError(f"an estimator named {name!r} is registered already.")
         options = _options(function)
         _REGISTRY[name] = EstimatorSpec(
@@ -117,7 +141,23 @@ def register_estimator(
 
 
 def get_estimator(name: str) -> EstimatorSpec:
-    """The registered estimator ``name``; a StructureError listing the registered ones otherwise."""
+    """The registered estimator ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`ESTIMATORS`, e.g. ``"moesp"``.
+
+    Returns
+    -------
+    EstimatorSpec
+        Callable as ``spec(data, structure, **options)``; unknown options raise StructureError.
+
+    Raises
+    ------
+    StructureError
+        If no estimator has that name; the message lists the registered ones.
+    """
     try:
         return _REGISTRY[name]
     except KeyError:

@@ -22,9 +22,12 @@ L. Three ways to get L, one algorithm after it:
 
 After L: the weighted SVD, the order, A and C by shift invariance of the
 extended observability matrix, B and D by least squares on the small factors
-(Verhaegen 1994: U_2^T T = U_2^T H_i, T the U_f part of the regression of Y_f on [U_f; W_p]), and the Kalman gain from the
-residuals of the state sequences X_i, X_{i+1} (Van Overschee & De Moor 1996,
-Sec. 4.3.4, "robust" algorithm), all on matrices of size O((m+l) i).
+(Verhaegen 1994: U_2^T T = U_2^T H_i, T the U_f part of the regression of Y_f on
+[U_f; W_p]), and the Kalman gain from the residuals of the state sequences X_i, X_{i+1}
+(Van Overschee & De Moor 1996, Sec. 4.3.4, "robust" algorithm; the Riccati step is
+:func:`plantwise.linalg.kalman.kalman_gain`), all on matrices of size O((m+l) i).
+For in-memory data, B and D are then refined by the regression of
+:func:`plantwise.linalg.regression.fixed_pair_regression` (``input_estimate``).
 
 References
 ----------
@@ -38,7 +41,9 @@ D. Bauer, "Order estimation for subspace methods", Automatica 37(10), 2001 (SVC)
 
 from __future__ import annotations
 
+import inspect
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,13 +56,21 @@ from plantwise.errors import (
     ExcitationError,
     InsufficientDataError,
     ModelError,
+    NumericalError,
     PlantwiseWarning,
     StabilityError,
 )
-from plantwise.models import Provenance, StateSpace
+from plantwise.identify.estimate import make_estimate, state_space_figures
+from plantwise.identify.registry import register_estimator
+from plantwise.linalg import Execution, as_execution
+from plantwise.linalg.kalman import kalman_gain, predict_one_step
+from plantwise.linalg.regression import fixed_pair_regression
+from plantwise.models import StateSpace
+from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.validation import check_order
 
-__all__ = ["SubspaceResult", "InputEstimate", "subspace_id", "moesp", "n4sid", "cva", "select_order", "input_regression"]
+__all__ = ["SubspaceEstimate", "InputEstimate", "subspace_id", "moesp", "n4sid", "cva", "select_order",
+           "input_regression"]
 
 _WEIGHTINGS = ("moesp", "n4sid", "cva")
 _METHODS = ("gram", "tsqr", "hankel")
@@ -65,40 +78,72 @@ _RANK_TOL = 1e-10
 _REGRESSION_LIMIT = 5e7
 
 
-@dataclass(frozen=True)
-class SubspaceResult:
+@dataclass(frozen=True, eq=False, repr=False)
+class SubspaceEstimate(Estimate):
     """A subspace estimate: the model, its stochastic part and the order evidence.
+
+    An :class:`plantwise.models.Estimate` whose ``model`` is the deterministic part
+    (A, B, C, D), ``noise`` the Kalman gain K and innovation covariance of the innovations
+    form ``x+ = A x + B u + K e, y = C x + D u + e`` (empty with ``stochastic=False``), and
+    ``covariance`` that of [vec(B); vec(D)] (names ``B[x1,u]``, ``D[y,u]``) conditional on
+    A, C and K when B and D come from the predictor-form regression
+    (:func:`input_regression`), None otherwise. The uncertainty of A and C is not included:
+    the asymptotic covariance of subspace estimates of A, C is not computed here.
 
     Attributes
     ----------
-    model : StateSpace
-        Deterministic part (A, B, C, D) with provenance.
-    K : ndarray (n, l) or None
-        Kalman gain of the innovations form x+ = A x + B u + K e, y = C x + D u + e.
-    noise_covariance : ndarray (l, l) or None
-        Covariance of the innovations e.
     singular_values : ndarray
         Singular values of the weighted projection (order evidence).
-    input_covariance : ndarray or None
-        Covariance of [vec(B); vec(D)] conditional on A, C, K, when B and D come from the
-        predictor-form regression (:func:`input_regression`); None otherwise. The uncertainty
-        of A and C is not included: the asymptotic covariance of subspace estimates of A, C
-        is not computed here.
+    order, horizon : int
+        Model order n and number i of block rows.
+    weighting : str
+        ``"moesp"``, ``"n4sid"`` or ``"cva"``.
+    compression : str
+        How the data were compressed: ``"gram"``, ``"tsqr"`` or ``"hankel"``.
+    observability : ndarray (l i, n)
+        The estimated extended observability matrix Gamma_i.
+
+    All of them live in :attr:`diagnostics` (with ``canonical_correlations`` where computed).
     """
 
-    model: StateSpace
-    K: np.ndarray | None
-    noise_covariance: np.ndarray | None
-    singular_values: np.ndarray
-    order: int
-    horizon: int
-    weighting: str
-    method: str
-    input_covariance: np.ndarray | None = None
-    observability: np.ndarray | None = None
+    @property
+    def singular_values(self) -> np.ndarray:
+        """Singular values of the weighted projection."""
+        return self.diagnostics["singular_values"]
+
+    @property
+    def order(self) -> int:
+        """Model order n."""
+        return self.diagnostics["order"]
+
+    @property
+    def horizon(self) -> int:
+        """Number i of block rows of the past and of the future."""
+        return self.diagnostics["horizon"]
+
+    @property
+    def weighting(self) -> str:
+        """``"moesp"``, ``"n4sid"`` or ``"cva"``."""
+        return self.diagnostics["weighting"]
+
+    @property
+    def compression(self) -> str:
+        """``"gram"``, ``"tsqr"`` or ``"hankel"``."""
+        return self.diagnostics["compression"]
+
+    @property
+    def observability(self) -> np.ndarray:
+        """The extended observability matrix Gamma_i (l i, n)."""
+        return self.diagnostics["observability"]
 
     def innovations_form(self) -> StateSpace:
-        """The model with the innovations as extra inputs ``e@<output>`` (B_e = K, D_e = I)."""
+        """The model with the innovations as extra inputs ``e@<output>`` (B_e = K, D_e = I).
+
+        Returns
+        -------
+        StateSpace
+            Inputs ``[u, e]``, the same outputs, states and provenance.
+        """
         if self.K is None:
             raise ModelError("this estimate has no Kalman gain; run with stochastic=True.")
         m = self.model
@@ -109,8 +154,21 @@ class SubspaceResult:
             output_names=m.output_names, state_names=m.state_names, provenance=m.provenance,
         )
 
-    def predict(self, data: IOData, horizon: int = 1) -> np.ndarray:
-        """One-step-ahead prediction with the Kalman predictor (``horizon=1`` only, or None for simulation)."""
+    def predict(self, data: IOData, horizon: int | None = 1) -> np.ndarray:
+        """One-step-ahead prediction with the Kalman predictor, or simulation.
+
+        Parameters
+        ----------
+        data : IOData
+            Inputs and outputs (one experiment).
+        horizon : 1 or None
+            1: the one-step prediction from a zero state; None: simulation from the inputs.
+
+        Returns
+        -------
+        ndarray (N, l)
+            The predicted outputs.
+        """
         u, y = data.u, data.y
         if horizon is None:
             return self.model.simulate(u)
@@ -119,13 +177,20 @@ class SubspaceResult:
         if self.K is None:
             raise ModelError("one-step prediction needs the Kalman gain; run with stochastic=True.")
         m = self.model
-        A, B, C, D, K = (np.asarray(M) for M in (m.A, m.B, m.C, m.D, self.K))
-        predictor = StateSpace(A - K @ C, np.hstack([B - K @ D, K]), C, np.hstack([D, np.zeros((C.shape[0],) * 2)]),
-                               Ts=m.Ts)
-        return predictor.simulate(np.hstack([u, y]))
+        return predict_one_step(m.A, m.B, m.C, m.D, self.K, u, y)
 
     def plot_singular_values(self, ax: Any = None) -> Any:
-        """Bar plot of the singular values (log scale) with the chosen order marked."""
+        """Bar plot of the singular values (log scale) with the chosen order marked.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Where to draw; the current axes by default.
+
+        Returns
+        -------
+        matplotlib Axes
+        """
         import matplotlib.pyplot as plt
 
         ax = plt.gca() if ax is None else ax
@@ -146,6 +211,24 @@ def _experiments(data: Any) -> list[tuple[np.ndarray, np.ndarray]]:
     if data.n_inputs == 0:
         raise DataError("subspace identification here needs inputs; the data are a time series.")
     return [(exp.u, exp.y) for exp in data.experiments]
+
+
+def pass_keywords(execution: Execution) -> dict[str, Any]:
+    """The keywords of the Gram and TSQR passes for ``execution``.
+
+    Parameters
+    ----------
+    execution : Execution
+        Chunk size, Dask client, scheduler or local cluster, progress bar.
+
+    Returns
+    -------
+    dict
+        ``chunk_size``, ``client``, ``scheduler``, ``parallel`` and ``progress`` for
+        :func:`plantwise.linalg.hankel_gram` and :func:`plantwise.linalg.hankel_r_factor`.
+    """
+    return {"chunk_size": execution.chunk_size, "client": execution.client, "scheduler": execution.scheduler,
+            "parallel": execution.parallel, "progress": execution.progress}
 
 
 def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -> tuple[Any, ...]:
@@ -245,6 +328,7 @@ class _Rows:
     m: int
     l: int
     horizon: int
+    n_columns: int
 
     def take(self, kind: str, first: int, last: int) -> np.ndarray:
         q = self.m + self.l
@@ -255,12 +339,32 @@ class _Rows:
 
 def select_order(singular_values: np.ndarray, n_columns: int, n_inputs: int, n_outputs: int, max_order: int,
                  criterion: str = "svc") -> int:
-    """Choose the model order from singular values.
+    """Choose the model order from singular values (seed Sec. 2.5; Bauer 2001).
 
-    ``"svc"`` (default): Bauer's (2001) criterion s_{n+1}^2 + d(n) log(N) / N with
-    d(n) = n (2 l + m), where s are the canonical correlations between the
-    future outputs and the past (the CVA singular values, in [0, 1]).
-    ``"gap"``: the largest drop log(s_k / s_{k+1}) of the given singular values.
+    Parameters
+    ----------
+    singular_values : array_like
+        ``"svc"``: the canonical correlations between the future outputs and the past (the
+        CVA singular values, in [0, 1]); ``"gap"``: any singular values, largest first.
+    n_columns : int
+        Number N of Hankel columns (the sample size of the penalty).
+    n_inputs, n_outputs : int
+        m and l.
+    max_order : int
+        Largest admissible order.
+    criterion : {"svc", "gap"}
+        ``"svc"`` (default): Bauer's (2001) criterion s_{n+1}^2 + d(n) log(N) / N with
+        d(n) = n (2 l + m); ``"gap"``: the largest drop log(s_k / s_{k+1}).
+
+    Returns
+    -------
+    int
+        The order, 1 <= n <= max_order.
+
+    Raises
+    ------
+    ModelError
+        An unknown criterion.
     """
     s = np.asarray(singular_values, dtype=float)
     if criterion == "gap":
@@ -279,22 +383,18 @@ def select_order(singular_values: np.ndarray, n_columns: int, n_inputs: int, n_o
 def subspace_id(
     data: Any,
     order: int | None = None,
+    *,
     horizon: int = 20,
     weighting: str = "moesp",
     method: str = "gram",
-    *,
     stable: bool = False,
     feedthrough: bool = True,
     stochastic: bool = True,
     order_criterion: str | None = None,
-    chunk_size: int | None = None,
-    client: Any = None,
-    scheduler: str | None = None,
-    parallel: bool = False,
-    progress: bool = False,
     input_estimate: str = "auto",
-) -> SubspaceResult:
-    """Identify a state-space model by a subspace method.
+    execution: Execution | None = None,
+) -> SubspaceEstimate:
+    """Identify a state-space model by a subspace method (seed Sec. 2.5).
 
     Parameters
     ----------
@@ -304,7 +404,7 @@ def subspace_id(
         memmaps, Parquet, HDF5, Zarr) work with ``method="gram"`` and ``"tsqr"``.
     order : int, optional
         Model order n (1 <= n < l * horizon); chosen from the singular values if omitted.
-    horizon : int
+    horizon : int, default 20
         Number i of block rows of the past and of the future.
     weighting : {"moesp", "n4sid", "cva"}
         W1 = I, W2 = Pi_perp(U_f) (PO-MOESP); W1 = W2 = I (N4SID);
@@ -331,14 +431,25 @@ def subspace_id(
         "auto" uses the regression for in-memory data of moderate size (below 5e7
         regressor entries) when it is well posed, the small factors otherwise. With the
         Kalman gain (``stochastic=True``) the regression is on the predictor form and gives
-        ``input_covariance``.
-    chunk_size, client, scheduler, parallel, progress
-        Passed to the Gram/TSQR pass (Dask client or scheduler address, a local
-        cluster with ``parallel=True``, a progress bar).
+        the covariance of B and D.
+    execution : Execution, optional
+        Chunk size, Dask client/scheduler/local cluster and progress bar of the Gram/TSQR
+        pass (:class:`plantwise.linalg.Execution`).
 
     Returns
     -------
-    SubspaceResult
+    SubspaceEstimate
+        ``model`` (StateSpace), ``noise`` (K, innovation covariance), ``covariance`` of
+        [vec(B); vec(D)] or None, ``diagnostics`` (singular values, order, horizon,
+        weighting, compression, observability, canonical correlations) and ``provenance``.
+        The loss and fit are those of the one-step Kalman predictor's residuals (of the
+        simulation errors without K) from a zero initial state on in-memory data. A chunk
+        source is read once only, so there they come from the pass itself: the residuals of
+        block row i of the state-sequence model, Y_i - C X_i - D U_i (the Kalman-filter states
+        X_i from the past, Van Overschee & De Moor 1996, Sec. 4.3.4), over the j Hankel columns
+        (``n_samples = j``), the fit relative to the outputs' uncentred mean square. The
+        parameter count for FPE/AIC is
+        n (m + 2 l) + l m with K (n (m + l) + l m without; no l m without feedthrough).
 
     Raises
     ------
@@ -348,16 +459,19 @@ def subspace_id(
         The inputs are not persistently exciting of order 2 * horizon.
     ModelError
         The order is not below l * horizon, or an unknown option.
+    DataError
+        NaN or inf in the data, or a time series without inputs.
 
     Notes
     -----
     Cost for ``method="gram"``: one pass of O(N (m+l)^2 i) flops and
     O(((m+l) i)^2) memory, then O(((m+l) i)^3) for everything after.
+    See Van Overschee & De Moor (1996), Sec. 4.3 (the unifying theorem) and seed Sec. 2.5.
 
     Examples
     --------
     >>> import numpy as np
-    >>> from plantwise.data import IOData, as_iodata
+    >>> from plantwise.data import IOData
     >>> from plantwise.identify import moesp
     >>> from plantwise.models import StateSpace
     >>> true = StateSpace([[0.9, 0.2], [0.0, 0.7]], [[0.0], [1.0]], [[1.0, 0.0]])
@@ -370,12 +484,13 @@ def subspace_id(
         raise ModelError(f"weighting must be one of {_WEIGHTINGS}; got {weighting!r}.")
     if method not in _METHODS:
         raise ModelError(f"method must be one of {_METHODS}; got {method!r}.")
+    if input_estimate not in ("auto", "moesp", "regression"):
+        raise ModelError(f"input_estimate must be 'auto', 'moesp' or 'regression'; got {input_estimate!r}.")
+    execution = as_execution(execution)
     i = check_order(horizon, "horizon", 1)
     if isinstance(data, tuple):
         data = as_iodata(data)
-    scale = {"chunk_size": chunk_size, "client": client, "scheduler": scheduler,
-             "parallel": parallel, "progress": progress}
-    L, j, m, l, input_names, output_names = _coefficients(data, i, method, scale)
+    L, j, m, l, input_names, output_names = _coefficients(data, i, method, pass_keywords(execution))
     if order is not None:
         order = check_order(order, "order", 1)
         if order >= l * i:
@@ -383,7 +498,7 @@ def subspace_id(
                 f"order {order} must be below l * horizon = {l * i} (outputs x horizon); "
                 f"use a horizon of at least {order // l + 1}."
             )
-    rows = _Rows(L, m, l, i)
+    rows = _Rows(L, m, l, i, j)
     Uf, Up, Yp, Yf = rows.take("u", i, 2 * i), rows.take("u", 0, i), rows.take("y", 0, i), rows.take("y", i, 2 * i)
     Wp = np.vstack([Up, Yp])
     uf_basis = _orth_rows(Uf, "future input")
@@ -424,8 +539,6 @@ def subspace_id(
     joint = np.vstack([Uf, Wp])
     T = linalg.lstsq(joint @ joint.T, joint @ Yf.T)[0].T[:, : Uf.shape[0]]
     B, D = _input_matrices(A, C, Gamma, T, m, l, i, feedthrough)
-    if input_estimate not in ("auto", "moesp", "regression"):
-        raise ModelError(f"input_estimate must be 'auto', 'moesp' or 'regression'; got {input_estimate!r}.")
     K = noise = None
     if stochastic and i < 2:
         raise ModelError("the Kalman gain needs horizon >= 2; use a longer horizon or stochastic=False.")
@@ -436,7 +549,7 @@ def subspace_id(
         size = data.n_samples * l * (A.shape[0] * (m + l + data.n_experiments) + l * m)
         if input_estimate == "regression" or size <= _REGRESSION_LIMIT:
             try:
-                est = input_regression(data, A, C, K, feedthrough)
+                est = input_regression(data, A, C, K=K, feedthrough=feedthrough)
                 B, D, input_cov = est.B, est.D, est.covariance
             except StabilityError:
                 if input_estimate == "regression":
@@ -449,17 +562,29 @@ def subspace_id(
             PlantwiseWarning,
             stacklevel=2,
         )
-    provenance = Provenance(
-        method=weighting,
-        options={"order": n, "horizon": i, "method": method, "stable": stable, "feedthrough": feedthrough,
-                 "singular_values": s.tolist()},
-        data_fingerprint=data.fingerprint() if isinstance(data, IOData) else None,
-        n_samples=j,
-    )
     Ts = data.Ts if isinstance(data, IOData) else 1.0
-    model = StateSpace(A, B, C, D, Ts=Ts, input_names=input_names, output_names=output_names,
-                       provenance=provenance)
-    return SubspaceResult(model, K, noise, s, n, i, weighting, method, input_cov, Gamma)
+    model = StateSpace(A, B, C, D, Ts=Ts, input_names=input_names, output_names=output_names)
+    covariance = None
+    if input_cov is not None:
+        names = [f"B[{x},{u}]" for u in model.input_names for x in model.state_names]
+        if feedthrough:
+            names += [f"D[{y},{u}]" for u in model.input_names for y in model.output_names]
+        covariance = ParameterCovariance((input_cov + input_cov.T) / 2, names)
+    options = {"order": n, "horizon": i, "weighting": weighting, "method": method, "stable": stable,
+               "feedthrough": feedthrough, "stochastic": stochastic, "order_criterion": order_criterion,
+               "input_estimate": input_estimate}
+    diagnostics = {"singular_values": s, "order": n, "horizon": i, "weighting": weighting, "compression": method,
+                   "observability": Gamma, "n_columns": j}
+    if canonical is not None:
+        diagnostics["canonical_correlations"] = canonical
+    n_params = n * (m + l + (l if K is not None else 0)) + (l * m if feedthrough else 0)
+    return make_estimate(
+        weighting, options, data, model, n_params=n_params,
+        **(state_space_figures(data, model, K) if isinstance(data, IOData) else
+           _pass_figures(rows, np.asarray(model.D), C, Gamma, O, i)),
+        covariance=covariance, noise=NoiseDescription(K=K, covariance=noise), diagnostics=diagnostics,
+        cls=SubspaceEstimate,
+    )
 
 
 def _shift_invariance(Gamma: np.ndarray, l: int, stable: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -506,9 +631,18 @@ def _input_matrices(A: np.ndarray, C: np.ndarray, Gamma: np.ndarray, T: np.ndarr
 class InputEstimate:
     """B, D and the initial states found by :func:`input_regression`.
 
-    ``covariance`` is the covariance of [vec(B); vec(D)] (columns stacked: B[:, 0], B[:, 1], ...,
-    D[:, 0], ...) conditional on A, C and K, or None without a Kalman gain (output-error residuals
-    are colored, so least squares would misstate it).
+    Attributes
+    ----------
+    B : ndarray (n, m)
+        Input matrix.
+    D : ndarray (l, m)
+        Feedthrough (zero without feedthrough).
+    x0 : ndarray (E, n)
+        Initial state of each experiment.
+    covariance : ndarray or None
+        Covariance of [vec(B); vec(D)] (columns stacked: B[:, 0], B[:, 1], ..., D[:, 0], ...)
+        conditional on A, C and K, or None without a Kalman gain (output-error residuals are
+        colored, so least squares would misstate it).
     """
 
     B: np.ndarray
@@ -518,10 +652,11 @@ class InputEstimate:
 
 
 def input_regression(
-    data: IOData, A: Any, C: Any, K: Any = None, feedthrough: bool = True, Ts: float | None = None
+    data: IOData, A: Any, C: Any, *, K: Any = None, feedthrough: bool = True
 ) -> InputEstimate:
     """Estimate B, D and each experiment's initial state by linear least squares, given A, C (and K).
 
+    Seed Sec. 2.5.1 step 5, through :func:`plantwise.linalg.regression.fixed_pair_regression`.
     Without K: the output-error form y(t) = C A^t x0 + sum_{r,j} b_rj (C xi_rj)(t) + D u(t), with
     xi_rj the state of (A, e_r) driven by u_j. With K: the Kalman predictor
     x(t+1) = (A - K C) x + (B - K D) u + K y, y = C x + D u + e, whose residuals are the white
@@ -529,14 +664,30 @@ def input_regression(
     step's residuals) gives the covariance of B and D conditional on A, C, K (Ljung 1999, Sec. 9.2).
     All regressors are simulations of n-state systems: O(N l n (m + l + 1)) memory.
 
+    Parameters
+    ----------
+    data : IOData
+        Estimation data (every experiment gets its own initial state).
+    A : array_like (n, n)
+        State matrix.
+    C : array_like (l, n)
+        Output matrix.
+    K : array_like (n, l), optional
+        Kalman gain: regress in the predictor form and return the covariance.
+    feedthrough : bool, default True
+        Estimate D; False fixes D = 0.
+
+    Returns
+    -------
+    InputEstimate
+        B, D, the initial states and (with K) the covariance of [vec(B); vec(D)].
+
     Raises
     ------
     StabilityError
         If A (without K) or A - K C (with K) is not stable: the regressors would grow without bound.
     """
     A, C = np.asarray(A, dtype=float), np.asarray(C, dtype=float)
-    n, l = A.shape[0], C.shape[0]
-    m, E = data.n_inputs, data.n_experiments
     A_bar = A if K is None else A - np.asarray(K) @ C
     if np.max(np.abs(linalg.eigvals(A_bar)), initial=0.0) >= 1.0:
         what = "A" if K is None else "A - K C"
@@ -544,51 +695,39 @@ def input_regression(
             f"{what} is unstable, so the regression on its simulated responses is ill-posed; "
             "pass stable=True, another order, or input_estimate='moesp'."
         )
+    fit = fixed_pair_regression(A, C, [(exp.u, exp.y) for exp in data.experiments], K=K,
+                                feedthrough=feedthrough, covariance=K is not None)
+    return InputEstimate(fit.B, fit.D, fit.x0, fit.covariance)
 
-    def response(B_col: np.ndarray, signal_: np.ndarray) -> np.ndarray:
-        return StateSpace(A_bar, B_col, C, Ts=1.0).simulate(signal_)
 
-    blocks, targets = [], []
-    for e, exp in enumerate(data.experiments):
-        N = exp.n_samples
-        cols = [response(np.eye(n)[:, [r]], exp.u[:, j]) for j in range(m) for r in range(n)]
-        if feedthrough:
-            for j in range(m):
-                for k in range(l):
-                    col = np.zeros((N, l))
-                    col[:, k] = exp.u[:, j]
-                    if K is not None:
-                        col -= response(np.asarray(K)[:, [k]], exp.u[:, j])
-                    cols.append(col)
-        for r in range(n * E):
-            col = np.zeros((N, l))
-            if r // n == e:
-                col = StateSpace(A_bar, np.zeros((n, 1)), C, Ts=1.0).simulate(np.zeros((N, 1)), x0=np.eye(n)[r % n])
-            cols.append(col)
-        blocks.append(np.stack(cols, axis=2))
-        known = np.zeros((N, l)) if K is None else StateSpace(A_bar, K, C, Ts=1.0).simulate(exp.y)
-        targets.append(exp.y - known)
-    phi = np.concatenate(blocks)  # (N, l, p)
-    target = np.concatenate(targets)
-    theta = linalg.lstsq(phi.reshape(-1, phi.shape[2]), target.reshape(-1))[0]
-    covariance = None
-    if K is not None:
-        residual = target - phi @ theta
-        W = np.linalg.cholesky(np.linalg.inv(np.cov(residual, rowvar=False).reshape(l, l))).T
-        phi_w = np.einsum("kl,nlp->nkp", W, phi).reshape(-1, phi.shape[2])
-        theta = linalg.lstsq(phi_w, np.einsum("kl,nl->nk", W, target).reshape(-1))[0]
-        n_bd = n * m + (l * m if feedthrough else 0)
-        covariance = np.linalg.inv(phi_w.T @ phi_w)[:n_bd, :n_bd]
-    B = theta[: n * m].reshape(m, n).T
-    offset = n * m
-    D = theta[offset : offset + l * m].reshape(m, l).T if feedthrough else np.zeros((l, m))
-    offset += l * m if feedthrough else 0
-    return InputEstimate(B, D, theta[offset:].reshape(E, n), covariance)
+def _pass_figures(rows: _Rows, D: np.ndarray, C: np.ndarray, Gamma: np.ndarray, O_i: np.ndarray,
+                  i: int) -> dict[str, Any]:
+    """Loss and fit of a chunk-source estimate from the pass alone (no second reading of the data).
+
+    The residuals are those of block row i of the state-sequence model, E = Y_i - C X_i - D U_i with
+    X_i = Gamma^+ O_i the Kalman-filter states from the past (Van Overschee & De Moor 1996,
+    Sec. 4.3.4; the R block of the Kalman-gain step). L being the data over sqrt(j), E E^T is their
+    mean square over the j Hankel columns and Y_i Y_i^T that of the outputs; the fit is relative to
+    the latter, which is not centred (the Gram does not hold the outputs' mean).
+    """
+    X_i = linalg.lstsq(Gamma, O_i)[0]
+    Y_i = rows.take("y", i, i + 1)
+    E = Y_i - C @ X_i - D @ rows.take("u", i, i + 1)
+    covariance, power = E @ E.T, np.einsum("ij,ij->i", Y_i, Y_i)
+    l = C.shape[0]
+    loss = float(covariance[0, 0]) if l == 1 else float(np.linalg.det(covariance))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fits = 100.0 * (1.0 - np.sqrt(np.diag(covariance) / power))
+    return {"n_samples": int(rows.n_columns), "loss": loss, "fit_percent": float(np.mean(fits)), "n_outputs": l}
 
 
 def _kalman_gain(rows: _Rows, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Gamma: np.ndarray,
                  O_i: np.ndarray, i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """K and the innovation covariance from the residuals of the state sequences X_i = Gamma^+ O_i, X_{i+1}."""
+    """K and the innovation covariance from the residuals of the state sequences X_i = Gamma^+ O_i, X_{i+1}.
+
+    Van Overschee & De Moor (1996), Sec. 4.3.4: the residual covariance gives Q, S, R, and
+    :func:`plantwise.linalg.kalman.kalman_gain` the steady-state gain.
+    """
     l = C.shape[0]
     Uf_minus = rows.take("u", i + 1, 2 * i)
     Wp_plus = np.vstack([rows.take("u", 0, i + 1), rows.take("y", 0, i + 1)])
@@ -600,28 +739,48 @@ def _kalman_gain(rows: _Rows, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np
     resid = np.vstack([X_next - A @ X_i - B @ U_i, Y_i - C @ X_i - D @ U_i])
     cov = resid @ resid.T
     n = A.shape[0]
-    Q, S, R = cov[:n, :n], cov[:n, n:], cov[n:, n:]
     try:
-        P = linalg.solve_discrete_are(A.T, C.T, (Q + Q.T) / 2, (R + R.T) / 2, s=S)
-    except (linalg.LinAlgError, ValueError) as exc:
-        warnings.warn(f"no Kalman gain: the Riccati equation has no stabilizing solution ({exc}).",
-                      PlantwiseWarning, stacklevel=3)
+        return kalman_gain(A, C, cov[:n, :n], cov[n:, n:], cov[:n, n:])
+    except NumericalError as exc:
+        warnings.warn(f"no Kalman gain: {exc}", PlantwiseWarning, stacklevel=3)
         return None, None
-    innovation = C @ P @ C.T + R
-    K = linalg.solve(innovation.T, (A @ P @ C.T + S).T).T
-    return K, (innovation + innovation.T) / 2
 
 
-def moesp(data: Any, order: int | None = None, horizon: int = 20, **options: Any) -> SubspaceResult:
-    """PO-MOESP (Verhaegen 1994): :func:`subspace_id` with ``weighting="moesp"``."""
-    return subspace_id(data, order, horizon, weighting="moesp", **options)
+_VARIANT_DOC = """{title}: :func:`subspace_id` with ``weighting="{weighting}"``.
+
+    Parameters
+    ----------
+    data : IOData, tuple (y, u), or a chunk source
+        As for :func:`subspace_id`.
+    order : int, optional
+        Model order; chosen from the singular values if omitted.
+    horizon, method, stable, feedthrough, stochastic, order_criterion, input_estimate, execution
+        As for :func:`subspace_id`.
+
+    Returns
+    -------
+    SubspaceEstimate
+        With ``provenance.method == "{weighting}"``.
+
+    References
+    ----------
+    {reference}
+    """
 
 
-def n4sid(data: Any, order: int | None = None, horizon: int = 20, **options: Any) -> SubspaceResult:
-    """N4SID (Van Overschee & De Moor 1994): :func:`subspace_id` with ``weighting="n4sid"``."""
-    return subspace_id(data, order, horizon, weighting="n4sid", **options)
+def _variant(weighting: str, title: str, reference: str) -> Callable[..., SubspaceEstimate]:
+    def estimator(data: Any, order: int | None = None, **options: Any) -> SubspaceEstimate:
+        return subspace_id(data, order, weighting=weighting, **options)
+
+    signature = inspect.signature(subspace_id)
+    estimator.__signature__ = signature.replace(  # type: ignore[attr-defined]
+        parameters=[p for p in signature.parameters.values() if p.name != "weighting"])
+    estimator.__name__ = estimator.__qualname__ = weighting
+    estimator.__doc__ = _VARIANT_DOC.format(title=title, weighting=weighting, reference=reference)
+    return register_estimator(weighting, structure="order n (None: from the singular values)",
+                              data_forms=("iodata", "arrays", "chunks"))(estimator)
 
 
-def cva(data: Any, order: int | None = None, horizon: int = 20, **options: Any) -> SubspaceResult:
-    """CVA (Larimore 1990): :func:`subspace_id` with ``weighting="cva"``."""
-    return subspace_id(data, order, horizon, weighting="cva", **options)
+moesp = _variant("moesp", "PO-MOESP", "M. Verhaegen, Automatica 30(1), 1994.")
+n4sid = _variant("n4sid", "N4SID", "P. Van Overschee and B. De Moor, Automatica 30(1), 1994.")
+cva = _variant("cva", "CVA", "W. E. Larimore, Proc. 29th IEEE CDC, 1990.")

@@ -5,17 +5,41 @@
 - :func:`lagged_correlations`, :func:`block_toeplitz`, :func:`hankel_edge_terms`: the pieces
   of H H^T = T(C) - E.
 
-Both passes read any chunk source of :mod:`plantwise.data.sources` and run serially or
-on a Dask cluster (``client=``, ``scheduler=``, ``parallel=True``).
+Both passes read the chunk protocol of :mod:`plantwise.linalg.chunks` (:class:`ChunkSource`,
+implemented by the sources of :mod:`plantwise.data.sources`; convert user data with
+:func:`plantwise.data.as_chunk_source`) and run serially or on a Dask cluster
+(``client=``, ``scheduler=``, ``parallel=True``).
+
+The other shared kernels:
+
+- :func:`solve_lyapunov`, :func:`gramians`, :func:`lyapunov_factor`: the one Lyapunov solver
+  (dense Bartels-Stewart, low-rank ADI) of the package (seed Sec. 2.7);
+- :func:`is_stable`, :func:`require_stable`: the one stability test, with one documented
+  tolerance (:data:`plantwise.linalg.stability.STABILITY_TOL`).
+
+This layer imports nothing from the layers above it (``plantwise.data`` and up).
 """
 
+from plantwise.linalg.chunks import Chunk, ChunkSource, ExperimentSource, SignalLayout
 from plantwise.linalg.execution import Execution, as_execution
 from plantwise.linalg.gram import GramResult, block_toeplitz, hankel_edge_terms, hankel_gram, lagged_correlations
+from plantwise.linalg.lyapunov import LyapunovFactor, gramians, lyapunov_factor, solve_lyapunov
+from plantwise.linalg.stability import is_stable, require_stable
 from plantwise.linalg.tsqr import hankel_r_factor
 
 __all__ = [
     "Execution",
     "as_execution",
+    "ChunkSource",
+    "ExperimentSource",
+    "Chunk",
+    "SignalLayout",
+    "solve_lyapunov",
+    "gramians",
+    "lyapunov_factor",
+    "LyapunovFactor",
+    "is_stable",
+    "require_stable",
     "GramResult",
     "hankel_gram",
     "hankel_r_factor",

@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from plantwise._optional import import_optional
-from plantwise.data.sources import ChunkSource, ExperimentSource, progress_bar
 from plantwise.errors import InsufficientDataError, ModelError, PlantwiseError
+from plantwise.linalg.chunks import ChunkSource, ExperimentSource, progress_bar
 
 __all__ = ["Edges", "feed", "run_pass", "dask_client", "check_lengths"]
 

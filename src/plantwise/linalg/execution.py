@@ -61,7 +61,23 @@ class Execution:
 
 
 def as_execution(execution: Execution | None) -> Execution:
-    """Return ``execution``, or the default (serial, default chunk size, no progress) for None."""
+    """The execution options to use.
+
+    Parameters
+    ----------
+    execution : Execution or None
+        What the caller passed.
+
+    Returns
+    -------
+    Execution
+        ``execution``, or the default (serial, the source's chunk size, no progress) for None.
+
+    Raises
+    ------
+    DataError
+        If ``execution`` is something else.
+    """
     if execution is None:
         return Execution()
     if not isinstance(execution, Execution):

@@ -15,7 +15,8 @@ the last 2i-1 samples. The C_d take one pass over the data and
 O(N q^2 i) flops, the Hankel matrix and its O(N q^2 i^2) product are never
 formed, and the result equals H H^T up to rounding.
 
-:func:`hankel_gram` runs this pass over any chunk source (:mod:`plantwise.data.sources`),
+:func:`hankel_gram` runs this pass over any chunk source (:mod:`plantwise.linalg.chunks`;
+user data become one with :func:`plantwise.data.as_chunk_source`),
 serially or as Dask tasks, and sums the Grams of several experiments.
 """
 
@@ -26,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from plantwise.data.sources import as_chunk_source
 from plantwise.errors import DataError
 from plantwise.linalg._passes import run_pass
+from plantwise.linalg.chunks import ChunkSource, require_chunk_source
 from plantwise.validation import as_matrix, as_signal, check_order
 
 __all__ = ["GramResult", "hankel_gram", "lagged_correlations", "block_toeplitz", "hankel_edge_terms"]
@@ -254,7 +255,7 @@ def hankel_edge_terms(head: Any, tail: Any, horizon: int) -> np.ndarray:
 
 
 def hankel_gram(
-    source: Any,
+    source: ChunkSource,
     horizon: int,
     *,
     chunk_size: int | None = None,
@@ -267,9 +268,10 @@ def hankel_gram(
 
     Parameters
     ----------
-    source : IOData, tuple (y, u), chunk source, or a list of these
-        The data; see :func:`plantwise.data.sources.as_chunk_source` (memmaps, Parquet,
-        HDF5, Zarr, streams). Experiments are never joined: the result is the sum of
+    source : ChunkSource
+        The data, as the chunk protocol of :mod:`plantwise.linalg.chunks`; convert IOData,
+        arrays, memmaps, Parquet, HDF5, Zarr or streams with
+        :func:`plantwise.data.as_chunk_source`. Experiments are never joined: the result is the sum of
         their Grams, with no Hankel column across a join.
     horizon : int
         i >= 1; H has 2i block rows.
@@ -299,7 +301,7 @@ def hankel_gram(
         If an experiment has fewer than 2i samples (it would have no Hankel column);
         the message names it.
     DataError
-        If the data hold NaN/inf (naming experiment, channel and sample) or the
+        If ``source`` is not a ChunkSource, or the data hold NaN/inf (naming experiment, channel and sample) or the
         chunks' or experiments' channels differ.
     MissingDependencyError
         If a cluster is asked for and dask.distributed is not installed.
@@ -324,17 +326,17 @@ def hankel_gram(
     Examples
     --------
     >>> import numpy as np
-    >>> from plantwise.data import IOData
+    >>> from plantwise.data import IOData, as_chunk_source
     >>> rng = np.random.default_rng(1)
     >>> u, y = rng.standard_normal((50, 1)), rng.standard_normal((50, 1))
-    >>> res = hankel_gram(IOData(y, u), horizon=3, chunk_size=7)
+    >>> res = hankel_gram(as_chunk_source(IOData(y, u)), horizon=3, chunk_size=7)
     >>> z = np.hstack([u, y])
     >>> H = np.vstack([z[k : k + res.n_columns].T for k in range(6)])
     >>> res.gram.shape, res.n_columns, bool(np.allclose(res.gram, H @ H.T, rtol=1e-13))
     ((12, 12), 45, True)
     """
     i = check_order(horizon, "horizon", 1)
-    src = as_chunk_source(source, chunk_size, progress=True if progress else None)
+    src = require_chunk_source(source, "hankel_gram").with_options(chunk_size, True if progress else None)
     lags = 2 * i
     q = src.n_inputs + src.n_outputs
     block = _block_rows(lags)

@@ -25,9 +25,9 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy import linalg
 from scipy.linalg import lapack
 
-from plantwise.data.sources import as_chunk_source
 from plantwise.errors import NumericalError
 from plantwise.linalg._passes import run_pass
+from plantwise.linalg.chunks import ChunkSource, require_chunk_source
 from plantwise.validation import check_order
 
 __all__ = ["hankel_r_factor"]
@@ -95,7 +95,7 @@ def _chunk_r(prefix: np.ndarray, u: np.ndarray, y: np.ndarray, lags: int) -> np.
 
 
 def hankel_r_factor(
-    source: Any,
+    source: ChunkSource,
     horizon: int,
     *,
     chunk_size: int | None = None,
@@ -108,7 +108,7 @@ def hankel_r_factor(
 
     Parameters
     ----------
-    source : IOData, tuple (y, u), chunk source, or a list of these
+    source : ChunkSource
         As for :func:`plantwise.linalg.gram.hankel_gram`; experiments are never joined.
     horizon : int
         i >= 1.
@@ -146,14 +146,15 @@ def hankel_r_factor(
     >>> import numpy as np
     >>> rng = np.random.default_rng(2)
     >>> y, u = rng.standard_normal((40, 1)), rng.standard_normal((40, 1))
-    >>> R, j = hankel_r_factor((y, u), horizon=2, chunk_size=9)
+    >>> from plantwise.data import as_chunk_source
+    >>> R, j = hankel_r_factor(as_chunk_source((y, u)), horizon=2, chunk_size=9)
     >>> z = np.hstack([u, y])
     >>> H = np.vstack([z[k : k + j].T for k in range(4)])
     >>> R.shape, j, bool(np.allclose(R.T @ R, H @ H.T, rtol=1e-13))
     ((8, 8), 37, True)
     """
     i = check_order(horizon, "horizon", 1)
-    src = as_chunk_source(source, chunk_size, progress=True if progress else None)
+    src = require_chunk_source(source, "hankel_r_factor").with_options(chunk_size, True if progress else None)
     lags = 2 * i
     width = lags * (src.n_inputs + src.n_outputs)
     R, edges = run_pass(

@@ -1,8 +1,15 @@
-"""Models: state-space and polynomial (ARX/FIR/...) models with named signals."""
+"""Models: state-space, polynomial (ARX/FIR/...) and uncertain transfer-function models with named signals.
 
-from plantwise.models.polynomial import ARMAX, ARX, FIR, OE, FrequencyResponse, PolynomialModel, nrmse_fit
+Every model offers the one interface :class:`LTIModel` (frequency, step and impulse
+responses as :class:`FrequencyResponse` / :class:`TimeResponse`, DC gain, poles, names,
+conversion to python-control and SciPy).
+"""
+
+from plantwise.models.lti import FrequencyResponse, LTIModel, TimeResponse
+from plantwise.models.polynomial import ARMAX, ARX, FIR, OE, PolynomialModel, nrmse_fit
 from plantwise.models.provenance import Provenance
 from plantwise.models.statespace import StateSpace, feedback, parallel, series
+from plantwise.models.uncertain import UncertainTransferFunction
 
 __all__ = [
     "StateSpace",
@@ -14,7 +21,10 @@ __all__ = [
     "FIR",
     "OE",
     "ARMAX",
+    "UncertainTransferFunction",
+    "LTIModel",
     "FrequencyResponse",
+    "TimeResponse",
     "Provenance",
     "nrmse_fit",
 ]

@@ -16,15 +16,16 @@ Multi-output plants are described by one MISO model per output.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
-from scipy import signal, stats
+from scipy import signal
 
 from plantwise._optional import import_optional
-from plantwise.errors import DataError, ModelError
+from plantwise.errors import DataError, ModelError, StabilityError
+from plantwise.linalg.polynomial import filtered_response, rational_response
+from plantwise.models.lti import FrequencyResponse, TimeResponse, as_frequencies, check_n_samples, decay_samples
 from plantwise.models.provenance import Provenance
 from plantwise.models.statespace import StateSpace
 from plantwise.validation import (
@@ -43,7 +44,6 @@ __all__ = [
     "FIR",
     "OE",
     "ARMAX",
-    "FrequencyResponse",
     "nrmse_fit",
 ]
 
@@ -53,6 +53,18 @@ def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
 
     ``100 (1 - ||y - y_hat|| / ||y - mean(y)||)``; 100 is a perfect fit, and it
     is negative when the model is worse than the mean.
+
+    Parameters
+    ----------
+    y : array_like, shape (N,)
+        Measured output.
+    y_hat : array_like, shape (N,)
+        Simulated or predicted output.
+
+    Returns
+    -------
+    float
+        The fit in percent.
     """
     y = np.asarray(y, dtype=float).ravel()
     y_hat = np.asarray(y_hat, dtype=float).ravel()
@@ -62,65 +74,6 @@ def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
     if spread == 0:
         raise DataError("the measured output is constant; a normalized fit is undefined.")
     return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / spread))
-
-
-@dataclass(frozen=True)
-class FrequencyResponse:
-    """Frequency response of a MISO model with its linearized uncertainty.
-
-    Attributes
-    ----------
-    omega : ndarray, shape (n_w,)
-        Frequencies in rad/s.
-    response : ndarray, shape (n_w, 1, m)
-        Complex response G_j(e^{i omega Ts}) from each input.
-    covariance : ndarray or None, shape (n_w, 1, m, 2, 2)
-        Covariance of (Re G, Im G) by first-order propagation of the
-        parameter covariance (Ljung 1999, Sec. 9.4); None for models without one.
-    """
-
-    omega: np.ndarray
-    response: np.ndarray
-    covariance: np.ndarray | None
-
-    @property
-    def magnitude(self) -> np.ndarray:
-        """|G|, shape (n_w, 1, m)."""
-        return np.abs(self.response)
-
-    @property
-    def phase(self) -> np.ndarray:
-        """Phase in radians, unwrapped along frequency."""
-        return np.unwrap(np.angle(self.response), axis=0)
-
-    def _gradient_variance(self, grad: np.ndarray) -> np.ndarray:
-        if self.covariance is None:
-            raise ModelError("this response has no covariance; the model carries no parameter covariance.")
-        return np.einsum("...i,...ij,...j->...", grad, self.covariance, grad)
-
-    @property
-    def std_magnitude(self) -> np.ndarray:
-        """Standard deviation of |G| (delta method)."""
-        g = self.response
-        mag = np.maximum(np.abs(g), np.finfo(float).tiny)
-        grad = np.stack([g.real / mag, g.imag / mag], axis=-1)
-        return np.sqrt(np.maximum(self._gradient_variance(grad), 0.0))
-
-    @property
-    def std_phase(self) -> np.ndarray:
-        """Standard deviation of the phase in radians (delta method)."""
-        g = self.response
-        mag2 = np.maximum(np.abs(g) ** 2, np.finfo(float).tiny)
-        grad = np.stack([-g.imag / mag2, g.real / mag2], axis=-1)
-        return np.sqrt(np.maximum(self._gradient_variance(grad), 0.0))
-
-    def magnitude_band(self, level: float = 0.99) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper two-sided confidence bounds of |G| at probability ``level``."""
-        if not 0 < level < 1:
-            raise ModelError(f"level must be in (0, 1); got {level}.")
-        z = stats.norm.ppf(0.5 + level / 2)
-        half = z * self.std_magnitude
-        return np.maximum(self.magnitude - half, 0.0), self.magnitude + half
 
 
 def _monic(values: Any, name: str) -> np.ndarray:
@@ -180,8 +133,11 @@ class PolynomialModel:
         Innovation variance s^2.
     covariance : array_like, optional
         Normalized covariance P of the free parameters (``theta ~ N(theta, s^2 P)``).
-    input_names, output_name : optional
-        Signal names.
+    input_names : sequence of str, optional
+        One name per input (default ``u0, u1, ...``).
+    output_names : sequence of one str, optional
+        The name of the output (default ``("y0",)``), spelled as for every model of
+        :mod:`plantwise.models`.
     provenance : Provenance, optional
         How the model was estimated.
 
@@ -207,7 +163,7 @@ class PolynomialModel:
         noise_variance: float = 1.0,
         covariance: Any = None,
         input_names: Sequence[str] | None = None,
-        output_name: str | None = None,
+        output_names: Sequence[str] | None = None,
         provenance: Provenance | None = None,
     ) -> None:
         self._a = _monic(a, "A")
@@ -229,7 +185,7 @@ class PolynomialModel:
         self._s2 = s2
         self._P = None if covariance is None else check_covariance(covariance, "covariance", self.n_params)
         self._input_names = check_names(input_names, m, "u", "model inputs")
-        self._output_name = "y0" if output_name is None else str(output_name)
+        self._output_names = check_names(output_names, 1, "y", "model outputs")
         self._provenance = provenance
         for arr in (self._a, *self._b, self._c, self._d, *self._f, *( [] if self._P is None else [self._P])):
             arr.setflags(write=False)
@@ -286,22 +242,32 @@ class PolynomialModel:
 
     @property
     def Ts(self) -> float:
+        """Sample time in seconds."""
         return self._Ts
 
     @property
     def n_inputs(self) -> int:
+        """Number of inputs m."""
         return len(self._b)
 
     @property
+    def n_outputs(self) -> int:
+        """Number of outputs: 1 (a MISO model)."""
+        return 1
+
+    @property
     def input_names(self) -> tuple[str, ...]:
+        """Names of the inputs."""
         return self._input_names
 
     @property
-    def output_name(self) -> str:
-        return self._output_name
+    def output_names(self) -> tuple[str, ...]:
+        """Name of the output, as a tuple of one."""
+        return self._output_names
 
     @property
     def provenance(self) -> Provenance | None:
+        """How the model was estimated, or None."""
         return self._provenance
 
     @property
@@ -391,7 +357,7 @@ class PolynomialModel:
             "noise_variance": self._s2,
             "covariance": self._P,
             "input_names": self._input_names,
-            "output_name": self._output_name,
+            "output_names": self._output_names,
             "provenance": self._provenance,
         }
         kwargs.update(changes)
@@ -422,11 +388,13 @@ class PolynomialModel:
         """Return a copy that records ``provenance`` (how the model was estimated)."""
         return self._rebuild(provenance=provenance)
 
-    def with_names(self, input_names: Sequence[str] | None = None, output_name: str | None = None) -> PolynomialModel:
-        """Return the model with new signal names."""
+    def with_names(
+        self, input_names: Sequence[str] | None = None, output_names: Sequence[str] | None = None
+    ) -> PolynomialModel:
+        """Return the model with new signal names; arguments left out keep their value."""
         return self._rebuild(
             input_names=self._input_names if input_names is None else input_names,
-            output_name=self._output_name if output_name is None else output_name,
+            output_names=self._output_names if output_names is None else output_names,
         )
 
     def sample(self, n: int, rng: np.random.Generator | int) -> np.ndarray:
@@ -493,13 +461,14 @@ class PolynomialModel:
         u = exp.u[:, idx]
         if not need_output:
             return None, u
-        if self._output_name in exp.output_names:
-            y = exp.y[:, exp.output_names.index(self._output_name)]
+        name = self._output_names[0]
+        if name in exp.output_names:
+            y = exp.y[:, exp.output_names.index(name)]
         elif exp.n_outputs == 1:
             y = exp.y[:, 0]
         else:
             raise DataError(
-                f"data have outputs {list(exp.output_names)} but none is named {self._output_name!r}; "
+                f"data have outputs {list(exp.output_names)} but none is named {name!r}; "
                 "select one with data.channels(outputs=[...])."
             )
         return y, u
@@ -608,37 +577,139 @@ class PolynomialModel:
             raise ModelError("this model was not estimated from data, so it has no FPE/AIC.")
         return self._provenance
 
+    def _input_response(self, j: int, evaluate: Any) -> tuple[np.ndarray, np.ndarray]:
+        """G_j evaluated by ``evaluate(num, (A, F_j))`` and its Jacobian in theta (getpvec order)."""
+        r = evaluate(self._b_delayed(j), (self._a, self._f[j]))
+        jac = np.zeros((r.value.size, self.n_params), dtype=r.value.dtype)
+        b_start = self.na + sum(self.nb[:j])
+        f_start = self.na + sum(self.nb) + self.nc + self.nd + sum(self.nf[:j])
+        jac[:, : self.na] = r.denominators[0][:, 1:]
+        jac[:, b_start : b_start + self.nb[j]] = r.numerator[:, self._nk[j]:]
+        jac[:, f_start : f_start + self.nf[j]] = r.denominators[1][:, 1:]
+        return r.value, jac
+
     def freqresp(self, omega: Any) -> FrequencyResponse:
         """Frequency response of G_j at ``omega`` (rad/s) with its covariance.
 
-        The covariance of (Re G, Im G) follows from the parameter covariance by
-        first-order (Gauss) propagation with the exact Jacobian of G wrt theta.
+        Parameters
+        ----------
+        omega : array_like, shape (n_w,)
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        FrequencyResponse
+            ``response`` (n_w, 1, m) = G_j(e^{i omega Ts}); ``covariance`` (n_w, 1, m, 2, 2) of
+            (Re G, Im G) by first-order (Gauss) propagation of s^2 P with the exact Jacobian
+            of G in theta (:func:`plantwise.linalg.polynomial.rational_response`; Ljung 1999,
+            Sec. 9.4), or None without a parameter covariance.
         """
-        w = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
-        if not np.all(np.isfinite(w)):
-            raise DataError("omega contains NaN or inf.")
+        w = as_frequencies(omega)
         x = np.exp(-1j * w * self._Ts)  # q^-1 on the unit circle
-        a_val = npoly.polyval(x, self._a)
         resp = np.empty((w.size, 1, self.n_inputs), dtype=complex)
         jac = np.zeros((w.size, self.n_inputs, self.n_params), dtype=complex)
-        offsets = np.cumsum([self.na, *self.nb, self.nc, self.nd])
-        f_offsets = np.cumsum([offsets[-1], *self.nf])
         for j in range(self.n_inputs):
-            num, _ = self.transfer_function(j)
-            f_val = npoly.polyval(x, self._f[j])
-            g = npoly.polyval(x, num) / (a_val * f_val)
-            resp[:, 0, j] = g
-            powers = x[:, None] ** np.arange(1, self.na + 1)[None, :]
-            jac[:, j, : self.na] = -powers * (g / a_val)[:, None]
-            b_lags = self._nk[j] + np.arange(self.nb[j])
-            jac[:, j, offsets[j] : offsets[j] + self.nb[j]] = x[:, None] ** b_lags[None, :] / (a_val * f_val)[:, None]
-            f_powers = x[:, None] ** np.arange(1, self.nf[j] + 1)[None, :]
-            jac[:, j, f_offsets[j] : f_offsets[j + 1]] = -f_powers * (g / f_val)[:, None]
+            resp[:, 0, j], jac[:, j] = self._input_response(j, lambda num, dens: rational_response(x, num, dens))
         cov = None
         if self._P is not None:
             real_imag = np.stack([jac.real, jac.imag], axis=2)  # (n_w, m, 2, d)
             cov = np.einsum("wmid,de,wmje->wmij", real_imag, self.covariance, real_imag)[:, None]
         return FrequencyResponse(w, resp, cov)
+
+    def step(self, n_samples: int | None = None) -> TimeResponse:
+        """Unit step response from each input, with its first-order standard deviation.
+
+        Parameters
+        ----------
+        n_samples : int, optional
+            Number of samples N; default until the slowest pole has decayed to 1e-4
+            (as :meth:`plantwise.models.StateSpace.step`).
+
+        Returns
+        -------
+        TimeResponse
+            ``t`` = k Ts, ``y`` (N, 1, m) with y[:, 0, j] the response to u_j = 1 from t = 0;
+            ``std`` (N, 1, m) by first-order propagation of s^2 P (exact Jacobian,
+            :func:`plantwise.linalg.polynomial.filtered_response`), None without a covariance.
+        """
+        return self._test_signal_response(n_samples, pulse=False)
+
+    def impulse(self, n_samples: int | None = None) -> TimeResponse:
+        """Unit-pulse response (the impulse-response coefficients of G_j), with its standard deviation.
+
+        Parameters
+        ----------
+        n_samples : int, optional
+            As in :meth:`step`.
+
+        Returns
+        -------
+        TimeResponse
+            ``y[k, 0, j]`` the k-th coefficient of G_j(q^-1), the Markov parameters of
+            :meth:`to_statespace`; ``std`` as in :meth:`step`.
+        """
+        return self._test_signal_response(n_samples, pulse=True)
+
+    def _test_signal_response(self, n_samples: int | None, pulse: bool) -> TimeResponse:
+        n_samples = check_n_samples(n_samples)
+        poles = self.poles()
+        N = n_samples if n_samples is not None else decay_samples(poles, poles.size)
+        u = np.zeros(N) if pulse else np.ones(N)
+        u[0] = 1.0
+        y = np.empty((N, 1, self.n_inputs))
+        var = np.empty((N, 1, self.n_inputs))
+        for j in range(self.n_inputs):
+            y[:, 0, j], jac = self._input_response(j, lambda num, dens: filtered_response(u, num, dens))
+            if self._P is not None:
+                var[:, 0, j] = np.einsum("ti,ij,tj->t", jac, self.covariance, jac)
+        std = None if self._P is None else np.sqrt(np.maximum(var, 0.0))
+        return TimeResponse(np.arange(N) * self._Ts, y, std)
+
+    def dcgain(self) -> np.ndarray:
+        """Steady-state gain G_j(1) = B_j(1) / (A(1) F_j(1)).
+
+        Returns
+        -------
+        ndarray, shape (1, m)
+
+        Raises
+        ------
+        StabilityError
+            A(1) F_j(1) = 0: the model integrates, its gain is infinite.
+        """
+        gain = np.empty((1, self.n_inputs))
+        for j in range(self.n_inputs):
+            num, den = self.transfer_function(j)
+            d1 = float(npoly.polyval(1.0, den))
+            if d1 == 0:
+                raise StabilityError(
+                    f"A(1) F(1) = 0 for input {self._input_names[j]!r}: the model has a pole at z = 1 (an "
+                    "integrator), so its steady-state gain is infinite; use freqresp at a small nonzero frequency."
+                )
+            gain[0, j] = float(npoly.polyval(1.0, num)) / d1
+        return gain
+
+    def poles(self) -> np.ndarray:
+        """Poles in z: the roots of A F_j for each distinct F_j, with the poles at the origin.
+
+        Returns
+        -------
+        ndarray of complex
+            The eigenvalues of :meth:`to_statespace` (deterministic part): inputs sharing
+            F_j share poles, and a numerator longer than A F_j (delays, FIR) adds poles at z = 0.
+        """
+        out = [np.zeros(0, dtype=complex)]
+        for f_key, members in self._f_groups().items():
+            den = np.convolve(self._a, np.asarray(f_key))
+            n = max([den.size - 1] + [self._b_delayed(j).size - 1 for j in members])
+            out.append(np.roots(np.r_[den, np.zeros(n + 1 - den.size)]).astype(complex))
+        return np.concatenate(out)
+
+    def _f_groups(self) -> dict[tuple[float, ...], list[int]]:
+        groups: dict[tuple[float, ...], list[int]] = {}
+        for j in range(self.n_inputs):
+            groups.setdefault(tuple(self._f[j]), []).append(j)
+        return groups
 
     def to_statespace(self, noise: bool = False) -> StateSpace:
         """Realize the model in state space (observer canonical form per common denominator).
@@ -648,13 +719,10 @@ class PolynomialModel:
         shares the states of the deterministic part, giving the innovations form
         ``x+ = A x + B u + K e``, ``y = C x + D u + e``.
         """
-        groups: dict[tuple[float, ...], list[tuple[int, np.ndarray]]] = {}
-        for j in range(self.n_inputs):
-            groups.setdefault(tuple(self._f[j]), []).append((j, self._b_delayed(j)))
         blocks: list[tuple[np.ndarray, list[int | None], list[np.ndarray]]] = []
-        for f_key, members in groups.items():
+        for f_key, members in self._f_groups().items():
             den = np.convolve(self._a, np.asarray(f_key))
-            blocks.append((den, [j for j, _ in members], [num for _, num in members]))
+            blocks.append((den, list(members), [self._b_delayed(j) for j in members]))
         m_total = self.n_inputs + int(noise)
         if noise:
             noise_home = None if self.nd else next((blk for blk in blocks if np.array_equal(blk[0], self._a)), None)
@@ -679,10 +747,16 @@ class PolynomialModel:
             D[:, idx] += Db
             pos += k
         names = list(self._input_names) + (["e"] if noise else [])
-        return StateSpace(A, B, C, D, Ts=self._Ts, input_names=names, output_names=[self._output_name])
+        return StateSpace(A, B, C, D, Ts=self._Ts, input_names=names, output_names=self._output_names)
 
     def to_control(self) -> Any:
-        """Return a 1 x m ``control.TransferFunction`` (discrete, dt = Ts)."""
+        """Convert to python-control.
+
+        Returns
+        -------
+        control.TransferFunction
+            1 x m, discrete (dt = Ts), with the signal names.
+        """
         control = import_optional("control", "control")
         nums, dens = [], []
         for j in range(self.n_inputs):
@@ -690,7 +764,17 @@ class PolynomialModel:
             size = max(num.size, den.size)
             nums.append(np.pad(num, (0, size - num.size)))
             dens.append(np.pad(den, (0, size - den.size)))
-        return control.tf([nums], [dens], self._Ts, inputs=list(self._input_names), outputs=[self._output_name])
+        return control.tf([nums], [dens], self._Ts, inputs=list(self._input_names), outputs=list(self._output_names))
+
+    def to_scipy(self) -> signal.StateSpace:
+        """Convert to SciPy (which has no multi-input transfer functions).
+
+        Returns
+        -------
+        scipy.signal.StateSpace
+            The realization :meth:`to_statespace` as a ``dlti`` with ``dt = Ts`` (no names).
+        """
+        return self.to_statespace().to_scipy()
 
     # ---------------------------------------------------------------- storage
     def to_dict(self) -> dict[str, Any]:
@@ -707,7 +791,7 @@ class PolynomialModel:
             "noise_variance": self._s2,
             "covariance": None if self._P is None else self._P.tolist(),
             "input_names": list(self._input_names),
-            "output_name": self._output_name,
+            "output_names": list(self._output_names),
             "provenance": None if self._provenance is None else self._provenance.to_dict(),
         }
 
@@ -720,7 +804,7 @@ class PolynomialModel:
             general = PolynomialModel(
                 a=values["a"], b=values["b"], c=values["c"], d=values["d"], f=values["f"], nk=values["nk"],
                 Ts=values["Ts"], noise_variance=values["noise_variance"], covariance=values["covariance"],
-                input_names=values["input_names"], output_name=values["output_name"],
+                input_names=values["input_names"], output_names=values["output_names"],
                 provenance=None if values["provenance"] is None else Provenance.from_dict(values["provenance"]),
             )
         except KeyError as exc:
@@ -730,7 +814,7 @@ class PolynomialModel:
         return cls(
             **{k: v for k, v in general._init_kwargs().items() if k in cls._fields},
             Ts=general.Ts, noise_variance=general.noise_variance, covariance=general._P,
-            input_names=general.input_names, output_name=general.output_name, provenance=general.provenance,
+            input_names=general.input_names, output_names=general.output_names, provenance=general.provenance,
         )
 
     _fields: ClassVar[tuple[str, ...]] = ("a", "b", "c", "d", "f", "nk")
@@ -743,6 +827,18 @@ class PolynomialModel:
 
 class ARX(PolynomialModel):
     """ARX model ``A(q) y(t) = sum_j B_j(q) u_j(t - nk_j) + e(t)``.
+
+    Parameters
+    ----------
+    a : array_like
+        Monic A(q) coefficients in powers of ``q^-1``.
+    b : sequence of array_like
+        B_j(q) coefficients per input.
+    nk : int or sequence of int
+        Input delays in samples.
+    **kwargs
+        ``Ts``, ``noise_variance``, ``covariance``, ``input_names``, ``output_names``,
+        ``provenance`` as for :class:`PolynomialModel`.
 
     Examples
     --------
@@ -762,9 +858,79 @@ class ARX(PolynomialModel):
     def _init_kwargs(self) -> dict[str, Any]:
         return {"a": self._a, "b": self._b, "nk": self._nk}
 
+    def to_nonminimal_statespace(self) -> StateSpace:
+        """Realize the deterministic part in non-minimal state-space (NMSS) form: a measured state.
+
+        The state holds the past outputs and inputs the next output depends on,
+        ``x(t) = [y(t) .. y(t-n_y+1), u_1(t-1) .. u_1(t-nk_1-nb_1+2), u_2(t-1) .. ]`` with
+        ``n_y = max(na, 1)``; ``x(t+1) = A x(t) + B u(t)`` reproduces
+        ``y(t+1) = -sum_i a_i y(t+1-i) + sum_j sum_i b_ji u_j(t+1-nk_j-i)`` and ``y(t) = x_1(t)``,
+        so state feedback needs no observer (Young, Behzadi, Wang & Chotai 1987; seed Sec. 2.8,
+        LQID). The equation noise ``e(t+1)`` enters the first state through the measured output.
+
+        Returns
+        -------
+        StateSpace
+            ``(A, B, C = e_1', D = 0)`` with ``n_y + sum_j max(nk_j + nb_j - 2, 0)`` states named
+            after the lagged signals, e.g. ``y0(t-1)``, ``u0(t-1)``.
+
+        Raises
+        ------
+        ModelError
+            An input has no delay (``nk_j = 0``): ``y(t+1)`` would depend on ``u(t+1)``.
+
+        Examples
+        --------
+        >>> ARX(a=[1, -0.5], b=[[1.0, 0.3]], nk=1).to_nonminimal_statespace().A
+        array([[0.5, 0.3],
+               [0. , 0. ]])
+        """
+        if any(k < 1 for k in self._nk):
+            raise ModelError(
+                f"the NMSS realization needs a delay nk >= 1 on every input; got nk = {list(self._nk)}."
+            )
+        ny = max(self.na, 1)
+        lags = [max(k + nb - 2, 0) if nb else 0 for k, nb in zip(self._nk, self.nb)]
+        n = ny + sum(lags)
+        A = np.zeros((n, n))
+        B = np.zeros((n, self.n_inputs))
+        A[0, : self.na] = -self._a[1:]
+        for i in range(1, ny):
+            A[i, i - 1] = 1.0
+        y_name = self._output_names[0]
+        names = [f"{y_name}(t)"] + [f"{y_name}(t-{i})" for i in range(1, ny)]
+        offset = ny
+        for j, (k, bj, lag) in enumerate(zip(self._nk, self._b, lags)):
+            for i, coefficient in enumerate(bj):
+                delay = k + i - 1  # b_ji multiplies u_j(t - delay) in y(t + 1)
+                if delay == 0:
+                    B[0, j] = coefficient
+                else:
+                    A[0, offset + delay - 1] = coefficient
+            if lag:
+                B[offset, j] = 1.0
+                for i in range(1, lag):
+                    A[offset + i, offset + i - 1] = 1.0
+            names += [f"{self._input_names[j]}(t-{i})" for i in range(1, lag + 1)]
+            offset += lag
+        C = np.zeros((1, n))
+        C[0, 0] = 1.0
+        return StateSpace(A, B, C, Ts=self._Ts, input_names=self._input_names,
+                          output_names=self._output_names, state_names=names)
+
 
 class FIR(ARX):
-    """Finite impulse response model ``y(t) = sum_j B_j(q) u_j(t - nk_j) + e(t)``."""
+    """Finite impulse response model ``y(t) = sum_j B_j(q) u_j(t - nk_j) + e(t)``.
+
+    Parameters
+    ----------
+    b : sequence of array_like
+        B_j(q) coefficients (the impulse-response coefficients) per input.
+    nk : int or sequence of int
+        Input delays in samples.
+    **kwargs
+        As for :class:`ARX` (``a`` may only be 1).
+    """
 
     structure = "fir"
     _fields = ("b", "nk")
@@ -779,7 +945,19 @@ class FIR(ARX):
 
 
 class OE(PolynomialModel):
-    """Output-error model ``y(t) = sum_j B_j(q)/F_j(q) u_j(t - nk_j) + e(t)``."""
+    """Output-error model ``y(t) = sum_j B_j(q)/F_j(q) u_j(t - nk_j) + e(t)``.
+
+    Parameters
+    ----------
+    b : sequence of array_like
+        B_j(q) coefficients per input.
+    f : sequence of array_like, optional
+        Monic F_j(q) per input (default 1).
+    nk : int or sequence of int
+        Input delays in samples.
+    **kwargs
+        As for :class:`ARX`.
+    """
 
     structure = "oe"
     _fields = ("b", "f", "nk")
@@ -793,7 +971,19 @@ class OE(PolynomialModel):
 
 
 class ARMAX(PolynomialModel):
-    """ARMAX model ``A(q) y(t) = sum_j B_j(q) u_j(t - nk_j) + C(q) e(t)``."""
+    """ARMAX model ``A(q) y(t) = sum_j B_j(q) u_j(t - nk_j) + C(q) e(t)``.
+
+    Parameters
+    ----------
+    a, c : array_like
+        Monic A(q) and C(q) coefficients in powers of ``q^-1``.
+    b : sequence of array_like
+        B_j(q) coefficients per input.
+    nk : int or sequence of int
+        Input delays in samples.
+    **kwargs
+        As for :class:`ARX`.
+    """
 
     structure = "armax"
     _fields = ("a", "b", "c", "nk")

@@ -23,7 +23,7 @@ import numbers
 import re
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, NamedTuple, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import scipy.linalg as la
@@ -32,6 +32,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from plantwise._optional import import_optional
+from plantwise.linalg import stability as _stability
+from plantwise.linalg.markov import markov_parameters
+from plantwise.models.lti import FrequencyResponse, TimeResponse, as_frequencies, check_n_samples, decay_samples
 from plantwise.models.provenance import Provenance
 from plantwise.errors import (
     AlgebraicLoopError,
@@ -42,7 +45,7 @@ from plantwise.errors import (
 )
 from plantwise.validation import as_matrix, as_signal, check_names, check_sample_time
 
-__all__ = ["StateSpace", "TimeResponse", "series", "parallel", "feedback"]
+__all__ = ["StateSpace", "series", "parallel", "feedback"]
 
 _EPS = np.finfo(float).eps
 # Sparse models above this size are evaluated with one sparse LU per
@@ -54,16 +57,6 @@ _DICT_FORMAT_VERSION = 1
 _CONTROL_DEFAULT_NAME = re.compile(r"sys\[\d+\]$")
 
 _T = TypeVar("_T")
-
-
-class TimeResponse(NamedTuple):
-    """Step or impulse response: time vector ``t`` (N,) and ``y`` (N, p, m).
-
-    ``y[k, i, j]`` is output ``i`` at time ``t[k]`` for a test signal on input ``j``.
-    """
-
-    t: np.ndarray
-    y: np.ndarray
 
 
 class _Keep:
@@ -560,8 +553,9 @@ class StateSpace:
 
         Notes
         -----
-        In continuous time ``y(t) = C e^{At} B`` for t >= 0, evaluated exactly
-        on the grid via the sampled state matrix. The Dirac part ``D delta(t)``
+        Both are :func:`plantwise.linalg.markov.markov_parameters`: of the model
+        in discrete time, and in continuous time ``y(t_k) = C e^{A t_k} B = C A_d^k B``
+        (t >= 0) of the exactly sampled state matrix ``A_d``. The Dirac part ``D delta(t)``
         cannot be represented and is left out, as in ``control.impulse_response``.
 
         Examples
@@ -575,12 +569,7 @@ class StateSpace:
     def _test_signal_response(
         self, kind: str, n_samples: int | None, t: Any, unit_area: bool
     ) -> TimeResponse:
-        if n_samples is not None:
-            if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)):
-                raise ModelError(f"n_samples must be a positive integer; got {n_samples!r}.")
-            if n_samples < 1:
-                raise ModelError(f"n_samples must be >= 1; got {n_samples}.")
-            n_samples = int(n_samples)
+        n_samples = check_n_samples(n_samples)
         if self.is_discrete:
             if t is not None:
                 raise ModelError(
@@ -600,37 +589,21 @@ class StateSpace:
             dt = times[1] if N > 1 else 1.0
             sampled = self.discretize(dt)
             A, B, C, D = sampled._A, sampled._B, sampled._C, sampled._D
-            scale = 1.0
         n, m, p = self.n_states, self.n_inputs, self.n_outputs
+        if kind == "impulse":
+            if self.is_discrete:
+                return TimeResponse(times, markov_parameters(A, B, C, D, N) * scale)
+            # y(t_k) = C e^{A t_k} B = C A_d^k B: the Markov parameters h_1, h_2, ... of (A_d, B, C)
+            return TimeResponse(times, markov_parameters(A, self._B, C, np.zeros((p, m)), N + 1)[1:])
         y = np.empty((N, p, m))
-        u = np.zeros((N, 1))
-        zero_in = np.zeros((n, 1))
+        u = np.ones((N, 1))
         for j in range(m):
-            b_j = B[:, [j]]
-            d_j = D[:, [j]]
-            if kind == "step":
-                u[:] = 1.0
-                y_j, _ = _run_kernel(A, b_j, C, d_j, u, np.zeros(n), False)
-            elif self.is_discrete:
-                u[:] = 0.0
-                u[0] = 1.0
-                y_j, _ = _run_kernel(A, b_j, C, d_j, u, np.zeros(n), False)
-            else:
-                u[:] = 0.0
-                x_init = _dense(self._B[:, [j]]).ravel()
-                y_j, _ = _run_kernel(A, zero_in, C, np.zeros((p, 1)), u, x_init, False)
-            y[:, :, j] = y_j * scale
+            y_j, _ = _run_kernel(A, B[:, [j]], C, D[:, [j]], u, np.zeros(n), False)
+            y[:, :, j] = y_j
         return TimeResponse(times, y)
 
     def _default_n_samples(self) -> int:
-        if self.n_states == 0:
-            return 10
-        rho = float(np.max(np.abs(self.poles())))
-        if rho >= 1.0:
-            return 100
-        if rho < 1e-12:
-            return max(10, self.n_states + 1)
-        return int(min(10_000, max(10, math.ceil(math.log(1e-4) / math.log(rho)) + 1)))
+        return decay_samples(self.poles(), self.n_states)
 
     def _time_grid(self, t: Any, n_samples: int | None) -> np.ndarray:
         if t is not None:
@@ -663,7 +636,7 @@ class StateSpace:
         return np.linspace(0.0, horizon, N) if N > 1 else np.zeros(1)
 
     # ------------------------------------------------------------------ frequency domain
-    def freqresp(self, omega: Any) -> np.ndarray:
+    def freqresp(self, omega: Any) -> FrequencyResponse:
         """Frequency response G(j omega) or G(exp(j omega Ts)).
 
         Parameters
@@ -673,7 +646,9 @@ class StateSpace:
 
         Returns
         -------
-        ndarray of complex, shape (F, p, m)
+        FrequencyResponse
+            ``omega`` and ``response`` of complex, shape (F, p, m); ``covariance`` is None
+            (a state-space model carries no parameter covariance).
 
         Raises
         ------
@@ -702,22 +677,12 @@ class StateSpace:
         Examples
         --------
         >>> g = StateSpace([[0.5]], [[0.5]], [[1.0]])
-        >>> g.freqresp([0.0])[:, 0, 0]
+        >>> g.freqresp([0.0]).response[:, 0, 0]
         array([1.+0.j])
         """
-        try:
-            w = None if np.iscomplexobj(omega) else np.array(omega, dtype=float)
-        except (TypeError, ValueError):
-            w = None
-        if w is None or w.ndim > 1:
-            raise DataError(
-                f"omega must be a real scalar or 1-D array of frequencies in rad/s; got {omega!r}."
-            )
-        w = w.reshape(-1)
-        if not np.all(np.isfinite(w)):
-            raise DataError("omega contains NaN or inf.")
+        w = as_frequencies(omega)
         points = 1j * w if self._Ts is None else np.exp(1j * w * self._Ts)
-        return self._evaluate(points, w)
+        return FrequencyResponse(w, self._evaluate(points, w))
 
     def _evaluate(self, points: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """Transfer matrix at complex ``points`` (F,) -> (F, p, m)."""
@@ -864,22 +829,19 @@ class StateSpace:
             (0 <= margin < 1). Continuous time: require every
             ``Re(pole) < -margin`` (margin >= 0).
 
+        Returns
+        -------
+        bool
+            By :func:`plantwise.linalg.stability.is_stable`: a pole within rounding
+            (``1000 eps ||A||_1``) of the boundary counts as on it.
+
         Examples
         --------
         >>> g = StateSpace([[0.95]], [[1.0]], [[1.0]])
         >>> g.is_stable(), g.is_stable(margin=0.1)
         (True, False)
         """
-        if not isinstance(margin, numbers.Real) or not math.isfinite(margin) or margin < 0:
-            raise ModelError(f"margin must be a finite number >= 0; got {margin!r}.")
-        if self.is_discrete and margin >= 1:
-            raise ModelError(f"margin must be < 1 for a discrete-time model; got {margin!r}.")
-        poles = self.poles()
-        if poles.size == 0:
-            return True
-        if self.is_discrete:
-            return bool(np.max(np.abs(poles)) < 1.0 - margin)
-        return bool(np.max(poles.real) < -margin)
+        return _stability.is_stable(self._A, discrete=self.is_discrete, margin=margin)
 
     def dcgain(self) -> np.ndarray:
         """Steady-state gain: ``C (I - A)^{-1} B + D`` or ``-C A^{-1} B + D``.
@@ -1305,7 +1267,7 @@ def _run_kernel(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run the compiled simulation; returns (y (N, p), states (N, n) or (0, n))."""
     # numba is imported on first simulation only: it adds ~0.5 s to import time.
-    from plantwise.models import _simkernels
+    from plantwise.linalg import _simkernels
 
     n = x0.shape[0]
     x_out = np.empty((u.shape[0] if store else 0, n))
@@ -1494,8 +1456,17 @@ def parallel(sys1: StateSpace, sys2: StateSpace) -> StateSpace:
     """Parallel connection: shared input, summed outputs (``sys1 + sys2``).
 
     States ``[x1; x2]``: ``A = diag(A1, A2)``, ``B = [B1; B2]``,
-    ``C = [C1, C2]``, ``D = D1 + D2``, as ``control.parallel``. Input and
-    output names are those of ``sys1``.
+    ``C = [C1, C2]``, ``D = D1 + D2``, as ``control.parallel``.
+
+    Parameters
+    ----------
+    sys1, sys2 : StateSpace
+        Models with the same numbers of inputs and outputs.
+
+    Returns
+    -------
+    StateSpace
+        Input and output names of ``sys1``; sparse if either model is sparse.
 
     Raises
     ------

@@ -64,10 +64,12 @@ class Interconnection:
 
     @property
     def row_names(self) -> tuple[str, ...]:
+        """Names of the rows of L: external outputs z, then submodel inputs u."""
         return self.z + self.u
 
     @property
     def column_names(self) -> tuple[str, ...]:
+        """Names of the columns of L: external inputs w, then submodel outputs y."""
         return self.w + self.y
 
 

@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import tomllib
 import zipfile
 from collections.abc import Callable, Iterator, Mapping
@@ -60,6 +59,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from plantwise._files import atomic_write
 from plantwise.errors import FileFormatError, PlantwiseError, StructureError
 from plantwise.models import StateSpace
 from plantwise.plant.expressions import Term, format_terms, parse_terms
@@ -81,7 +81,28 @@ _ZERO_OUTPUT = "0"
 
 
 def matrices_path(path: str | os.PathLike[str]) -> Path:
-    """The ``.npz`` matrices file that belongs to a topology file (same folder and stem)."""
+    """The ``.npz`` matrices file that belongs to a topology file (same folder and stem).
+
+    Parameters
+    ----------
+    path : str or path-like
+        Topology file (``.toml``, ``.yaml`` or ``.yml``).
+
+    Returns
+    -------
+    Path
+        ``path`` with the suffix ``.npz``; the file need not exist.
+
+    Notes
+    -----
+    The description keeps the topology (seed Sec. 2.1: submodels and the
+    interconnection by names) apart from the submodel matrices.
+
+    Examples
+    --------
+    >>> matrices_path("plants/boiler_house.toml").as_posix()
+    'plants/boiler_house.npz'
+    """
     return Path(path).with_suffix(".npz")
 
 
@@ -706,25 +727,8 @@ def _comment(text: str) -> str:
     return "".join(f"# {line}\n" for line in text.splitlines())
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def _atomic_write(target: Path, write: Callable[[Any], Any]) -> None:
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        atomic_write(target, write)
     except OSError as exc:
         raise FileFormatError(f"cannot write {target}: {_reason(exc)}.") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        # mkstemp creates the file private (0600); give it the mode a plain open() would.
-        os.chmod(tmp, target.stat().st_mode & 0o7777 if target.exists() else 0o666 & ~_umask())
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise FileFormatError(f"cannot write {target}: {_reason(exc)}.") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

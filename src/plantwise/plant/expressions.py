@@ -35,13 +35,36 @@ _TOKEN = re.compile(
 
 @dataclass(frozen=True)
 class Term:
-    """One source of a connection: ``gain * source``; ``source`` may be a glob pattern."""
+    """One source of a connection: ``gain * source``; ``source`` may be a glob pattern.
+
+    Parameters
+    ----------
+    source : str
+        An external input (``"demand"``), a submodel output (``"boiler1.SF"``),
+        or a glob pattern over such names (``"boiler*.SF"``).
+    gain : float
+        Weight of the source in the sum, an entry of the interconnection
+        matrix L (seed Sec. 2.1).
+
+    Attributes
+    ----------
+    is_pattern : bool
+        Whether ``source`` is a glob pattern (resolved when the plant is assembled).
+
+    Examples
+    --------
+    >>> Term("boiler*.SF").is_pattern
+    True
+    >>> format_terms([Term("boiler*.SF"), Term("demand", -1.0)])
+    'sum(boiler*.SF) - demand'
+    """
 
     source: str
     gain: float = 1.0
 
     @property
     def is_pattern(self) -> bool:
+        """Whether ``source`` holds a glob character (``* ? [``)."""
         return is_pattern(self.source)
 
 
@@ -113,10 +136,36 @@ def _parse_expression(text: str) -> tuple[Term, ...]:
 def parse_terms(expression: str | Mapping[str, float] | Iterable[Term]) -> tuple[Term, ...]:
     """Read a connection given as text, a mapping ``{source: gain}`` or Terms.
 
+    Parameters
+    ----------
+    expression : str, mapping of str to float, or iterable of Term
+        Text such as ``"sum(boiler*.SF) - demand"`` or ``"0.5*pump1.flow +
+        0.5*pump2.flow"`` (gains are unsigned numbers before ``*``, signs come
+        from ``+``/``-``), a mapping ``{source: gain}``, or Terms.
+
+    Returns
+    -------
+    tuple of Term
+        The terms in the order written; names are not checked against a plant
+        here (:meth:`Plant.connect` does that).
+
+    Raises
+    ------
+    StructureError
+        The text cannot be parsed, a gain is not a finite number, the
+        connection is empty, or a source appears twice.
+
+    Notes
+    -----
+    Each term is an entry of the interconnection matrix L of seed Sec. 2.1,
+    ``[z; u] = L [w; y]``, written by signal names instead of indices.
+
     Examples
     --------
     >>> parse_terms("sum(boiler*.steam_flow) - 2*demand")
     (Term(source='boiler*.steam_flow', gain=1.0), Term(source='demand', gain=-2.0))
+    >>> parse_terms({"header.p": 100.0})
+    (Term(source='header.p', gain=100.0),)
     """
     if isinstance(expression, str):
         terms = _parse_expression(expression)
@@ -146,7 +195,29 @@ def _gain(value: Any, source: str) -> float:
 
 
 def format_terms(terms: Iterable[Term]) -> str:
-    """Write terms back as a connection expression."""
+    """Write terms back as a connection expression.
+
+    Parameters
+    ----------
+    terms : iterable of Term
+        The terms of one connection.
+
+    Returns
+    -------
+    str
+        Text that :func:`parse_terms` reads back as the same terms for names
+        without spaces or operators; patterns are written as ``sum(pattern)``
+        and unit gains are left out.
+
+    Notes
+    -----
+    Seed Sec. 2.1: a row of the interconnection matrix L, written by names.
+
+    Examples
+    --------
+    >>> format_terms(parse_terms({"boiler*.SF": 1.0, "demand": -1.0, "header.p": 0.5}))
+    'sum(boiler*.SF) - demand + 0.5*header.p'
+    """
     parts = []
     for t in terms:
         name = f"sum({t.source})" if t.is_pattern else t.source

@@ -34,6 +34,30 @@ class Submodel:
 
     ``polynomial`` keeps the polynomial model (with its parameter covariance) a unit was
     given as, for uncertainty propagation (:func:`plantwise.combine.propagate`).
+
+    Attributes
+    ----------
+    name : str
+        Unit name; its signals are ``name.<input>`` and ``name.<output>``.
+    model : StateSpace or None
+        The unit's model M_i (seed Sec. 2.1), None for a declared unit that
+        is not identified yet.
+    inputs, outputs : tuple of str
+        Local signal names (the model's input and output names).
+    active : bool
+        Whether the unit is switched on (its states are in the global model).
+    polynomial : PolynomialModel or None
+        The polynomial model the unit was added as, if any.
+    identified : bool
+        Whether ``model`` is set.
+
+    Examples
+    --------
+    >>> plant = Plant("tanks", Ts=1.0)
+    >>> plant.declare_submodel("tank", ["inflow"], ["level"])
+    >>> unit = plant["tank"]
+    >>> unit.identified, unit.signal("level")
+    (False, 'tank.level')
     """
 
     name: str
@@ -45,9 +69,22 @@ class Submodel:
 
     @property
     def identified(self) -> bool:
+        """Whether the unit has a model."""
         return self.model is not None
 
     def signal(self, local: str) -> str:
+        """The plant-wide name ``unit.local`` of one of the unit's signals.
+
+        Parameters
+        ----------
+        local : str
+            Local input or output name (not checked).
+
+        Returns
+        -------
+        str
+            ``f"{name}.{local}"``.
+        """
         return f"{self.name}.{local}"
 
 
@@ -152,7 +189,19 @@ class Plant:
         return tuple(n for n, u in self._units.items() if u.active)
 
     def sources(self, active_only: bool = False) -> tuple[str, ...]:
-        """Names a connection can read: external inputs and submodel outputs."""
+        """Names a connection can read: external inputs and submodel outputs.
+
+        Parameters
+        ----------
+        active_only : bool
+            Leave out the outputs of switched-off units.
+
+        Returns
+        -------
+        tuple of str
+            External inputs w, then ``unit.output`` per unit in insertion order
+            (the columns of L, seed Sec. 2.1).
+        """
         outs = [u.signal(o) for u in self._units.values() if u.active or not active_only for o in u.outputs]
         return self._inputs + tuple(outs)
 
@@ -209,7 +258,19 @@ class Plant:
         return model
 
     def add_input(self, *names: str) -> None:
-        """Declare external inputs w."""
+        """Declare external inputs w.
+
+        Parameters
+        ----------
+        *names : str
+            Plain signal names (letters, digits, ``_``; no ``.``).
+
+        Raises
+        ------
+        StructureError
+            A name is invalid, repeated, already an input, or used by a
+            submodel or an external output.
+        """
         new = tuple(_check_external_name(n, "input name") for n in names)
         dup = sorted(set(new) & set(self._inputs)) or sorted({n for n in new if new.count(n) > 1})
         if dup:
@@ -221,7 +282,18 @@ class Plant:
         self._cache = None
 
     def remove_input(self, name: str) -> None:
-        """Remove an external input; connections reading it lose that term."""
+        """Remove an external input; connections reading it lose that term.
+
+        Parameters
+        ----------
+        name : str
+            The external input.
+
+        Raises
+        ------
+        StructureError
+            No such external input.
+        """
         if name not in self._inputs:
             raise StructureError(f"no external input {name!r}; inputs are {list(self._inputs)}.")
         self._drop_sources(lambda src: src == name)
@@ -229,7 +301,22 @@ class Plant:
         self._cache = None
 
     def add_output(self, name: str, expression: str | Mapping[str, float] | Iterable[Term]) -> None:
-        """Define an external output z as a weighted sum of sources (``"0"`` or ``()``: zero)."""
+        """Define an external output z as a weighted sum of sources (``"0"`` or ``()``: zero).
+
+        Parameters
+        ----------
+        name : str
+            Plain name of the output (no ``.``).
+        expression : str, mapping of str to float, or iterable of Term
+            The sources and gains, as :func:`~plantwise.plant.parse_terms` reads
+            them, e.g. ``"header.p"`` or ``"sum(boiler*.SF)"``.
+
+        Raises
+        ------
+        StructureError
+            The name is invalid or taken, the expression does not parse, or it
+            reads an unknown source or a pattern matching nothing.
+        """
         _check_external_name(name, "output name")
         if name in self._outputs:
             raise StructureError(f"external output {name!r} is already defined; remove_output it first.")
@@ -239,13 +326,43 @@ class Plant:
         self._outputs[name] = () if zero else self._parse_for(name, expression)
 
     def remove_output(self, name: str) -> None:
-        """Remove an external output."""
+        """Remove an external output.
+
+        Parameters
+        ----------
+        name : str
+            The external output.
+
+        Raises
+        ------
+        StructureError
+            No such external output.
+        """
         if name not in self._outputs:
             raise StructureError(f"no external output {name!r}; outputs are {list(self._outputs)}.")
         del self._outputs[name]
 
     def add_submodel(self, name: str, model: StateSpace | PolynomialModel, active: bool = True) -> None:
-        """Add a unit; its signals are ``name.<input>`` and ``name.<output>`` from the model's names."""
+        """Add a unit; its signals are ``name.<input>`` and ``name.<output>`` from the model's names.
+
+        Parameters
+        ----------
+        name : str
+            Unit name (letters, digits, ``_``; no ``.``).
+        model : StateSpace or PolynomialModel
+            The unit's model with the plant's sample time; a polynomial model is
+            realized as a StateSpace and also kept (:attr:`Submodel.polynomial`).
+            A static model (no states) takes the plant's sample time.
+        active : bool
+            Whether the unit starts switched on.
+
+        Raises
+        ------
+        StructureError
+            The name is invalid or already used.
+        ModelError
+            ``model`` is of another type or has another sample time.
+        """
         _check_unit_name(name)
         self._check_new_name(name)
         polynomial = model if isinstance(model, PolynomialModel) else None
@@ -254,7 +371,23 @@ class Plant:
         self._cache = None
 
     def declare_submodel(self, name: str, inputs: Sequence[str], outputs: Sequence[str], active: bool = True) -> None:
-        """Add a unit that is not identified yet: its signals, without a model."""
+        """Add a unit that is not identified yet: its signals, without a model.
+
+        Parameters
+        ----------
+        name : str
+            Unit name.
+        inputs, outputs : sequence of str
+            Local signal names, without repeats.
+        active : bool
+            Whether the unit starts switched on (an active declared unit blocks
+            :meth:`global_model` until it is identified).
+
+        Raises
+        ------
+        StructureError
+            The name is invalid or already used, or a signal name repeats.
+        """
         _check_unit_name(name)
         self._check_new_name(name)
         ins, outs = tuple(str(s) for s in inputs), tuple(str(s) for s in outputs)
@@ -265,7 +398,23 @@ class Plant:
         self._cache = None
 
     def replace_submodel(self, name: str, model: StateSpace | PolynomialModel) -> None:
-        """Replace a unit's model (e.g. re-identified); input and output names must stay the same."""
+        """Replace a unit's model (e.g. re-identified); input and output names must stay the same.
+
+        Parameters
+        ----------
+        name : str
+            An existing unit (declared or identified).
+        model : StateSpace or PolynomialModel
+            The new model, with the unit's input and output names in the same
+            order and the plant's sample time.
+
+        Raises
+        ------
+        StructureError
+            No such unit, or the model's signal names differ from the unit's.
+        ModelError
+            ``model`` is of another type or has another sample time.
+        """
         old = self[name]
         polynomial = model if isinstance(model, PolynomialModel) else None
         model = self._adopt(name, model)
@@ -278,7 +427,19 @@ class Plant:
         self._units[name] = replace(old, model=model, polynomial=polynomial)
 
     def remove_submodel(self, name: str) -> None:
-        """Remove a unit and every connection term that reads or feeds it by name."""
+        """Remove a unit and every connection term that reads or feeds it by name.
+
+        Parameters
+        ----------
+        name : str
+            The unit. Patterns (``sum(boiler*.SF)``) stay and simply match one
+            unit fewer.
+
+        Raises
+        ------
+        StructureError
+            No such unit.
+        """
         self[name]
         prefix = f"{name}."
         self._drop_sources(lambda src: src.startswith(prefix) and not is_pattern(src))
@@ -286,7 +447,20 @@ class Plant:
         self._set_units({k: v for k, v in self._units.items() if k != name})
 
     def rename_submodel(self, old: str, new: str) -> None:
-        """Rename a unit; connections naming it follow (patterns are left as written)."""
+        """Rename a unit; connections naming it follow (patterns are left as written).
+
+        Parameters
+        ----------
+        old : str
+            The unit's current name.
+        new : str
+            Its new name, not used by another unit or external signal.
+
+        Raises
+        ------
+        StructureError
+            No unit ``old``, or ``new`` is invalid or taken.
+        """
         unit = self[old]
         _check_unit_name(new)
         self._check_new_name(new)
@@ -303,11 +477,34 @@ class Plant:
                          for k, v in self._units.items()})
 
     def switch_off(self, *names: str) -> None:
-        """Switch units off: their states leave the global model, their outputs drop out of the sums."""
+        """Switch units off: their states leave the global model, their outputs drop out of the sums.
+
+        Parameters
+        ----------
+        *names : str
+            Units to switch off (seed Sec. 2.7: on/off configurations of
+            parallel units).
+
+        Raises
+        ------
+        StructureError
+            A name is not a unit; then no unit is switched.
+        """
         self._set_active(names, False)
 
     def switch_on(self, *names: str) -> None:
-        """Switch units back on."""
+        """Switch units back on.
+
+        Parameters
+        ----------
+        *names : str
+            Units to switch on.
+
+        Raises
+        ------
+        StructureError
+            A name is not a unit; then no unit is switched.
+        """
         self._set_active(names, True)
 
     def _set_active(self, names: Sequence[str], active: bool) -> None:
@@ -321,6 +518,26 @@ class Plant:
 
         Examples: ``connect("header.inflow", "boiler1.steam_flow")``,
         ``connect("header.net", "sum(boiler*.steam_flow) - demand")``.
+
+        Parameters
+        ----------
+        target : str
+            A submodel input ``unit.signal``.
+        expression : str, mapping of str to float, or iterable of Term
+            Sources (external inputs, submodel outputs, glob patterns) and gains,
+            as :func:`~plantwise.plant.parse_terms` reads them.
+
+        Raises
+        ------
+        StructureError
+            ``target`` is not a submodel input, the expression does not parse,
+            names an unknown source or a pattern matching nothing, or repeats a
+            source the target already reads.
+
+        Notes
+        -----
+        Each term is an entry of the row of L_uw or L_uy for ``target`` (seed
+        Sec. 2.1).
         """
         listed, sources, unit_inputs = self._signal_sets()
         if target not in unit_inputs:
@@ -339,7 +556,20 @@ class Plant:
         self._connections[target] = old + terms
 
     def disconnect(self, target: str, source: str | None = None) -> None:
-        """Remove the whole definition of ``target``, or only the term reading ``source``."""
+        """Remove the whole definition of ``target``, or only the term reading ``source``.
+
+        Parameters
+        ----------
+        target : str
+            A connected submodel input.
+        source : str, optional
+            The source (name or pattern, as written) of the term to remove.
+
+        Raises
+        ------
+        StructureError
+            ``target`` is not connected, or does not read ``source``.
+        """
         if target not in self._connections:
             raise StructureError(f"{target!r} is not connected; connected inputs are {_short(sorted(self._connections))}.")
         if source is None:
@@ -405,6 +635,22 @@ class Plant:
             What to do with active submodel inputs that no connection defines:
             raise StructureError, or treat each as an extra external input
             named ``unit.signal``.
+
+        Returns
+        -------
+        Interconnection
+            Sparse blocks L_zw, L_zy, L_uw, L_uy and the names of w, z, u, y.
+            Patterns are resolved here against the active units' outputs.
+
+        Raises
+        ------
+        StructureError
+            ``unconnected`` is neither value, or (``"error"``) an active input
+            is not connected.
+
+        Notes
+        -----
+        Seed Sec. 2.1, ``[z; u] = L [w; y]``, built from the signal names.
         """
         if unconnected not in ("error", "external"):
             raise StructureError(f"unconnected must be 'error' or 'external'; got {unconnected!r}.")
@@ -491,6 +737,28 @@ class Plant:
         Yields ``(units_on, model)`` for each subset of ``group`` (the rest of the
         plant as it is), from all on to single units; the plant itself is not changed.
         ``options`` go to :meth:`global_model`.
+
+        Parameters
+        ----------
+        group : sequence of str
+            Parallel units switched on and off (seed Sec. 2.7).
+        include_empty : bool
+            Also yield the configuration with every unit of ``group`` off.
+        **options
+            ``unconnected`` and ``sparse`` of :meth:`global_model`.
+
+        Yields
+        ------
+        units_on : tuple of str
+            Units of ``group`` switched on, in ``group`` order.
+        model : StateSpace
+            The plant-wide model of that configuration.
+
+        Raises
+        ------
+        StructureError
+            A name in ``group`` is not a unit, or a configuration cannot be
+            assembled.
         """
         for n in group:
             self[n]
@@ -505,7 +773,16 @@ class Plant:
 
     # -------------------------------------------------------------- storage
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe description: topology, on/off states and submodel models."""
+        """JSON-safe description: topology, on/off states and submodel models.
+
+        Returns
+        -------
+        dict
+            ``kind = "plant"``, ``name``, ``Ts``, ``inputs``, ``outputs`` and
+            ``connections`` as ``{source: gain}`` tables, and ``submodels`` with
+            each unit's model document (and polynomial model, if any);
+            :meth:`from_dict` reads it back.
+        """
         return {
             "kind": "plant",
             "name": self.name,
@@ -527,7 +804,23 @@ class Plant:
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> Plant:
-        """Rebuild a plant written by :meth:`to_dict` (every change validated as it is made)."""
+        """Rebuild a plant written by :meth:`to_dict` (every change validated as it is made).
+
+        Parameters
+        ----------
+        values : mapping
+            The document of :meth:`to_dict` (e.g. parsed from JSON).
+
+        Returns
+        -------
+        Plant
+            The same topology, on/off states and models.
+
+        Raises
+        ------
+        StructureError
+            A field is missing or malformed, or the topology is inconsistent.
+        """
         try:
             plant = cls(values.get("name"), values["Ts"])
             if values["inputs"]:
@@ -549,7 +842,14 @@ class Plant:
         return plant
 
     def describe(self) -> str:
-        """Human-readable listing of submodels, signals and connections."""
+        """Human-readable listing of submodels, signals and connections.
+
+        Returns
+        -------
+        str
+            One line per unit (on/off, signals, states, stability), then the
+            connections, the external outputs and any unconnected inputs.
+        """
         lines = [repr(self), "submodels:"]
         for u in self._units.values():
             state = "on " if u.active else "off"

@@ -1,5 +1,9 @@
 """Model reduction: balanced truncation and singular perturbation, and reduction of a plant's
-parallel units with respect to the plant-wide model (seed Sec. 2.7)."""
+parallel units with respect to the plant-wide model (seed Sec. 2.7).
+
+The Lyapunov solvers (dense and low-rank ADI) and the stability test these methods rely on are
+those of :mod:`plantwise.linalg` (:func:`plantwise.linalg.solve_lyapunov`,
+:func:`plantwise.linalg.lyapunov_factor`, :func:`plantwise.linalg.require_stable`)."""
 
 from plantwise.reduce.balanced import (
     ReductionResult,
@@ -7,11 +11,8 @@ from plantwise.reduce.balanced import (
     error_bound,
     gramians,
     hankel_singular_values,
-    require_stable,
     stable_part,
 )
-
-from plantwise.reduce.lyapunov import LyapunovFactor, lyapunov_dense, lyapunov_factor
 from plantwise.reduce.structured import (
     StructuredReduction,
     global_reduction,
@@ -25,9 +26,8 @@ from plantwise.reduce.structured import (
 )
 
 __all__ = [
-    "lyapunov_dense", "lyapunov_factor", "LyapunovFactor",
     "structured_reduction", "naive_reduction", "global_reduction", "reduce_configurations", "StructuredReduction",
     "stable_gramians", "structured_gramians", "hinf_norm", "h2_norm",
     "gramians", "hankel_singular_values", "balanced_truncation", "ReductionResult", "error_bound",
-    "require_stable", "stable_part",
+    "stable_part",
 ]

@@ -19,7 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
-from plantwise.errors import ModelError, StabilityError
+from plantwise.errors import ModelError
+from plantwise.linalg import lyapunov
+from plantwise.linalg.stability import require_stable, stable_poles
 from plantwise.models import StateSpace
 from plantwise.validation import check_order
 
@@ -31,7 +33,7 @@ __all__ = [
     "stable_part",
     "stable_split",
     "error_bound",
-    "require_stable",
+    "require_stable_model",
     "psd_factor",
     "balancing_projections",
     "balance_factors",
@@ -44,42 +46,57 @@ def _dense(M: object) -> np.ndarray:
     return M.toarray() if hasattr(M, "toarray") else np.asarray(M, dtype=float)
 
 
-def require_stable(model: StateSpace, what: str = "balanced reduction") -> None:
-    """Raise StabilityError naming the offending pole if ``model`` is not strictly stable."""
-    poles = np.linalg.eigvals(_dense(model.A)) if model.n_states else np.zeros(0)
-    if not poles.size:
-        return
-    if model.is_discrete:
-        worst = poles[np.argmax(np.abs(poles))]
-        bad = abs(worst) >= 1 - 1e-10
-        where = f"|z| = {abs(worst):.6g}"
-    else:
-        worst = poles[np.argmax(poles.real)]
-        bad = worst.real >= -1e-10 * max(1.0, np.max(np.abs(poles)))
-        where = f"Re s = {worst.real:.3g}"
-    if bad:
-        raise StabilityError(
-            f"{what} needs a strictly stable model; pole {worst:.6g} ({where}) is not. An integrating or unstable "
-            "mode has no finite Gramian: use stable_only=True to reduce only the stable part and keep the rest "
-            "exactly, or stabilize the plant (e.g. a pressure-dependent consumer)."
-        )
+# What a user can do when balanced reduction meets an integrating or unstable mode.
+_STABLE_ONLY = (
+    "use stable_only=True to reduce only the stable part and keep the rest exactly, or stabilize the "
+    "plant (e.g. a pressure-dependent consumer)"
+)
+
+
+def require_stable_model(model: StateSpace, what: str = "balanced reduction") -> None:
+    """Raise StabilityError naming the offending pole unless ``model`` is strictly stable.
+
+    Parameters
+    ----------
+    model : StateSpace
+        The model to be reduced.
+    what : str, default "balanced reduction"
+        The operation, for the message.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    StabilityError
+        By :func:`plantwise.linalg.stability.require_stable`, with the advice to pass
+        ``stable_only=True``.
+    """
+    require_stable(model.A, discrete=model.is_discrete, what=what, remedy=_STABLE_ONLY)
 
 
 def gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     """Controllability and observability Gramians (P, Q) of a strictly stable model.
 
-    Continuous time: A P + P A^T + B B^T = 0, A^T Q + Q A + C^T C = 0; discrete time:
-    A P A^T - P + B B^T = 0, A^T Q A - Q + C^T C = 0 (Bartels-Stewart, dense).
+    Parameters
+    ----------
+    model : StateSpace
+        Continuous or discrete time, strictly stable.
+
+    Returns
+    -------
+    P, Q : ndarray, shape (n, n)
+        Continuous time: A P + P A^T + B B^T = 0, A^T Q + Q A + C^T C = 0; discrete time:
+        A P A^T - P + B B^T = 0, A^T Q A - Q + C^T C = 0 (Bartels-Stewart, dense;
+        :func:`plantwise.linalg.lyapunov.gramians`).
+
+    Raises
+    ------
+    StabilityError
+        If the model is not strictly stable.
     """
-    require_stable(model, "the Gramians")
-    A, B, C = (_dense(M) for M in (model.A, model.B, model.C))
-    if model.is_discrete:
-        P = linalg.solve_discrete_lyapunov(A, B @ B.T)
-        Q = linalg.solve_discrete_lyapunov(A.T, C.T @ C)
-    else:
-        P = linalg.solve_continuous_lyapunov(A, -B @ B.T)
-        Q = linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
-    return (P + P.T) / 2, (Q + Q.T) / 2
+    return lyapunov.gramians(model.A, model.B, model.C, discrete=model.is_discrete)
 
 
 def psd_factor(M: np.ndarray) -> np.ndarray:
@@ -104,7 +121,23 @@ def balance_factors(Lc: np.ndarray, Lo: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def hankel_singular_values(model: StateSpace) -> np.ndarray:
-    """sigma_i = sqrt(eig(P Q)), descending (from the square-root factors, not from P Q)."""
+    """Hankel singular values sigma_i = sqrt(eig(P Q)) of a strictly stable model.
+
+    Parameters
+    ----------
+    model : StateSpace
+        Continuous or discrete time, strictly stable.
+
+    Returns
+    -------
+    ndarray
+        Descending; computed from the square-root factors of P and Q, not from P Q.
+
+    Raises
+    ------
+    StabilityError
+        If the model is not strictly stable.
+    """
     return balancing_projections(*gramians(model))[0]
 
 
@@ -159,7 +192,27 @@ class ReductionResult:
 
 
 def error_bound(hsv: np.ndarray, r: int, rtol: float = 1e-9) -> float:
-    """2 * sum of the distinct singular values beyond the first r."""
+    """The balanced-truncation bound 2 * (sum of the distinct singular values beyond the first r).
+
+    Parameters
+    ----------
+    hsv : array_like
+        Hankel singular values, descending.
+    r : int
+        Reduced order.
+    rtol : float, default 1e-9
+        Values this close (relatively) to the previous one count as repeated.
+
+    Returns
+    -------
+    float
+        A bound on ||G - G_r||_inf for balanced truncation and SPA of a stable model.
+
+    Examples
+    --------
+    >>> error_bound([3.0, 1.0, 1.0, 0.5], 1)
+    3.0
+    """
     tail = np.asarray(hsv[r:], dtype=float)
     distinct: list[float] = []
     for s in tail:
@@ -176,10 +229,10 @@ def stable_split(model: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     x_s = (Z1^T - X Z2^T) x and x_u = Z2^T x.
     """
     A = _dense(model.A)
-    if model.is_discrete:
-        T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: np.hypot(re, im) < 1 - 1e-9)
-    else:
-        T, Z, k = linalg.schur(A, output="real", sort=lambda re, im: re < -1e-9 * max(1.0, np.max(np.abs(A))))
+    scale = float(np.linalg.norm(A, 1)) if A.size else 0.0
+    T, Z, k = linalg.schur(
+        A, output="real", sort=lambda re, im: stable_poles(re + 1j * im, scale, discrete=model.is_discrete)
+    )
     X = linalg.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:]) if k < A.shape[0] else np.zeros((k, 0))
     return T, Z[:, :k], Z[:, k:], X
 
@@ -187,8 +240,21 @@ def stable_split(model: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray,
 def stable_part(model: StateSpace) -> tuple[StateSpace, StateSpace | None]:
     """Additive split G = G_s + G_u into a strictly stable part and the rest (marginal and unstable poles).
 
-    Returns (G_s, G_u) from :func:`stable_split`; G_u is None when every pole is stable, and it
-    carries D.
+    Parameters
+    ----------
+    model : StateSpace
+        Any model.
+
+    Returns
+    -------
+    G_s : StateSpace
+        The strictly stable part (by :func:`plantwise.linalg.stability.stable_poles`), D = 0.
+    G_u : StateSpace or None
+        The marginal and unstable part with D; None when every pole is stable.
+
+    Notes
+    -----
+    From the ordered real Schur form and a Sylvester equation (:func:`stable_split`).
     """
     T, Z1, Z2, X = stable_split(model)
     k = Z1.shape[1]
@@ -223,6 +289,11 @@ def balanced_truncation(
         Reduce only the stable part and keep the marginal and unstable poles exactly (the reduced
         order then counts the kept poles too); the error bound is that of the stable part.
 
+    Returns
+    -------
+    ReductionResult
+        The reduced model, the Hankel singular values, the error bound and the projection bases.
+
     Raises
     ------
     StabilityError
@@ -246,7 +317,7 @@ def balanced_truncation(
     if stable_only:
         work, rest = stable_part(model)
     n_rest = 0 if rest is None else rest.n_states
-    require_stable(work)
+    require_stable_model(work)
     hsv, T, W = balancing_projections(*gramians(work))
     if order is not None:
         order = check_order(order, "order", 0)

@@ -34,6 +34,8 @@ from typing import Any
 import numpy as np
 
 from plantwise.errors import ModelError, StructureError
+from plantwise.linalg.lyapunov import lyapunov_factor, solve_lyapunov
+from plantwise.linalg.stability import is_stable
 from plantwise.models import StateSpace
 from plantwise.plant.assembly import Block, assemble, stack_models
 from plantwise.reduce.balanced import (
@@ -44,7 +46,7 @@ from plantwise.reduce.balanced import (
     gramians as lyapunov_gramians,
     project,
     psd_factor,
-    require_stable,
+    require_stable_model,
     residualize,
     stable_split,
 )
@@ -160,6 +162,16 @@ def stable_gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     With Z^T A Z = [[A11, A12], [0, A22]] (stable poles first) and A11 X - X A22 + A12 = 0, the
     stable part has x_s = L_s x, L_s = Z_1^T - X Z_2^T, and x = Z_1 x_s on its subspace, so
     P = Z_1 P_s Z_1^T and Q = L_s^T Q_s L_s (equal to the ordinary Gramians when all is stable).
+
+    Parameters
+    ----------
+    model : StateSpace
+        Any model; its marginal and unstable poles are left out.
+
+    Returns
+    -------
+    P, Q : ndarray, shape (n, n)
+        Positive semidefinite, of rank at most the number of strictly stable poles.
     """
     T, Z1, Z2, X = stable_split(model)
     k = Z1.shape[1]
@@ -183,11 +195,34 @@ def structured_gramians(model: StateSpace, blocks: Sequence[np.ndarray], solver:
     Minimizes trace(P) subject to P = diag(P_1, ..., P_k) > 0 on the state ``blocks`` and
     A P + P A^T + B B^T <= 0 (discrete: A P A^T - P + B B^T <= 0), and likewise Q with (A^T, C^T).
     Needs cvxpy (``pip install plantwise[convex]``).
+
+    Parameters
+    ----------
+    model : StateSpace
+        Strictly stable global model.
+    blocks : sequence of int arrays
+        State indices of each diagonal block; together all states.
+    solver : str, optional
+        cvxpy solver name; cvxpy's choice by default.
+
+    Returns
+    -------
+    P, Q : ndarray, shape (n, n)
+        Block-diagonal generalized Gramians.
+
+    Raises
+    ------
+    StabilityError
+        If the model is not strictly stable.
+    ModelError
+        If the semidefinite program has no solution.
+    MissingDependencyError
+        If cvxpy is not installed.
     """
     from plantwise._optional import import_optional
 
     cp = import_optional("cvxpy", "convex")
-    require_stable(model, "structured generalized Gramians")
+    require_stable_model(model, "structured generalized Gramians")
     A, B, C = (_dense(M) for M in (model.A, model.B, model.C))
     n = A.shape[0]
 
@@ -234,6 +269,7 @@ def structured_reduction(
     Parameters
     ----------
     plant : Plant
+        The plant whose global model is reduced.
     groups : sequence of submodel names, or mapping group name -> names
         One group (e.g. the parallel boilers), or several reduced at once (Sandberg & Murray).
     orders : int or mapping group name -> int
@@ -243,7 +279,7 @@ def structured_reduction(
     gramians : {"global", "lowrank", "lmi"}
         "global": diagonal blocks of the global Gramians, dense (the seed's algorithm);
         "lowrank": the same from low-rank factors P ~ Z_P Z_P^T, Q ~ Z_Q Z_Q^T of the sparse global
-        model (:func:`plantwise.reduce.lyapunov.lyapunov_factor`; plants of thousands of states);
+        model (:func:`plantwise.linalg.lyapunov.lyapunov_factor`; plants of thousands of states);
         "lmi": structured generalized Gramians (stability-preserving, a-priori error bound).
     stable_only : bool
         For a global model with marginal or unstable poles (an integrating plant): balance with
@@ -251,6 +287,11 @@ def structured_reduction(
         rows of those poles' right and left eigenvector bases, so the poles and their residues
         stay exact in the reduced plant (the integrating boiler house keeps its pole at s = 0 and
         its ramp rate). Truncation only; the order then counts these kept modes.
+
+    Returns
+    -------
+    StructuredReduction
+        The reduced plant-wide model, the reduced groups, their singular values and the error bound.
 
     Raises
     ------
@@ -272,10 +313,8 @@ def structured_reduction(
     if gramians == "lowrank":
         if stable_only:
             raise ModelError("stable_only needs the dense Gramians (gramians='global').")
-        from plantwise.reduce.lyapunov import lyapunov_factor
-
-        Zp = lyapunov_factor(full.A, full.B, full.is_discrete).Z
-        Zq = lyapunov_factor(full.A.T, full.C.T, full.is_discrete).Z
+        Zp = lyapunov_factor(full.A, full.B, discrete=full.is_discrete).Z
+        Zq = lyapunov_factor(full.A.T, full.C.T, discrete=full.is_discrete).Z
         factors = {g: (Zp[i], Zq[i]) for g, i in idx.items()}
     else:
         if gramians == "lmi":
@@ -287,7 +326,7 @@ def structured_reduction(
             P, Q = stable_gramians(full)
             V_u, W_u = marginal_modes(full)
         else:
-            require_stable(full, "structured reduction")
+            require_stable_model(full, "structured reduction")
             P, Q = lyapunov_gramians(full)
         factors = {g: (psd_factor(P[np.ix_(i, i)]), psd_factor(Q[np.ix_(i, i)])) for g, i in idx.items()}
     replaced, hsvs, bound = {}, {}, 0.0
@@ -323,7 +362,32 @@ def _with_modes(T: np.ndarray, W: np.ndarray, V_g: np.ndarray, W_g: np.ndarray, 
 
 def naive_reduction(plant: Any, groups: Sequence[str] | Mapping[str, Sequence[str]],
                     orders: int | Mapping[str, int], *, method: str = "truncate") -> StructuredReduction:
-    """Each group balanced and reduced on its own (its own Gramians, blind to the plant), then inserted."""
+    """Each group balanced and reduced on its own (its own Gramians, blind to the plant), then inserted.
+
+    The comparison the seed (Sec. 2.7) makes for :func:`structured_reduction`: the group's own
+    Gramians ignore how the plant drives and observes it.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    groups : sequence of submodel names, or mapping group name -> names
+        As for :func:`structured_reduction`.
+    orders : int or mapping group name -> int
+        Reduced state dimension of each group.
+    method : {"truncate", "spa"}
+        Truncation or singular perturbation.
+
+    Returns
+    -------
+    StructuredReduction
+        With ``error_bound`` NaN: no bound on the plant-wide error applies.
+
+    Raises
+    ------
+    StabilityError
+        If a group's own model is not strictly stable.
+    """
     named, order_map = _groups(plant, groups, orders)
     replaced, hsvs = {}, {}
     for g, units in named.items():
@@ -335,7 +399,28 @@ def naive_reduction(plant: Any, groups: Sequence[str] | Mapping[str, Sequence[st
 
 
 def global_reduction(plant: Any, order: int, *, method: str = "truncate") -> StructuredReduction:
-    """Balanced reduction of the whole global model, blind to the structure (states lose their meaning)."""
+    """Balanced reduction of the whole global model, blind to the structure (states lose their meaning).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    order : int
+        Reduced order of the global model.
+    method : {"truncate", "spa"}
+        Truncation or singular perturbation.
+
+    Returns
+    -------
+    StructuredReduction
+        The reduced global model (no groups), its Hankel singular values under ``"global"``
+        and the balanced-truncation error bound.
+
+    Raises
+    ------
+    StabilityError
+        If the global model is not strictly stable.
+    """
     result = balanced_truncation(plant.global_model(sparse=False), order, method=method)
     return StructuredReduction(result.model, {}, {"global": result.hsv}, result.error_bound)
 
@@ -344,7 +429,21 @@ def reduce_configurations(plant: Any, group: Sequence[str], order: int, **option
                           ) -> dict[tuple[str, ...], StructuredReduction]:
     """Structured reduction of every on/off configuration of ``group`` (the units on form the group).
 
-    The order is capped by the states of the units that are on.
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    group : sequence of str
+        The switchable units (e.g. the parallel boilers).
+    order : int
+        Reduced order of the group, capped by the states of the units that are on.
+    **options
+        Passed to :func:`structured_reduction` (``method``, ``gramians``, ``stable_only``).
+
+    Returns
+    -------
+    dict
+        Tuple of the units on -> their :class:`StructuredReduction`.
     """
     out = {}
     for on, _ in plant.configurations(group):
@@ -361,33 +460,58 @@ def reduce_configurations(plant: Any, group: Sequence[str], order: int, **option
 def hinf_norm(model: StateSpace, n_points: int = 2000) -> float:
     """H-infinity norm by a dense log-spaced frequency grid refined around the peak.
 
-    A grid estimate (a lower bound up to the grid's resolution); a model with poles on or beyond
-    the imaginary axis or the unit circle is not in H-infinity and gets inf.
+    Parameters
+    ----------
+    model : StateSpace
+        Continuous or discrete time.
+    n_points : int, default 2000
+        Frequencies of the coarse grid (200 more around its peak).
+
+    Returns
+    -------
+    float
+        A grid estimate (a lower bound up to the grid's resolution); ``inf`` for a model with
+        poles on or beyond the imaginary axis or the unit circle, which is not in H-infinity.
     """
     if not model.n_states:
         return float(np.linalg.norm(_dense(model.D), 2))
-    poles = model.poles()
-    if (model.is_discrete and np.any(np.abs(poles) > 1 - 1e-9)) or (
-            not model.is_discrete and np.any(poles.real > -1e-12 * max(1.0, np.max(np.abs(poles))))):
+    if not is_stable(model.A, discrete=model.is_discrete):
         return float("inf")  # on or beyond the stability boundary: no finite H-inf norm
+    poles = model.poles()
     if model.is_discrete:
         w = np.linspace(0, np.pi / model.Ts, n_points)
     else:
         scale = np.abs(poles)
         w = np.r_[0.0, np.logspace(np.log10(max(scale.min(), 1e-6)) - 2, np.log10(scale.max()) + 2, n_points)]
-    gains = np.linalg.svd(model.freqresp(w), compute_uv=False)[:, 0]
+    gains = np.linalg.svd(model.freqresp(w).response, compute_uv=False)[:, 0]
     k = int(np.argmax(gains))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
     fine = np.linspace(lo, hi, 200)
-    return float(max(gains.max(), np.linalg.svd(model.freqresp(fine), compute_uv=False)[:, 0].max()))
+    return float(max(gains.max(), np.linalg.svd(model.freqresp(fine).response, compute_uv=False)[:, 0].max()))
 
 
 def h2_norm(model: StateSpace) -> float:
-    """H2 norm from the controllability Gramian (inf for continuous time with a D term)."""
+    """H2 norm from the controllability Gramian: sqrt(trace(C P C^T) (+ trace(D D^T) in discrete time)).
+
+    Parameters
+    ----------
+    model : StateSpace
+        Strictly stable.
+
+    Returns
+    -------
+    float
+        ``inf`` for continuous time with a nonzero D.
+
+    Raises
+    ------
+    StabilityError
+        If the model is not strictly stable.
+    """
     D = _dense(model.D)
     if not model.is_discrete and np.any(D):
         return float("inf")
-    P, _ = lyapunov_gramians(model)
+    P = solve_lyapunov(model.A, model.B, discrete=model.is_discrete)
     C = _dense(model.C)
     value = np.trace(C @ P @ C.T) + (np.trace(D @ D.T) if model.is_discrete else 0.0)
     return float(np.sqrt(max(value, 0.0)))

@@ -64,10 +64,22 @@ class BrowserCheck:
 def find_chromium() -> Path:
     """The Chromium executable: ``$PLANTWISE_CHROMIUM``, else ``chromium`` on the PATH.
 
+    ``PLANTWISE_CHROMIUM`` may be a path or a command name; it is looked up
+    like a command (:func:`shutil.which`).
+
+    Returns
+    -------
+    Path
+        The executable :func:`render_check` starts.
+
     Raises
     ------
     MissingDependencyError
         If neither names an existing executable.
+
+    Notes
+    -----
+    Part of checking the HTML report, not of the seed's methods.
     """
     configured = os.environ.get("PLANTWISE_CHROMIUM")
     found = shutil.which(configured) if configured else shutil.which("chromium")

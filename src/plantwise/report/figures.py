@@ -13,10 +13,11 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy import special
 
 from plantwise.detect.detector import Alarm
 from plantwise.errors import DataError, ModelError
-from plantwise.models import PolynomialModel, StateSpace, nrmse_fit
+from plantwise.models import LTIModel, StateSpace, nrmse_fit
 from plantwise.report.canvas import figure as _figure
 from plantwise.report.diagram import plant_diagram
 
@@ -33,7 +34,7 @@ __all__ = [
     "alarm_timeline",
 ]
 
-Model = StateSpace | PolynomialModel
+Model = LTIModel
 
 _N_FREQUENCIES = 300
 
@@ -42,16 +43,15 @@ def _check_models(models: Mapping[str, Any], what: str) -> dict[str, Model]:
     if not isinstance(models, Mapping) or not models:
         raise ModelError(f"{what} needs a non-empty mapping label -> model; got {type(models).__name__}.")
     for label, model in models.items():
-        if not isinstance(model, (StateSpace, PolynomialModel)):
+        if not isinstance(model, LTIModel):
             raise ModelError(
-                f"model {label!r} is a {type(model).__name__}; expected a StateSpace or a polynomial model (ARX, ...)."
+                f"model {label!r} is a {type(model).__name__}; expected a plantwise model (StateSpace, ARX, ..., "
+                "UncertainTransferFunction: plantwise.models.LTIModel)."
             )
     return dict(models)
 
 
 def _signal_names(model: Model) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    if isinstance(model, PolynomialModel):
-        return model.input_names, (model.output_name,)
     return model.input_names, model.output_names
 
 
@@ -96,8 +96,9 @@ def bode(
 
     Parameters
     ----------
-    models : mapping str -> StateSpace or PolynomialModel
-        Label (legend entry) -> model, e.g. ``{"experiment 1": m1, "merged": m}``.
+    models : mapping str -> LTIModel
+        Label (legend entry) -> model (StateSpace, ARX, ..., UncertainTransferFunction),
+        e.g. ``{"experiment 1": m1, "merged": m}``.
     omega : array_like, optional
         Frequencies in rad/s. Default: 300 points over the three decades
         below the lowest Nyquist frequency pi / Ts among the models, so no
@@ -136,13 +137,9 @@ def bode(
     axes = fig.subplots(2 * len(outputs), len(inputs), sharex=True, squeeze=False)
     for k, (label, model) in enumerate(models.items()):
         color = f"C{k % 10}"
-        if isinstance(model, PolynomialModel):
-            fr = model.freqresp(w)
-            response = fr.response
-            band = fr.magnitude_band(confidence) if fr.covariance is not None else None
-        else:
-            response = model.freqresp(w)
-            band = None
+        fr = model.freqresp(w)
+        response = fr.response
+        band = fr.magnitude_band(confidence) if fr.covariance is not None else None
         model_inputs, model_outputs = names[label]
         for col, u in enumerate(inputs):
             if u not in model_inputs:
@@ -173,23 +170,20 @@ def bode(
     return fig
 
 
-def _step(model: Model, n_samples: int | None) -> tuple[np.ndarray, np.ndarray]:
-    ss = model.to_statespace() if isinstance(model, PolynomialModel) else model
-    t, y = ss.step(n_samples)
-    return t, y
-
-
-def step_responses(models: Mapping[str, Model], n_samples: int | None = None) -> Figure:
+def step_responses(models: Mapping[str, Model], n_samples: int | None = None, confidence: float = 0.95) -> Figure:
     """Unit step responses of one or several models, one panel per input (column) and output (row).
 
     Parameters
     ----------
-    models : mapping str -> StateSpace or PolynomialModel
-        Label -> model; polynomial models are realized with
-        :meth:`~plantwise.models.PolynomialModel.to_statespace`.
+    models : mapping str -> LTIModel
+        Label -> model (StateSpace, ARX, ..., UncertainTransferFunction).
     n_samples : int, optional
         Samples of each response; default each model's own decay horizon
         (:meth:`plantwise.models.StateSpace.step`).
+    confidence : float
+        Probability of the two-sided band ``y +- z std`` drawn where a model's
+        :class:`~plantwise.models.TimeResponse` carries a standard deviation
+        (first-order propagation of its parameter covariance).
 
     Returns
     -------
@@ -198,20 +192,28 @@ def step_responses(models: Mapping[str, Model], n_samples: int | None = None) ->
         responses are drawn as steps.
     """
     models = _check_models(models, "step_responses")
+    if not 0 < confidence < 1:
+        raise DataError(f"confidence must be in (0, 1); got {confidence!r}.")
+    z = float(np.sqrt(2.0) * special.erfinv(confidence))
     names = {label: _signal_names(m) for label, m in models.items()}
     inputs = _union([n[0] for n in names.values()])
     outputs = _union([n[1] for n in names.values()])
     fig = _figure(max(4.5, 3.2 * len(inputs)), max(2.6, 2.2 * len(outputs)))
     axes = fig.subplots(len(outputs), len(inputs), squeeze=False)
     for k, (label, model) in enumerate(models.items()):
-        t, y = _step(model, n_samples)
+        response = model.step(n_samples)
+        t, y = response.t, response.y
         style = "steps-post" if model.Ts is not None else "default"
         model_inputs, model_outputs = names[label]
         for j, u in enumerate(model_inputs):
             for i, out in enumerate(model_outputs):
-                axes[outputs.index(out), inputs.index(u)].plot(
-                    t, y[:, i, j], color=f"C{k % 10}", lw=1.2, drawstyle=style, label=label
-                )
+                ax = axes[outputs.index(out), inputs.index(u)]
+                ax.plot(t, y[:, i, j], color=f"C{k % 10}", lw=1.2, drawstyle=style, label=label)
+                if response.std is not None:
+                    half = z * response.std[:, i, j]
+                    ax.fill_between(t, y[:, i, j] - half, y[:, i, j] + half, color=f"C{k % 10}", alpha=0.2, lw=0,
+                                    step="post" if model.Ts is not None else None,
+                                    label=f"{label} {100 * confidence:g}%")
     for (r, out), (c, u) in ((ro, co) for ro in enumerate(outputs) for co in enumerate(inputs)):
         ax = axes[r, c]
         ax.set_title(f"{u} \u2192 {out}", fontsize=9)
@@ -229,7 +231,7 @@ def singular_values(values: Any, order: int | None = None, title: str | None = N
     Parameters
     ----------
     values : array_like, shape (k,)
-        Singular values, largest first (e.g. ``SubspaceResult.singular_values``).
+        Singular values, largest first (e.g. ``SubspaceEstimate.singular_values``).
     order : int, optional
         Chosen model order n: the first n values are highlighted and a line
         is drawn between value n and n + 1.
@@ -300,12 +302,12 @@ def reduced_vs_full(full: StateSpace, reduced: Mapping[str, StateSpace], omega: 
                 f"{full.n_outputs} outputs, as the full model."
             )
     w = _check_omega(omega, [full, *reduced.values()])
-    g_full = full.freqresp(w)
+    g_full = full.freqresp(w).response
     fig = _figure(6.4, 3.8)
     ax = fig.subplots()
     ax.loglog(w, _sigma_max(g_full), color="k", lw=1.6, label=f"full (n={full.n_states})")
     for k, (label, model) in enumerate(reduced.items()):
-        g = model.freqresp(w)
+        g = model.freqresp(w).response
         color = f"C{k % 10}"
         ax.loglog(w, _sigma_max(g), color=color, lw=1.2, label=f"{label} (n={model.n_states})")
         error = np.maximum(_sigma_max(g_full - g), np.finfo(float).tiny)

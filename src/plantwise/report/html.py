@@ -14,12 +14,12 @@ import numbers
 import os
 import re
 import sys
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from plantwise import __version__
+from plantwise._files import atomic_write
 from plantwise.errors import DataError
 
 __all__ = ["Report"]
@@ -108,18 +108,38 @@ class Report:
         return self._sections[-1][2] if self._sections else self._preamble
 
     def section(self, title: str, text: str | None = None) -> None:
-        """Start a new section, with optional plain text (paragraphs separated by blank lines)."""
+        """Start a new section, with optional plain text (paragraphs separated by blank lines).
+
+        Parameters
+        ----------
+        title : str
+            Section heading, also listed in the table of contents.
+        text : str, optional
+            Plain text appended as by :meth:`paragraph`.
+        """
         anchor = f"s{len(self._sections) + 1}-{_slug(str(title))}"
         self._sections.append((anchor, str(title), []))
         if text is not None:
             self.paragraph(text)
 
     def paragraph(self, text: str) -> None:
-        """Append plain text; blank lines separate paragraphs."""
+        """Append plain text; blank lines separate paragraphs.
+
+        Parameters
+        ----------
+        text : str
+            Plain text (escaped, not HTML).
+        """
         self._body().append(_paragraphs(text))
 
     def preformatted(self, text: str) -> None:
-        """Append text in a fixed-width block, whitespace kept (e.g. ``Plant.describe()``)."""
+        """Append text in a fixed-width block, whitespace kept (e.g. ``Plant.describe()``).
+
+        Parameters
+        ----------
+        text : str
+            The text (escaped).
+        """
         self._body().append(f"<pre>{html.escape(str(text))}</pre>")
 
     def table(
@@ -142,6 +162,11 @@ class Report:
         float_format : str
             ``str.format`` pattern for real numbers; integers print in full,
             anything else as escaped ``str(value)``.
+
+        Raises
+        ------
+        DataError
+            A row is not a mapping, or ``float_format`` cannot format a number.
         """
         rows = list(rows)
         if not all(isinstance(row, Mapping) for row in rows):
@@ -169,6 +194,11 @@ class Report:
             Caption under the image.
         alt : str, optional
             Alternative text; default the caption, else "Figure <n>".
+
+        Raises
+        ------
+        DataError
+            ``fig`` has no ``savefig``.
         """
         if not callable(getattr(fig, "savefig", None)):
             raise DataError(f"figure needs a matplotlib Figure; got {type(fig).__name__}.")
@@ -184,7 +214,13 @@ class Report:
         self._body().append(f'<figure><img src="{uri}" alt="{html.escape(str(text))}">{cap}</figure>')
 
     def to_html(self) -> str:
-        """The complete HTML5 document."""
+        """The complete HTML5 document.
+
+        Returns
+        -------
+        str
+            One page with styles and images inline (PNG data URIs).
+        """
         toc = "\n".join(f'<li><a href="#{a}">{html.escape(t)}</a></li>' for a, t, _ in self._sections)
         sections = "\n".join(
             f'<section id="{a}">\n<h2>{html.escape(t)}</h2>\n' + "\n".join(blocks) + "\n</section>"
@@ -202,7 +238,18 @@ class Report:
         )
 
     def write_figures(self, folder: str | os.PathLike[str]) -> list[Path]:
-        """Write every figure of the page as its own PNG file (``01-<alt text>.png``, ...) into ``folder``."""
+        """Write every figure of the page as its own PNG file (``01-<alt text>.png``, ...) into ``folder``.
+
+        Parameters
+        ----------
+        folder : str or path-like
+            Destination folder, created if missing; files of the same name are replaced.
+
+        Returns
+        -------
+        list of Path
+            The files written, in the order the figures were added.
+        """
         out = Path(folder)
         out.mkdir(parents=True, exist_ok=True)
         paths = []
@@ -218,20 +265,25 @@ class Report:
         disk and then renamed over ``path`` (:func:`os.replace`), so a reader
         sees the old report or the new one, never a partial file; on any error
         the temporary file is removed and an existing report is left as it was.
+
+        Parameters
+        ----------
+        path : str or path-like
+            The HTML file; its folder must exist.
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        DataError
+            The folder of ``path`` does not exist.
         """
         target = Path(path)
         if not target.parent.is_dir():
             raise DataError(f"cannot write {target}: the folder {target.parent} does not exist; create it first.")
         data = self.to_html().encode("utf-8")
-        handle, temp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(handle, "wb") as stream:
-                stream.write(data)
-                stream.flush()
-                os.fsync(stream.fileno())
-            os.chmod(temp, 0o644)
-            os.replace(temp, target)
-        except BaseException:
-            Path(temp).unlink(missing_ok=True)
-            raise
+        atomic_write(target, data)
         return target

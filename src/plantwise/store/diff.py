@@ -43,6 +43,16 @@ def format_path(keys: Sequence[Key]) -> str:
 
     Keys that are not identifiers are quoted.
 
+    Parameters
+    ----------
+    keys : sequence of str, int or (int, int)
+        Path from the document root (:attr:`Change.keys`).
+
+    Returns
+    -------
+    str
+        The path as text.
+
     Examples
     --------
     >>> format_path(["connections", "header.inflow", "boiler1.steam"])
@@ -101,6 +111,32 @@ class ModelDiff:
 
     Iterating gives the :class:`Change` objects; ``str()`` lists them one per
     line (``+`` added, ``-`` removed, ``~`` changed) under a title line.
+
+    Attributes
+    ----------
+    changes : tuple of Change
+        The differences, in the order the documents are walked.
+    old_label, new_label : str
+        Names of the two sides in ``str()``, e.g. ``"boiler1 v1"``.
+    paths : tuple of str
+        The readable path of every change.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.1 (model management: what changed between two
+    versions of a model). Made by :func:`diff_documents` and
+    :meth:`ModelStore.diff`; ``bool()`` is False when nothing differs.
+
+    Examples
+    --------
+    >>> from plantwise.models import ARX
+    >>> v1 = ARX(a=[1, -0.5], b=[[1.0]]).to_dict()
+    >>> v2 = ARX(a=[1, -0.6], b=[[1.0]]).to_dict()
+    >>> diff = diff_documents(v1, v2)
+    >>> len(diff), diff.paths
+    (1, ('parameters.a1',))
+    >>> bool(diff_documents(v1, v1))
+    False
     """
 
     changes: tuple[Change, ...]
@@ -146,6 +182,12 @@ def diff_documents(
     Returns
     -------
     ModelDiff
+        Every added, removed and changed value, in document order.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.1 (model management). ``NaN`` equals ``NaN``;
+    a change of matrix size is one change of ``shape``.
 
     Examples
     --------

@@ -87,6 +87,11 @@ class ModelStore:
 
     Notes
     -----
+    The model management of the seed (Background; Sec. 1, subtask T3.1.1,
+    consistent modelling and self-maintaining models): every identified,
+    merged or reduced model is kept with its provenance, so a plant can be
+    rebuilt from the versions it was assembled from.
+
     Writes are transactions: a process killed during :meth:`put` leaves the
     store as it was before that call. On SQLite the store uses write-ahead
     logging and ``BEGIN IMMEDIATE`` write transactions, so several processes
@@ -153,6 +158,11 @@ class ModelStore:
         note : str
             Free text: why this version exists.
 
+        Returns
+        -------
+        int
+            The new version number (1 for a new name).
+
         Raises
         ------
         StoreError
@@ -195,6 +205,13 @@ class ModelStore:
     def tag_active(self, name: str, version: int) -> None:
         """Make ``version`` the active version of ``name`` (the one :meth:`get` returns by default).
 
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+        version : int
+            An existing version of it; replaces any earlier tag.
+
         Raises
         ------
         StoreError
@@ -208,12 +225,28 @@ class ModelStore:
 
     # ------------------------------------------------------------------ reading
     def names(self) -> list[str]:
-        """Names with at least one stored version, sorted."""
+        """Names with at least one stored version, sorted.
+
+        Returns
+        -------
+        list of str
+            The names.
+        """
         with db.translate_errors(self._url, "list names"), db.read(self._engine) as conn:
             return list(conn.execute(sa.select(db.models.c.name).distinct().order_by(db.models.c.name)).scalars())
 
     def active(self, name: str) -> int | None:
         """The version tagged active for ``name``, or None.
+
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+
+        Returns
+        -------
+        int or None
+            The active version, None when no version is tagged.
 
         Raises
         ------
@@ -226,6 +259,16 @@ class ModelStore:
 
     def versions(self, name: str) -> list[VersionInfo]:
         """The records of all versions of ``name``, oldest first.
+
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+
+        Returns
+        -------
+        list of VersionInfo
+            One record per version.
 
         Raises
         ------
@@ -243,6 +286,18 @@ class ModelStore:
     def info(self, name: str, version: int | None = None) -> VersionInfo:
         """The record of one version (default: the active one, else the latest).
 
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+        version : int, optional
+            The version; None picks the active one, else the latest.
+
+        Returns
+        -------
+        VersionInfo
+            Its searchable record.
+
         Raises
         ------
         StoreError
@@ -254,6 +309,18 @@ class ModelStore:
     def document(self, name: str, version: int | None = None) -> dict[str, Any]:
         """The stored JSON document of one version (default: the active one, else the latest).
 
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+        version : int, optional
+            The version; None picks the active one, else the latest.
+
+        Returns
+        -------
+        dict
+            The model's ``to_dict()`` as stored.
+
         Raises
         ------
         StoreError
@@ -263,6 +330,18 @@ class ModelStore:
 
     def get(self, name: str, version: int | None = None) -> Any:
         """The model of one version (default: the active one, else the latest).
+
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+        version : int, optional
+            The version; None picks the active one, else the latest.
+
+        Returns
+        -------
+        StateSpace, PolynomialModel or Plant
+            The model rebuilt from its document, equal to the one stored.
 
         Raises
         ------
@@ -279,6 +358,23 @@ class ModelStore:
         """The structured difference from version ``v1`` to ``v2`` of ``name``.
 
         See :func:`plantwise.store.diff_documents` for what is compared.
+
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+        v1, v2 : int
+            The old and the new version.
+
+        Returns
+        -------
+        ModelDiff
+            Labelled ``"name v1"`` and ``"name v2"``.
+
+        Raises
+        ------
+        StoreError
+            No such name or version.
         """
         return diff_documents(self.document(name, v1), self.document(name, v2), f"{name} v{v1}", f"{name} v{v2}")
 
@@ -288,6 +384,25 @@ class ModelStore:
         ``version=None`` exports the active version, else the latest.
         :func:`plantwise.store.from_document` of the parsed file rebuilds the
         model exactly.
+
+        Parameters
+        ----------
+        name : str
+            Stored model name.
+        version : int or None
+            The version; None picks the active one, else the latest.
+        path : str or path-like
+            The JSON file to write (replaced if it exists).
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        StoreError
+            No such name or version, or the file cannot be written.
         """
         doc = self.document(name, version)
         path = Path(path)

@@ -63,10 +63,26 @@ def document_kind(doc: Any) -> str:
     Polynomial structures are ``"arx"``, ``"fir"``, ``"oe"``, ``"armax"`` and
     ``"polynomial"`` (the general model).
 
+    Parameters
+    ----------
+    doc : object
+        A model document, the ``to_dict()`` of a StateSpace, polynomial model or
+        Plant (anything else raises).
+
+    Returns
+    -------
+    str
+        The kind, as kept in the store's ``kind`` column.
+
     Raises
     ------
     StoreError
         ``doc`` is not a mapping of a known kind.
+
+    Notes
+    -----
+    The store is the model management of the seed (Background; Sec. 1,
+    subtask T3.1.1, self-maintaining models).
 
     Examples
     --------
@@ -95,10 +111,26 @@ def document_kind(doc: Any) -> str:
 def to_document(obj: Any) -> dict[str, Any]:
     """Return the JSON-safe document of a StateSpace, polynomial model or Plant.
 
+    Parameters
+    ----------
+    obj : StateSpace, PolynomialModel or Plant
+        The model; ARX, FIR, OE and ARMAX are polynomial models.
+
+    Returns
+    -------
+    dict
+        ``obj.to_dict()``: parameters (with covariance and provenance for an
+        estimated model) as plain Python values.
+
     Raises
     ------
     StoreError
         ``obj`` is of another type.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.1 (model management). No pickle: documents are
+    JSON, and floats round-trip bit for bit.
 
     Examples
     --------
@@ -120,11 +152,25 @@ def to_document(obj: Any) -> dict[str, Any]:
 def from_document(doc: Mapping[str, Any]) -> Any:
     """Rebuild the model a document describes (inverse of :func:`to_document`).
 
+    Parameters
+    ----------
+    doc : mapping
+        A model document, e.g. parsed from a file :meth:`ModelStore.export` wrote.
+
+    Returns
+    -------
+    StateSpace, PolynomialModel or Plant
+        The model, equal to the one the document was made from.
+
     Raises
     ------
     StoreError
         The document is of an unknown kind or does not load; the message
         carries the model class's own explanation.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.1 (model management).
 
     Examples
     --------
@@ -145,6 +191,16 @@ def from_document(doc: Mapping[str, Any]) -> Any:
 
 def dumps(doc: Mapping[str, Any]) -> str:
     """Return ``doc`` as compact JSON text.
+
+    Parameters
+    ----------
+    doc : mapping
+        A model document.
+
+    Returns
+    -------
+    str
+        JSON without spaces; floats as their shortest ``repr``.
 
     Raises
     ------
@@ -167,6 +223,16 @@ def dumps(doc: Mapping[str, Any]) -> str:
 
 def loads(text: str) -> dict[str, Any]:
     """Parse JSON text written by :func:`dumps`.
+
+    Parameters
+    ----------
+    text : str
+        JSON text of one object.
+
+    Returns
+    -------
+    dict
+        The document.
 
     Raises
     ------

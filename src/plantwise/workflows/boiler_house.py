@@ -27,7 +27,30 @@ BOILERS = {
 
 
 def header_unit(V_H: float = 100.0) -> StateSpace:
-    """Continuous header of seed Sec. 2.7: inputs SF (inflow), SD (demand); output p."""
+    """Continuous header of seed Sec. 2.7: inputs SF (inflow), SD (demand); output p.
+
+    ``dp/dt = (SF - SD) / V_H``: the header integrates its steam balance.
+
+    Parameters
+    ----------
+    V_H : float
+        Header volume (steam inventory per unit pressure), the seed's 100 by default.
+
+    Returns
+    -------
+    StateSpace
+        Continuous time (``Ts=None``), one state ``pressure``, inputs
+        ``("SF", "SD")``, output ``("p",)``, pole at s = 0.
+
+    Notes
+    -----
+    Seed Sec. 2.7, "Example - Parallel Boilers" (header model).
+
+    Examples
+    --------
+    >>> header_unit().B
+    array([[ 0.01, -0.01]])
+    """
     return StateSpace(
         [[0.0]], [[1.0 / V_H, -1.0 / V_H]], [[1.0]], [[0.0, 0.0]], Ts=None,
         input_names=["SF", "SD"], output_names=["p"], state_names=["pressure"],
@@ -50,6 +73,27 @@ def boiler_house(Ts: float | None = None, consumer_gain: float = 100.0, Ks: floa
         k_L of the pressure-dependent consumer; 0 gives the integrating plant.
     Ks : float
         Steam per unit fuel.
+
+    Returns
+    -------
+    Plant
+        Units ``boiler1``-``boiler3`` (:data:`BOILERS`, :func:`boiler_unit`)
+        and ``header`` (:func:`header_unit`); every boiler reads the common
+        fuel FF and the header pressure, the header reads the sum of the
+        boilers' SF and ``SD + k_L p``. Seven states.
+
+    Notes
+    -----
+    Seed Sec. 2.7 (parallel boilers feeding a header) assembled as in seed
+    Sec. 2.1. T = (5, 8, 12) s is a choice, the seed gives none (DESIGN.md).
+
+    Examples
+    --------
+    >>> plant = boiler_house()
+    >>> plant.global_model().n_states, plant.global_model().is_stable()
+    (7, True)
+    >>> boiler_house(consumer_gain=0).global_model().is_stable()  # the seed's integrating plant
+    False
     """
     plant = Plant("boiler house", Ts=Ts)
     plant.add_input("FF", "SD")

@@ -170,27 +170,36 @@ def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, pa
 @_PLANT
 @_DATA
 @click.option("--unit", "units", multiple=True, help="Identify only this unit (repeatable); default: all.")
+@click.option("--method", "methods", multiple=True,
+              help="Identify only the units whose [identification] method is this (repeatable): a registered "
+                   "estimator of plantwise.identify.ESTIMATORS, or subspace.")
 @_STORE
 @_PARALLEL
 @_SCHEDULER
-def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], store: str, parallel: bool,
-             scheduler: str | None) -> None:
+def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], methods: tuple[str, ...], store: str,
+             parallel: bool, scheduler: str | None) -> None:
     """Identify units from their boundary signals in each DATA file and store the models.
 
-    Each unit is identified per experiment as its [identification] entry says; the
-    estimates are merged (ARX) or pooled (subspace, P4SID) into the unit's model.
+    Each unit is identified per experiment as its [identification] entry says (any
+    estimator of plantwise.identify.ESTIMATORS); the estimates are merged (ARX) or
+    pooled (every other method) into the unit's model.
 
     \b
     Example:
       plantwise identify plant.toml step_test.csv routine.csv --store models.db
       plantwise identify plant.toml step_test.csv --unit h1_boiler1 --unit h1_boiler2
+      plantwise identify plant.toml step_test.csv --method p4sid
     """
     from plantwise.plant import read_plant
     from plantwise.store import ModelStore
     from plantwise.workflows.run import store_unit, unit_key
+    from plantwise.workflows.settings import methods as known_methods
     from plantwise.workflows.settings import read_settings
     from plantwise.workflows.steps import boundary_data, identify_unit, read_experiment
 
+    unknown_methods = [m for m in methods if m not in known_methods()]
+    if unknown_methods:
+        raise DataError(f"--method {unknown_methods} are not estimators; choose from {known_methods()}.")
     plant = read_plant(plant_file)
     settings = read_settings(plant_file, plant)
     unknown = [u for u in units if u not in settings.identification]
@@ -199,7 +208,8 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], s
     experiments = [read_experiment(p, plant) for p in data]
     _check_store(store)
     models = ModelStore(store)
-    chosen = list(units) or list(settings.identification)
+    chosen = [n for n in (list(units) or list(settings.identification))
+              if not methods or settings.identification[n].method in methods]
     todo = {n: [boundary_data(plant, d, n) for d in experiments] for n in chosen}
     with _dask(parallel, scheduler) as client:
         if client is None:
@@ -379,8 +389,7 @@ def design(unit: str, input_name: str, store: str, samples: int, gamma: float, l
         raise DataError(f"{unit} is a {type(model).__name__}; input design needs an ARX model.")
     if input_name not in model.input_names:
         raise DataError(f"{unit} has inputs {list(model.input_names)}; got --input {input_name!r}.")
-    j = model.input_names.index(input_name)
-    info = arx_information(model.a[1:], model.b[j], model.noise_variance, nk=model.nk[j])
+    info = arx_information(model, input=input_name)
     weight = np.eye(info.n_params) if weight_scale is None else weight_scale * np.eye(info.n_params)
     result = design_input(info, FIRSpectrum(1, lags), samples, gamma, weight=weight).raise_for_status()
     u = result.spectrum.realize(samples, seed)

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from plantwise.identify import ESTIMATORS
 from plantwise.models.polynomial import PolynomialModel
 from plantwise.report import Report, figures
 
@@ -169,6 +170,11 @@ def _provenance(report: Report, run: RunResult) -> None:
                   for n, d in run.experiments.items()], caption="Estimation data")
     report.table([{"unit": n, "method": u.settings.method, "settings": json.dumps(u.settings.options),
                    "store version": u.store_version} for n, u in run.units.items()], caption="Settings per unit")
+    used = sorted({u.settings.estimator for u in run.units.values()})
+    report.table([{"estimator": name, "structure": ESTIMATORS[name].structure,
+                   "options": ", ".join(f"{o.name}={o.default!r}" for o in ESTIMATORS[name].options.values()
+                                        if not o.required)} for name in used],
+                 caption="Estimators used (plantwise.identify.ESTIMATORS): structure and default options")
     report.table([{"package": p, "version": _version(p)} for p in _PACKAGES]
                  + [{"package": "python", "version": platform.python_version()}], caption="Software")
     report.table([{"step": k, "seconds": v} for k, v in run.timings.items()], caption="Timings")

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
 import tempfile
 import time
@@ -32,9 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from plantwise._files import atomic_write
 from plantwise.data import IOData
-from plantwise.data.sources import progress_bar
 from plantwise.errors import DataError, StoreError
+from plantwise.linalg.chunks import progress_bar
 from plantwise.plant import Plant, read_plant
 from plantwise.store import ModelStore
 from plantwise.workflows.settings import WorkflowSettings, read_settings
@@ -68,7 +68,48 @@ _RECORD_VERSION = 2
 
 @dataclass
 class RunResult:
-    """Everything one run produced (the report is built from it)."""
+    """Everything one run produced (the report is built from it).
+
+    Attributes
+    ----------
+    plant_file : Path
+        The plant description the run read.
+    plant : Plant
+        The plant as described (declared units without models).
+    identified : Plant
+        The plant with every unit's identified (merged) model.
+    settings : WorkflowSettings
+        The workflow tables of the description.
+    experiments : dict of str to IOData
+        Estimation experiments by file stem.
+    units : dict of str to UnitResult
+        Identification result per unit, in settings order.
+    uncertainty : PlantUncertainty or None
+        Monte Carlo bands of the plant-wide model (None with ``draws <= 1``).
+    reductions : list of ConfigurationReduction
+        One structured reduction per group and on/off configuration.
+    validation : Validation or None
+        Plant-wide simulation fit on the held-out experiment.
+    monitoring : Monitoring or None
+        Fault detection on the monitoring segment.
+    store_url : str or None
+        URL of the model store (password hidden), None without a store.
+    output_dir : Path
+        Folder of the summary, run record and report.
+    timings : dict of str to float
+        Seconds per step (``read``, ``identify``, ``assemble``, ``reduce``,
+        ``validate``, ``detect``, ``report``).
+    report : Path or None
+        The HTML report, if written.
+    states_full : int
+        States of the identified plant-wide model.
+
+    Notes
+    -----
+    The seed's chain end to end: identification and merging (Sec. 2.2, 2.4,
+    2.5), assembly with uncertainty (Sec. 2.1, 2.3), structured reduction of
+    parallel units (Sec. 2.7) and fault detection (Sec. 1, T3.1.4).
+    """
 
     plant_file: Path
     plant: Plant
@@ -87,10 +128,20 @@ class RunResult:
 
     @property
     def states_full(self) -> int:
+        """States of the identified plant-wide model."""
         return int(self.identified.global_model(sparse=False).n_states)
 
     def summary(self) -> dict[str, Any]:
-        """Headline figures (JSON-safe); the last line ``make demo`` prints."""
+        """Headline figures (JSON-safe); the last line ``make demo`` prints.
+
+        Returns
+        -------
+        dict
+            Counts of submodels, identified and reused units, full and reduced
+            states (nominal configuration), configurations, the largest relative
+            reduction error, median and minimum validation fit (%), alarms and
+            alarmed units, the report path, the store URL and the total seconds.
+        """
         fits = self.validation.fit if self.validation is not None else {}
         alarms = self.monitoring.result.alarms if self.monitoring is not None else []
         nominal = [r for r in self.reductions if len(r.units_on) == len(self.settings.reduction.groups[r.group])]
@@ -112,7 +163,14 @@ class RunResult:
         }
 
     def table(self) -> str:
-        """The summary table: one line per unit (method, experiments, fit, states, alarms), then the groups."""
+        """The summary table: one line per unit (method, experiments, fit, states, alarms), then the groups.
+
+        Returns
+        -------
+        str
+            Fixed-width text: units, then reductions per configuration, then the
+            validation and detection lines.
+        """
         alarms: dict[str, int] = {}
         for a in (self.monitoring.result.alarms if self.monitoring is not None else []):
             alarms[a.group] = alarms.get(a.group, 0) + 1
@@ -144,14 +202,42 @@ class RunResult:
 
 # ----------------------------------------------------------------------------- the run record
 def unit_key(name: str, result_settings: Any, experiments: Sequence[IOData]) -> str:
-    """The reuse key of a unit: its name, settings and the fingerprints of its boundary data."""
+    """The reuse key of a unit: its name, settings and the fingerprints of its boundary data.
+
+    Parameters
+    ----------
+    name : str
+        Unit name.
+    result_settings : UnitSettings
+        The unit's identification settings (their :meth:`key` enters).
+    experiments : sequence of IOData
+        The unit's boundary data, one per estimation experiment.
+
+    Returns
+    -------
+    str
+        20 hexadecimal digits of a SHA-256 digest.
+    """
     text = json.dumps({"unit": name, "settings": result_settings.key(),
                        "data": [d.fingerprint() for d in experiments]}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
 def check_writable(folder: Path, what: str) -> None:
-    """Raise DataError unless files can be created in ``folder`` (or in the nearest existing parent)."""
+    """Raise DataError unless files can be created in ``folder`` (or in the nearest existing parent).
+
+    Parameters
+    ----------
+    folder : Path
+        The folder to write into; it need not exist yet.
+    what : str
+        What is to be written there, for the message.
+
+    Raises
+    ------
+    DataError
+        A temporary file cannot be created there.
+    """
     probe_dir = folder
     while not probe_dir.exists() and probe_dir != probe_dir.parent:
         probe_dir = probe_dir.parent
@@ -166,17 +252,7 @@ def check_writable(folder: Path, what: str) -> None:
 
 def _write_json(path: Path, doc: Any) -> None:
     """Write JSON atomically (temporary file in the same folder, then rename)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(doc, f, indent=1)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; the record is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, json.dumps(doc, indent=1))
 
 
 class _Record:
@@ -264,6 +340,21 @@ def store_unit(store: ModelStore, result: UnitResult, key: str) -> None:
     """Store a unit's per-experiment models as ``unit@experiment`` and its plant model as ``unit``.
 
     The notes carry the reuse key (:func:`unit_key`), by which a later run finds them.
+
+    Parameters
+    ----------
+    store : ModelStore
+        The model store.
+    result : UnitResult
+        The unit's identification; its ``store_version`` is set to the version
+        of the plant model.
+    key : str
+        The reuse key.
+
+    Raises
+    ------
+    StoreError
+        The store refuses a write.
     """
     for exp, model in result.individual.items():
         store.put(f"{result.name}@{exp}", model, note=f"plantwise run {key}: experiment {exp}")
@@ -273,7 +364,25 @@ def store_unit(store: ModelStore, result: UnitResult, key: str) -> None:
 
 
 def store_reduction(store: ModelStore, reduction: ConfigurationReduction) -> int:
-    """Store a reduced plant-wide model as ``group[unit+unit] order r``; returns its version."""
+    """Store a reduced plant-wide model as ``group[unit+unit] order r``; returns its version.
+
+    Parameters
+    ----------
+    store : ModelStore
+        The model store.
+    reduction : ConfigurationReduction
+        One configuration's structured reduction (seed Sec. 2.7).
+
+    Returns
+    -------
+    int
+        The stored version.
+
+    Raises
+    ------
+    StoreError
+        The store refuses the write.
+    """
     name = f"{reduction.group}[{'+'.join(reduction.units_on)}] order {reduction.order}"
     return store.put(name, reduction.reduced, note=f"structured reduction of {reduction.group}, units on "
                                                    f"{', '.join(reduction.units_on)}; H-inf error "
@@ -317,13 +426,47 @@ def run_workflow(
         serial run).
     progress : bool
         Show progress bars.
+    report : bool
+        Write ``report.html`` and its figures (needs the ``plot`` extra).
     echo : callable, optional
         Receives one line per step.
+
+    Returns
+    -------
+    RunResult
+        Every model and figure of the run; ``summary.json`` in ``output_dir``
+        holds :meth:`RunResult.summary`. With a store, ``run.json`` keeps the
+        per-unit figures that let a rerun reuse the stored models.
 
     Raises
     ------
     FileFormatError, DataError, StructureError, StoreError
         Bad description, data or store; raised before anything is written.
+
+    Notes
+    -----
+    Units are identified from their boundary signals (seed Sec. 2.4, 2.5 and
+    ARX), merged over experiments (Sec. 2.2), assembled (Sec. 2.1) with Monte
+    Carlo uncertainty (Sec. 2.3), every group of parallel units is reduced in
+    each configuration by structured balanced reduction (Sec. 2.7, Sandberg &
+    Murray 2009), and faults are detected and isolated (Sec. 1, T3.1.4;
+    Basseville & Nikiforov 1993, Gertler 1998).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from plantwise.workflows import write_demo
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     paths = write_demo(tmp, houses=1, n_samples=600)
+    ...     result = run_workflow(paths["plant"], [paths["step_test"], paths["routine"]],
+    ...                           validation=paths["validation"], monitoring=paths["monitoring"],
+    ...                           store=None, output_dir=Path(tmp) / "out", report=False)
+    ...     summary = result.summary()
+    >>> summary["identified"], summary["states_full"], summary["configurations"]
+    (6, 9, 7)
+    >>> summary["alarmed_units"]
+    ['h1_boiler3']
     """
     say = echo or (lambda line: None)
     timings: dict[str, float] = {}

@@ -20,6 +20,16 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
     horizon = 10
     stable = true
 
+    [identification.h1_drum]         # any estimator of plantwise.identify.ESTIMATORS:
+    method = "greyest"               # the structure, then the estimator's own keyword options
+    structure = "mypackage.drums:drum_model"   # "module:factory", called with no arguments
+    mix = 0.5
+    prediction_horizon = 10
+
+    [identification.tanks]
+    method = "cascade_method1"
+    structure = [1, 2]               # orders (n1, n3)
+
     [reduction]
     outputs = ["h*_header_p"]        # plant outputs the reduced models must reproduce (default: all)
     order = 2                        # states kept per group
@@ -36,6 +46,16 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
     [uncertainty]
     draws = 200                      # Monte Carlo draws of the identified units for the plant-wide bands
 
+The methods are those registered in :data:`plantwise.identify.ESTIMATORS`. Three keep the
+tables of the demo's plant descriptions (``arx``: ``na``, ``nb``, ``nk``; ``p4sid``: ``order``,
+``horizon``, ``past``, ``priors``; ``subspace``, the workflow's name for ``moesp``, ``n4sid`` and
+``cva`` chosen by ``weighting``: ``order``, ``horizon``, ``weighting``, ``stable``). Every other
+method takes ``structure`` (the estimator's second argument: a number, a list, or a
+``"module:factory"`` string whose factory is called with no arguments, e.g. to build a
+:class:`~plantwise.identify.GreyBoxModel`) and exactly the keyword options of its registered
+schema (:attr:`plantwise.identify.registry.EstimatorSpec.options`), checked here by name, by
+presence and by the types of their annotations (or defaults).
+
 Units without an identification entry keep the model the description gives
 them (``matrices = true``); a declared unit without one is an error.
 """
@@ -44,6 +64,7 @@ from __future__ import annotations
 
 import fnmatch
 import hashlib
+import importlib
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -51,14 +72,15 @@ from pathlib import Path
 from typing import Any
 
 from plantwise.errors import FileFormatError
+from plantwise.identify import ESTIMATORS
 from plantwise.identify import priors as prior_module
 from plantwise.plant import Plant
 from plantwise.plant.description import read_document
 
 __all__ = ["UnitSettings", "ReductionSettings", "DetectionSettings", "WorkflowSettings", "read_settings",
-           "METHODS"]
+           "methods"]
 
-METHODS = ("arx", "subspace", "p4sid")
+# The tables of the demo's plant descriptions: their keys, as before the registry.
 _UNIT_KEYS = {
     "arx": {"method", "na", "nb", "nk"},
     "subspace": {"method", "order", "horizon", "weighting", "stable"},
@@ -68,27 +90,111 @@ _PRIORS = {name: getattr(prior_module, name) for name in
            ("StaticGain", "ZeroGain", "GainRatio", "NoFeedthrough", "Smooth", "SettlingTime", "TimeConstant", "Stable")}
 
 
+def methods() -> list[str]:
+    """The identification methods a unit table may name: the registered estimators and ``subspace``.
+
+    Returns
+    -------
+    list of str
+        Sorted names (:data:`plantwise.identify.ESTIMATORS` plus the workflow's ``subspace``).
+    """
+    return sorted({*ESTIMATORS, *_UNIT_KEYS})
+
+
+def _load(reference: str) -> Any:
+    """Call the factory ``"package.module:name"`` (no arguments) and return what it returns."""
+    module_name, _, attribute = reference.partition(":")
+    module = importlib.import_module(module_name)
+    return getattr(module, attribute)()
+
+
 @dataclass(frozen=True)
 class UnitSettings:
-    """How one unit is identified: the method and its options (JSON-safe)."""
+    """How one unit is identified: the method and its options (JSON-safe).
+
+    Attributes
+    ----------
+    method : str
+        A name of :func:`methods`.
+    options : dict
+        The unit table without ``method``, as written (for a registered estimator outside the
+        demo's three: ``structure`` and its keyword options).
+    """
 
     method: str
     options: dict[str, Any]
 
+    @property
+    def estimator(self) -> str:
+        """The registered estimator that identifies the unit (``subspace``: its ``weighting``)."""
+        return self.options.get("weighting", "moesp") if self.method == "subspace" else self.method
+
+    @property
+    def registered(self) -> bool:
+        """True if the unit is identified through the registry (``structure`` plus options)."""
+        return self.method not in _UNIT_KEYS
+
+    def structure(self) -> Any:
+        """The estimator's structure argument: ``"module:factory"`` called, a list as a tuple.
+
+        Returns
+        -------
+        object
+            What the registered estimator takes as its second argument.
+        """
+        value = self.options["structure"]
+        if isinstance(value, str) and ":" in value:
+            return _load(value)
+        return tuple(value) if isinstance(value, list) else value
+
+    def estimator_options(self) -> dict[str, Any]:
+        """The keyword options for the registered estimator (the table without ``structure``).
+
+        Returns
+        -------
+        dict
+        """
+        return {k: v for k, v in self.options.items() if k != "structure"}
+
     def key(self) -> str:
-        """Digest of the settings, part of the key under which results are reused."""
+        """Digest of the settings, part of the key under which results are reused.
+
+        Returns
+        -------
+        str
+            16 hexadecimal digits.
+        """
         text = json.dumps({"method": self.method, "options": self.options}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def priors(self) -> list[Any]:
-        """The P4SID priors as :mod:`plantwise.identify.priors` objects."""
+        """The P4SID priors as :mod:`plantwise.identify.priors` objects.
+
+        Returns
+        -------
+        list of Prior
+        """
         return [_PRIORS[p["kind"]](**{k: v for k, v in p.items() if k != "kind"})
                 for p in self.options.get("priors", [])]
 
 
 @dataclass(frozen=True)
 class ReductionSettings:
-    """Groups of parallel units reduced with respect to the plant (seed Sec. 2.7)."""
+    """Groups of parallel units reduced with respect to the plant (seed Sec. 2.7).
+
+    Attributes
+    ----------
+    groups : dict of str to tuple of str
+        Group name to its units.
+    outputs : tuple of str or None
+        Plant outputs the reduced models must reproduce (None: all).
+    order : int
+        States kept per group.
+    method : {"truncate", "spa"}
+        Balanced truncation or singular perturbation.
+    configurations : {"all", "nominal"}
+        Every on/off configuration of each group, or all units on only.
+    """
 
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
     outputs: tuple[str, ...] | None = None
@@ -99,7 +205,17 @@ class ReductionSettings:
 
 @dataclass(frozen=True)
 class DetectionSettings:
-    """Fault detection on a monitoring segment (seed Sec. 1, subtask T3.1.4)."""
+    """Fault detection on a monitoring segment (seed Sec. 1, subtask T3.1.4).
+
+    Attributes
+    ----------
+    false_alarm_rate : float
+        Design false-alarm rate per sample of the tests.
+    sensor_std : float
+        Default sensor noise, a fraction of each signal's standard deviation.
+    calibration : str or None
+        Experiment (data file stem) used to calibrate the detector.
+    """
 
     false_alarm_rate: float = 1e-3
     sensor_std: float = 0.01
@@ -108,7 +224,17 @@ class DetectionSettings:
 
 @dataclass(frozen=True)
 class WorkflowSettings:
-    """Everything the workflow needs beyond the topology."""
+    """Everything the workflow needs beyond the topology.
+
+    Attributes
+    ----------
+    identification : dict of str to UnitSettings
+        Unit name to how it is identified (exact names and patterns resolved).
+    reduction : ReductionSettings
+    detection : DetectionSettings
+    draws : int
+        Monte Carlo draws of the identified units for the plant-wide uncertainty bands.
+    """
 
     identification: dict[str, UnitSettings]
     reduction: ReductionSettings
@@ -131,8 +257,10 @@ def _unit_settings(spec: Any, where: str, path: Path) -> UnitSettings:
     if not isinstance(spec, Mapping):
         raise _fail(path, f"[{where}] must be a table; got {type(spec).__name__}.")
     method = spec.get("method")
-    if method not in METHODS:
-        raise _fail(path, f"[{where}] method must be one of {list(METHODS)}; got {method!r}.")
+    if method not in methods():
+        raise _fail(path, f"[{where}] method must be one of {methods()}; got {method!r}.")
+    if method not in _UNIT_KEYS:
+        return _registered_settings(method, spec, where, path)
     extra = sorted(set(spec) - _UNIT_KEYS[method])
     if extra:
         raise _fail(path, f"unknown keys {extra} in [{where}]; {method} takes {sorted(_UNIT_KEYS[method])}.")
@@ -152,6 +280,45 @@ def _unit_settings(spec: Any, where: str, path: Path) -> UnitSettings:
             settings.priors()
         except TypeError as exc:
             raise _fail(path, f"[{where}] priors: {exc}.") from None
+    return settings
+
+
+_SCALARS = {"bool": (bool,), "int": (int,), "float": (int, float), "str": (str,)}
+
+
+def _kinds(option: Any) -> tuple[type, ...]:
+    """The TOML types an option takes, from its annotation (``int | None``) or its default; () if any."""
+    names = [n.strip() for n in option.annotation.split("|") if n.strip() != "None"]
+    if names and all(n in _SCALARS for n in names):
+        return tuple(dict.fromkeys(k for n in names for k in _SCALARS[n]))
+    default = option.default
+    return _SCALARS.get(type(default).__name__, ()) if default is not None and not option.required else ()
+
+
+def _registered_settings(method: str, spec: Mapping[str, Any], where: str, path: Path) -> UnitSettings:
+    """A unit table of a registered estimator: ``structure`` and the options of its schema."""
+    schema = {k: o for k, o in ESTIMATORS[method].options.items() if k != "execution"}
+    allowed = sorted({"method", "structure", *schema})
+    extra = sorted(set(spec) - set(allowed))
+    if extra:
+        raise _fail(path, f"unknown keys {extra} in [{where}]; {method} takes {allowed}.")
+    missing = ["structure"] * ("structure" not in spec) + [k for k, o in schema.items() if o.required and k not in spec]
+    if missing:
+        raise _fail(path, f"[{where}] lacks {missing} for method {method!r} (structure: "
+                          f"{ESTIMATORS[method].structure}).")
+    for key, value in spec.items():
+        if key not in schema:
+            continue
+        kinds = _kinds(schema[key])
+        if kinds and not any(isinstance(value, k) and not (isinstance(value, bool) and k is not bool) for k in kinds):
+            raise _fail(path, f"[{where}] {key} must be {' or '.join(k.__name__ for k in kinds)} (its default is "
+                              f"{schema[key].default!r}); got {value!r}.")
+    settings = UnitSettings(method, {k: v for k, v in spec.items() if k != "method"})
+    try:
+        settings.structure()
+    except Exception as exc:  # the factory is the user's code: whatever it raises, name the table
+        raise _fail(path, f"[{where}] structure = {spec['structure']!r} cannot be loaded: give "
+                          f"\"package.module:factory\" of an importable function without arguments ({exc}).") from None
     return settings
 
 
@@ -244,6 +411,17 @@ def _outputs(red: Mapping[str, Any], plant: Plant, path: Path) -> tuple[str, ...
 
 def read_settings(path: str | Path, plant: Plant) -> WorkflowSettings:
     """Read the workflow tables of the description at ``path`` for ``plant`` (read from the same file).
+
+    Parameters
+    ----------
+    path : str or Path
+        The plant description (TOML or YAML) with the workflow tables.
+    plant : Plant
+        The plant read from the same file (:func:`plantwise.plant.read_plant`).
+
+    Returns
+    -------
+    WorkflowSettings
 
     Raises
     ------

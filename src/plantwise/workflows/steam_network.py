@@ -54,7 +54,28 @@ _NOISE_STD = {"boiler": 0.2, "header": 0.004, "pipe": 0.2, "main": 0.002}
 
 @dataclass(frozen=True)
 class NetworkSpec:
-    """Physical parameters of the demo plant (deterministic from a seed)."""
+    """Physical parameters of the demo plant (deterministic from a seed).
+
+    Attributes
+    ----------
+    houses : int
+        Number of boiler houses ``h1``, ``h2``, ...
+    boilers : dict of str to dict
+        Boiler name ``h<k>_boiler<i>`` to its ``T`` (s), ``V`` and ``K``
+        (:func:`boiler_unit`).
+    header_volume : dict of str to float
+        House name to its header volume V_H.
+    pipe_gain, pipe_lag : dict of str to float
+        House name to the steady flow per pressure difference K_P of its pipe
+        to the main header, and the pipe's flow time constant (s).
+    main_volume : float
+        Volume V_M of the main header.
+    consumer_gain : float
+        k_L of the pressure-dependent consumer at the main header.
+    noise_std : dict of str to float
+        Equation-noise standard deviation per unit kind (``boiler``,
+        ``header``, ``pipe``, ``main``).
+    """
 
     houses: int
     boilers: dict[str, dict[str, float]]
@@ -67,7 +88,39 @@ class NetworkSpec:
 
 
 def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
-    """Draw the boilers' T, V, K around the seed's values and the houses' header and pipe sizes."""
+    """Draw the boilers' T, V, K around the seed's values and the houses' header and pipe sizes.
+
+    Parameters
+    ----------
+    houses : int
+        Number of boiler houses, three boilers each.
+    seed : int or numpy.random.Generator
+        Source of the draws; the same seed gives the same plant.
+
+    Returns
+    -------
+    NetworkSpec
+        T uniform in [4, 14] s, V in [250, 750], K in [90, 160] per boiler (the
+        seed's boilers have V = 300-700, K = 100-150); header volumes in
+        [900, 1300], pipe gains in [250, 400], pipe lags in [2, 5] s per house;
+        V_M = 3000, k_L = 300. Values are rounded as written to the description.
+
+    Raises
+    ------
+    DataError
+        ``houses`` is not a positive integer.
+
+    Notes
+    -----
+    Seed Sec. 2.7 boilers, repeated over several houses (an extension of the
+    seed's single boiler house).
+
+    Examples
+    --------
+    >>> spec = network_spec(houses=2, seed=0)
+    >>> len(spec.boilers), list(spec.header_volume)
+    (6, ['h1', 'h2'])
+    """
     if not isinstance(houses, (int, np.integer)) or houses < 1:
         raise DataError(f"houses must be a positive integer; got {houses!r}.")
     gen = check_rng(seed)
@@ -87,7 +140,18 @@ def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
 
 
 def fault_unit(spec: NetworkSpec) -> str:
-    """The boiler that leaks in the monitoring data: :data:`FAULT_UNIT`, or the last boiler of a one-house plant."""
+    """The boiler that leaks in the monitoring data: :data:`FAULT_UNIT`, or the last boiler of a one-house plant.
+
+    Parameters
+    ----------
+    spec : NetworkSpec
+        The plant.
+
+    Returns
+    -------
+    str
+        A boiler name of ``spec``.
+    """
     return FAULT_UNIT if FAULT_UNIT in spec.boilers else list(spec.boilers)[-1]
 
 
@@ -102,14 +166,14 @@ def _units(spec: NetworkSpec) -> dict[str, ARX]:
             units[name] = boiler_arx(Ts=TS, noise_variance=s2["boiler"], **spec.boilers[name])
         k = TS / spec.header_volume[house]
         units[f"{house}_header"] = ARX(a=[1.0, -1.0], b=[[k], [-k]], nk=[1, 1], Ts=TS, noise_variance=s2["header"],
-                                       input_names=["SF", "F"], output_name="p")
+                                       input_names=["SF", "F"], output_names=["p"])
         a = float(np.exp(-TS / spec.pipe_lag[house]))
         g = (1.0 - a) * spec.pipe_gain[house]
         units[f"{house}_pipe"] = ARX(a=[1.0, -a], b=[[g], [-g]], nk=[1, 1], Ts=TS, noise_variance=s2["pipe"],
-                                     input_names=["p_in", "p_out"], output_name="F")
+                                     input_names=["p_in", "p_out"], output_names=["F"])
     k = TS / spec.main_volume
     units["main"] = ARX(a=[1.0, -1.0], b=[[k], [-k]], nk=[1, 1], Ts=TS, noise_variance=s2["main"],
-                        input_names=["F", "SD"], output_name="p")
+                        input_names=["F", "SD"], output_names=["p"])
     return units
 
 
@@ -131,6 +195,28 @@ def steam_network(spec: NetworkSpec | None = None, models: dict[str, Any] | None
     noise_inputs : bool
         Realize every unit with its equation noise as an extra input ``e``,
         connected to an external input ``e_<unit>`` (for simulation).
+
+    Returns
+    -------
+    Plant
+        Discrete time (Ts = 1 s). Units ``h<k>_boiler<i>``, ``h<k>_header``,
+        ``h<k>_pipe`` per house and ``main``; external inputs the fuel of each
+        boiler ``FF_h<k>b<i>`` and the demand ``SD``; one external output
+        ``<unit>_<output>`` per unit.
+
+    Notes
+    -----
+    Seed Sec. 2.7 (parallel boilers on a header, extended to several houses
+    and a main header), connected by signal names as in seed Sec. 2.1. The
+    consumer ``SD + k_L p`` makes the plant strictly stable.
+
+    Examples
+    --------
+    >>> plant = steam_network(network_spec(houses=1))
+    >>> len(plant.submodels), plant.global_model().n_states
+    (6, 9)
+    >>> plant.inputs
+    ('FF_h1b1', 'FF_h1b2', 'FF_h1b3', 'SD')
     """
     spec = network_spec() if spec is None else spec
     true = _units(spec)
@@ -145,7 +231,7 @@ def steam_network(spec: NetworkSpec | None = None, models: dict[str, Any] | None
             plant.add_input(f"e_{name}")
             plant.connect(f"{name}.e", f"e_{name}")
         elif model is None:
-            plant.declare_submodel(name, list(unit.input_names), [unit.output_name])
+            plant.declare_submodel(name, list(unit.input_names), list(unit.output_names))
         else:
             plant.add_submodel(name, model)
     for fuel, boiler in zip(fuels, spec.boilers):
@@ -161,7 +247,7 @@ def steam_network(spec: NetworkSpec | None = None, models: dict[str, Any] | None
     plant.connect("main.F", "sum(h*_pipe.F)")
     plant.connect("main.SD", {"SD": 1.0, "main.p": spec.consumer_gain})
     for name, unit in true.items():
-        plant.add_output(f"{name}_{unit.output_name}", f"{name}.{unit.output_name}")
+        plant.add_output(f"{name}_{unit.output_names[0]}", f"{name}.{unit.output_names[0]}")
     return plant
 
 
@@ -195,13 +281,42 @@ def simulate_network(spec: NetworkSpec, inputs: np.ndarray, noise: bool = True, 
     Parameters
     ----------
     spec : NetworkSpec
+        The plant (:func:`network_spec`).
     inputs : ndarray, shape (N, n_boilers + 1)
         Commanded fuel of each boiler, then the demand SD.
     noise : bool
         Equation noise in every unit (False: the noise-free response).
+    seed : int or numpy.random.Generator
+        Source of the equation noise.
     fault_start : int, optional
         From this sample the fuel reaching :func:`fault_unit` (:data:`FAULT_UNIT`) is the commanded
         (recorded) fuel plus :data:`FAULT_SIZE` (a leak after the flow meter).
+    name : str, optional
+        Name of the returned experiment.
+
+    Returns
+    -------
+    IOData
+        Inputs: the commanded (recorded) fuels and SD; outputs: every unit
+        output as ``unit.signal``; Ts = 1 s. Starts from rest.
+
+    Raises
+    ------
+    DataError
+        ``inputs`` has the wrong number of columns, or a channel is constant.
+
+    Notes
+    -----
+    Seed Sec. 2.1: the sampled units are connected (with their noise as extra
+    inputs) and the plant-wide model is simulated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> spec = network_spec(houses=1)
+    >>> data = simulate_network(spec, np.random.default_rng(0).standard_normal((50, 4)))
+    >>> data.n_samples, data.output_names[-2:]
+    (50, ('h1_pipe.F', 'main.p'))
     """
     plant = steam_network(spec, noise_inputs=True)
     model = plant.global_model(sparse=False)
@@ -234,6 +349,21 @@ def demo_experiments(spec: NetworkSpec, seed: int = 0, n_samples: int = 3000) ->
     The step test moves every boiler's fuel and the demand in steps held 20-120 s;
     routine operation varies them slowly and little; the monitoring segment is
     routine operation in which :data:`FAULT_UNIT` loses fuel (:data:`FAULT_SIZE`) halfway.
+
+    Parameters
+    ----------
+    spec : NetworkSpec
+        The plant.
+    seed : int or numpy.random.Generator
+        Source of the inputs and the noise.
+    n_samples : int
+        Length of the step test, routine and monitoring records (the
+        validation record has half).
+
+    Returns
+    -------
+    dict of str to IOData
+        ``step_test``, ``routine``, ``validation`` (noise-free) and ``monitoring``.
     """
     gen = check_rng(seed)
     m = len(spec.boilers)
@@ -318,6 +448,44 @@ def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: in
     for identification), ``step_test`` and ``routine`` (estimation experiments),
     ``validation`` (noise-free, held out) and ``monitoring`` (fault in
     :data:`FAULT_UNIT` from the middle on). Deterministic in ``seed``.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Destination, created if missing; files there of the same names are replaced.
+    houses : int
+        Number of boiler houses (:func:`network_spec`).
+    seed : int
+        Seed of the plant parameters, inputs and noise.
+    n_samples : int
+        Samples per experiment (:func:`demo_experiments`).
+    fmt : {"csv", "parquet"}
+        Format of the data files.
+
+    Returns
+    -------
+    dict of str to Path
+        ``plant`` (``plant.toml``, with ``plant.npz`` beside it), then
+        ``step_test``, ``routine``, ``validation`` and ``monitoring``.
+
+    Raises
+    ------
+    DataError
+        ``fmt`` is not one of the above, or ``houses`` is not a positive integer.
+
+    Notes
+    -----
+    Seed Sec. 2.7 plant extended to several houses; the description carries
+    the workflow settings (:mod:`plantwise.workflows.settings`) that
+    :func:`run_workflow` reads.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     paths = write_demo(tmp, houses=1, n_samples=200)
+    ...     print([p.name for p in paths.values()])
+    ['plant.toml', 'step_test.csv', 'routine.csv', 'validation.csv', 'monitoring.csv']
     """
     from plantwise.plant import write_plant
 

@@ -2,8 +2,9 @@
 
 1. :func:`read_experiment` — a CSV/Parquet file of measured signals, checked against the plant;
 2. :func:`boundary_data` — a unit's inputs ``L_uw w + L_uy y`` and its outputs (seed Sec. 2.1);
-3. :func:`identify_unit` — ARX (with covariance), subspace or P4SID per experiment, merged
-   when the unit has several (seed Secs. 2.2-2.4);
+3. :func:`identify_unit` — any registered estimator (:data:`plantwise.identify.ESTIMATORS`:
+   ARX with covariance, subspace, P4SID, grey-box, cascade, ...) per experiment, merged
+   (ARX) or pooled when the unit has several (seed Secs. 2.2-2.6, 2.9);
 4. :func:`assemble` and :func:`plant_uncertainty` — the plant-wide model and the spread of its
    gains and frequency responses from the units' parameter covariances (seed Sec. 2.3);
 5. :func:`reduce_groups` — structured reduction of each group of parallel units in every
@@ -24,15 +25,15 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import optimize
 
 from plantwise.combine import merge
 from plantwise.data import IOData
-from plantwise.data.sources import progress_bar
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
 from plantwise.errors import DataError, FileFormatError, PlantwiseWarning, StabilityError
-from plantwise.identify import arx, p4sid, subspace_id
+from plantwise.identify import ESTIMATORS, CascadeModel, arx, p4sid, subspace_id
+from plantwise.linalg.chunks import progress_bar
+from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
 from plantwise.models.polynomial import PolynomialModel, nrmse_fit
 from plantwise.plant import Plant
@@ -50,7 +51,18 @@ _DETECTION_WARMUP = 50
 
 # ----------------------------------------------------------------------------- data
 def measured_signals(plant: Plant) -> list[str]:
-    """The signals the workflow reads: external inputs, then every active unit's outputs ``unit.signal``."""
+    """The signals the workflow reads: external inputs, then every active unit's outputs ``unit.signal``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant description.
+
+    Returns
+    -------
+    list of str
+        Column names of an experiment file.
+    """
     outputs = [u.signal(o) for u in plant.submodels.values() if u.active for o in u.outputs]
     return [*plant.inputs, *outputs]
 
@@ -62,6 +74,18 @@ def read_experiment(path: str | Path, plant: Plant) -> IOData:
     active units; a ``time`` column, if present, sets the sample time (it must
     agree with the plant's). Other columns are ignored. The experiment is named
     after the file stem.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.csv`` or ``.parquet`` file.
+    plant : Plant
+        The plant whose signals are read (:func:`measured_signals`).
+
+    Returns
+    -------
+    IOData
+        Outputs: the units' outputs ``unit.signal``; inputs: the plant's external inputs.
 
     Raises
     ------
@@ -114,6 +138,20 @@ def boundary_data(plant: Plant, data: IOData, unit: str) -> IOData:
     Each input is ``L_uw w + L_uy y`` of the measured external inputs and unit outputs
     (:meth:`Plant.interconnection`), so a unit is identified from what it sees,
     whatever drives it (seed Sec. 2.1).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    data : IOData
+        An experiment with the measured signals (:func:`read_experiment`).
+    unit : str
+        The submodel.
+
+    Returns
+    -------
+    IOData
+        The unit's inputs and outputs under the unit's own signal names.
     """
     sub = plant[unit]
     conn = plant.interconnection(unconnected="external")
@@ -181,13 +219,18 @@ class UnitResult:
 
 def _one(settings: UnitSettings, data: IOData) -> tuple[Any, np.ndarray | None]:
     o = settings.options
+    if settings.registered:
+        estimate = ESTIMATORS[settings.method](data, settings.structure(), **settings.estimator_options())
+        # a cascade enters the plant as its realization from u to (y1, y2), with the unit's names
+        model = estimate.model.realization() if isinstance(estimate.model, CascadeModel) else estimate.model
+        return model, estimate.diagnostics.get("singular_values")
     if settings.method == "arx":
-        return arx(data, o["na"], o["nb"], o.get("nk", 1)), None
+        return arx(data, (o["na"], o["nb"], o.get("nk", 1))).model, None
     if settings.method == "subspace":
-        result = subspace_id(data, o["order"], o.get("horizon", 20), weighting=o.get("weighting", "moesp"),
+        result = subspace_id(data, o["order"], horizon=o.get("horizon", 20), weighting=o.get("weighting", "moesp"),
                              stable=bool(o.get("stable", False)))
         return result.model, result.singular_values
-    result = p4sid(data, o["order"], o.get("horizon", 20), prior=settings.priors(), past=o.get("past"))
+    result = p4sid(data, o["order"], future=o.get("horizon", 20), prior=settings.priors(), past=o.get("past"))
     return result.model, None
 
 
@@ -197,8 +240,24 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
     ARX: the per-experiment estimates are merged by equivalent data
     (:func:`plantwise.combine.merge`; the exact inverse-covariance weighted mean for
     equal structures, seed Sec. 2.2), the noise variance is the experiments' pooled
-    one. Subspace and P4SID: one estimate from all experiments together
-    (multi-experiment Gram, no Hankel rows across experiment boundaries).
+    one. Every other method (subspace, P4SID, any registered estimator): one estimate
+    from all experiments together (multi-experiment data, no Hankel rows or initial
+    states across experiment boundaries; the cascade methods take a single experiment).
+    A cascade estimate enters the plant as its realization from u to (y1, y2).
+
+    Parameters
+    ----------
+    name : str
+        The unit.
+    settings : UnitSettings
+        Its method and options.
+    experiments : sequence of IOData
+        The unit's boundary data (:func:`boundary_data`), one per experiment.
+
+    Returns
+    -------
+    UnitResult
+        The unit's model in the plant, the per-experiment models and the noise model.
     """
     if not experiments:
         raise DataError(f"unit {name!r}: no experiment to identify it from.")
@@ -224,28 +283,23 @@ def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, 
     K minimizes the one-step prediction errors of the output error on the estimation
     experiments (a prediction-error estimate of the noise model, Ljung 1999, Sec. 7.2),
     Sigma their sample covariance.
+
+    Parameters
+    ----------
+    model : PolynomialModel or StateSpace
+        The unit's model in the plant.
+    experiments : sequence of IOData
+        The unit's boundary data.
+
+    Returns
+    -------
+    K : ndarray (n, l)
+    Sigma : ndarray (l, l)
     """
     if isinstance(model, PolynomialModel):
         K = np.asarray(model.to_statespace(noise=True).B)[:, -1:]
         return K, np.array([[model.noise_variance]])
-    A, C = np.asarray(model.A), np.asarray(model.C)
-    n, l = A.shape[0], C.shape[0]
-    errors = [data.y - model.simulate(data.u) for data in experiments]
-
-    def residuals(k: np.ndarray) -> np.ndarray:
-        K = k.reshape(n, l)
-        F = A - K @ C
-        if np.max(np.abs(np.linalg.eigvals(F)), initial=0.0) >= 1.0:  # an unstable predictor: reject
-            return np.concatenate([np.full(v.size, 1e6) for v in errors])
-        predictor = StateSpace(F, K, -C, np.eye(l), Ts=model.Ts)
-        return np.concatenate([predictor.simulate(v).ravel() for v in errors])
-
-    if n == 0:
-        K = np.zeros((0, l))
-    else:
-        K = optimize.least_squares(residuals, np.zeros(n * l), method="lm").x.reshape(n, l)
-    eps = residuals(K.ravel()).reshape(-1, l)
-    return K, np.atleast_2d(np.cov(eps, rowvar=False))
+    return prediction_error_gain(model.A, model.C, [data.y - model.simulate(data.u) for data in experiments])
 
 
 def merge_estimates(models: Sequence[PolynomialModel]) -> tuple[PolynomialModel, dict[str, Any]]:
@@ -256,6 +310,18 @@ def merge_estimates(models: Sequence[PolynomialModel]) -> tuple[PolynomialModel,
     model keeps a usable innovation variance for prediction and fault detection. The
     consistency test is returned as a dict (statistic, dof, p_value, consistent) instead of
     a warning, for the report.
+
+    Parameters
+    ----------
+    models : sequence of PolynomialModel
+        The per-experiment ARX estimates of one unit (one structure).
+
+    Returns
+    -------
+    model : PolynomialModel
+        The merged model.
+    consistency : dict
+        ``statistic``, ``dof``, ``p_value``, ``consistent`` of the chi-square test.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)  # the test result is kept and reported
@@ -269,7 +335,19 @@ def merge_estimates(models: Sequence[PolynomialModel]) -> tuple[PolynomialModel,
 
 
 def assemble(plant: Plant, units: Mapping[str, UnitResult]) -> Plant:
-    """A copy of ``plant`` with every identified unit replaced by its model."""
+    """A copy of ``plant`` with every identified unit replaced by its model.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant description.
+    units : mapping of str to UnitResult
+        The identified units.
+
+    Returns
+    -------
+    Plant
+    """
     out = plant.copy()
     for name, result in units.items():
         out.replace_submodel(name, result.model)
@@ -285,6 +363,20 @@ class PlantUncertainty:
     n_omega, outputs, inputs) of every channel, for confidence bands;
     ``stable_fraction``: draws whose plant-wide model is stable; ``uncertain_units``: the
     units drawn (the others have no covariance and stay at their estimate).
+
+    Attributes
+    ----------
+    inputs, outputs : tuple of str
+        The plant-wide model's signals.
+    dcgain_mean, dcgain_std : ndarray (outputs, inputs)
+        Mean and standard deviation of the DC gains over the stable draws.
+    omega : ndarray
+        Frequencies (rad/s) of ``response``.
+    response : ndarray (stable draws, n_omega, outputs, inputs)
+        Frequency responses of the stable draws.
+    stable_fraction : float
+    draws : int
+    uncertain_units : tuple of str
     """
 
     inputs: tuple[str, ...]
@@ -306,6 +398,26 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
     number of loop terms of det(I - L G); for a plant of tens of coupled units this
     sampling gives the same first two moments to a stated Monte Carlo error
     (std / sqrt(draws)) at a cost linear in the plant size.
+
+    Parameters
+    ----------
+    plant : Plant
+        The identified plant (:func:`assemble`).
+    draws : int, default 200
+        Monte Carlo draws.
+    rng : Generator or int, default 0
+        Random source.
+    n_omega : int, default 60
+        Log-spaced frequencies up to Nyquist.
+
+    Returns
+    -------
+    PlantUncertainty
+
+    Raises
+    ------
+    StabilityError
+        No draw is stable.
     """
     gen = check_rng(rng)
     nominal = plant.global_model(sparse=False)
@@ -324,7 +436,7 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
             continue
         stable += 1
         gains.append(model.dcgain())
-        responses.append(model.freqresp(omega))
+        responses.append(model.freqresp(omega).response)
     if not gains:
         raise StabilityError("no Monte Carlo draw of the plant-wide model is stable; the units' uncertainty "
                              "is too large to say anything about the plant.")
@@ -337,7 +449,23 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
 # ----------------------------------------------------------------------------- reduction
 @dataclass(frozen=True)
 class ConfigurationReduction:
-    """Structured reduction of one group in one on/off configuration."""
+    """Structured reduction of one group in one on/off configuration.
+
+    Attributes
+    ----------
+    group : str
+    units_on : tuple of str
+        The group's units switched on.
+    states_group, order : int
+        States of those units, and states kept.
+    states_full, states_reduced : int
+        States of the plant-wide model before and after.
+    hinf_error, hinf_full : float
+        H-infinity norm of the error and of the full model.
+    stable : bool
+        Whether the reduced model is stable (else ``hinf_error`` is inf).
+    full, reduced : StateSpace
+    """
 
     group: str
     units_on: tuple[str, ...]
@@ -358,7 +486,25 @@ class ConfigurationReduction:
 
 def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Sequence[str],
                          settings: ReductionSettings) -> ConfigurationReduction:
-    """Structured reduction of ``group`` with only the units ``on`` switched on (the rest of the plant as it is)."""
+    """Structured reduction of ``group`` with only the units ``on`` switched on (the rest of the plant as it is).
+
+    Parameters
+    ----------
+    plant : Plant
+        The identified plant.
+    group : str
+        The group's name.
+    units : sequence of str
+        The group's units.
+    on : sequence of str
+        Those switched on.
+    settings : ReductionSettings
+        Order and method.
+
+    Returns
+    -------
+    ConfigurationReduction
+    """
     variant = plant.copy()
     off = [u for u in units if u not in on]
     if off:
@@ -385,6 +531,21 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
     reduced for those outputs only (the others are dropped from the models compared).
     With a Dask ``client`` the configurations are reduced as tasks (same results);
     ``progress`` shows a bar over the configurations.
+
+    Parameters
+    ----------
+    plant : Plant
+        The identified plant.
+    settings : ReductionSettings
+        Groups, outputs, order, method and configurations.
+    client : dask.distributed.Client, optional
+        Reduce the configurations as tasks.
+    progress : bool, default False
+        Show a progress bar.
+
+    Returns
+    -------
+    list of ConfigurationReduction
     """
     if settings.outputs is not None:
         plant = plant.copy()
@@ -414,7 +575,18 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
 # ----------------------------------------------------------------------------- validation
 @dataclass(frozen=True)
 class Validation:
-    """Plant-wide simulation against held-out data: fit per plant output (NRMSE, %)."""
+    """Plant-wide simulation against held-out data: fit per plant output (NRMSE, %).
+
+    Attributes
+    ----------
+    name : str or None
+        The experiment.
+    time : ndarray
+    measured, simulated : dict of str to ndarray
+        Plant output to its measured and simulated signal.
+    fit : dict of str to float
+        Plant output to its NRMSE fit in %.
+    """
 
     name: str | None
     time: np.ndarray
@@ -441,6 +613,19 @@ def validate(plant: Plant, data: IOData, units: Mapping[str, UnitResult] | None 
 
     With ``units``, each unit's own simulation fit from its measured boundary inputs is
     stored in its ``fit``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The identified plant.
+    data : IOData
+        Held-out experiment.
+    units : mapping of str to UnitResult, optional
+        Units whose ``fit`` and ``fit_one_step`` are filled.
+
+    Returns
+    -------
+    Validation
     """
     model = plant.global_model(sparse=False)
     signals = _signals(data)
@@ -455,24 +640,27 @@ def validate(plant: Plant, data: IOData, units: Mapping[str, UnitResult] | None 
         y_hat = sys.simulate(local.u)
         result.fit = {o: nrmse_fit(local.y[:, k], y_hat[:, k]) for k, o in enumerate(local.output_names)}
         if result.noise is not None:
-            y_one = _one_step(sys, result.noise[0], local)
+            A, B, C, D = (M.toarray() if hasattr(M, "toarray") else M for M in (sys.A, sys.B, sys.C, sys.D))
+            y_one = predict_one_step(A, B, C, D, result.noise[0], local.u, local.y)
             result.fit_one_step = {o: nrmse_fit(local.y[:, k], y_one[:, k]) for k, o in enumerate(local.output_names)}
     return Validation(data.name, data.time, measured, simulated, fit)
-
-
-def _one_step(model: StateSpace, K: np.ndarray, data: IOData) -> np.ndarray:
-    """One-step-ahead predictions of the innovations form (A, B, C, D, K) from measured u and y."""
-    A, B, C, D = (np.asarray(M.toarray() if hasattr(M, "toarray") else M) for M in (model.A, model.B, model.C,
-                                                                                  model.D))
-    l = C.shape[0]
-    predictor = StateSpace(A - K @ C, np.hstack([B - K @ D, K]), C, np.hstack([D, np.zeros((l, l))]), Ts=model.Ts)
-    return predictor.simulate(np.hstack([data.u, data.y]))
 
 
 # ----------------------------------------------------------------------------- detection
 @dataclass(frozen=True)
 class Monitoring:
-    """Fault detection on a monitoring segment: the detector's result and what it watched."""
+    """Fault detection on a monitoring segment: the detector's result and what it watched.
+
+    Attributes
+    ----------
+    name : str or None
+        The monitoring experiment.
+    time : ndarray
+    result : DetectionResult
+    units : tuple of str
+        The units watched.
+    false_alarm_rate : float
+    """
 
     name: str | None
     time: np.ndarray
@@ -481,7 +669,12 @@ class Monitoring:
     false_alarm_rate: float
 
     def alarmed_units(self) -> list[str]:
-        """Units with at least one alarm, in order of their first alarm."""
+        """Units with at least one alarm, in order of their first alarm.
+
+        Returns
+        -------
+        list of str
+        """
         seen: list[str] = []
         for alarm in self.result.alarms:
             if alarm.group not in seen:
@@ -499,6 +692,21 @@ def detect_faults(plant: Plant, calibration: IOData, monitoring: IOData, setting
     getting ``sensor_std`` times its standard deviation on the calibration data. The
     residual mean and covariance are calibrated on
     ``calibration``, then ``monitoring`` is run (seed Sec. 1, subtask T3.1.4).
+
+    Parameters
+    ----------
+    plant : Plant
+        The identified plant.
+    calibration, monitoring : IOData
+        Fault-free calibration data and the segment to watch.
+    settings : DetectionSettings
+        False-alarm rate and sensor noise.
+    noise_models : mapping of str to (K, Sigma), optional
+        Units' innovations forms (:func:`noise_model`).
+
+    Returns
+    -------
+    Monitoring
     """
     signals = _signals(calibration)
     sensors = {s: max(settings.sensor_std * float(np.std(v)), 1e-9) for s, v in signals.items()}

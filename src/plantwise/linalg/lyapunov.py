@@ -1,4 +1,4 @@
-r"""Controllability and observability Gramians for balanced reduction (seed Sec. 2.7).
+r"""Lyapunov equations: the controllability and observability Gramians (seed Sec. 2.7).
 
 The controllability Gramian P of ``(A, B)`` solves the Lyapunov equation
 
@@ -10,11 +10,16 @@ The controllability Gramian P of ``(A, B)`` solves the Lyapunov equation
 and exists (and is the Gramian) when A is strictly stable. The observability
 Gramian of ``(A, C)`` is the controllability Gramian of ``(A^T, C^T)``.
 
-- :func:`lyapunov_dense`: P by Bartels-Stewart (SciPy), O(n^3) flops and O(n^2)
+- :func:`solve_lyapunov`: P by Bartels-Stewart (SciPy), O(n^3) flops and O(n^2)
   memory, for models of up to a few thousand states;
+- :func:`gramians`: both Gramians (P, Q) of ``(A, B, C)`` with one stability check;
 - :func:`lyapunov_factor`: a factor Z with P ~= Z Z^T, either from the dense
   solution or, for large sparse A, by the low-rank Cholesky-factor ADI method
   (LR-ADI) with sparse LU solves; balanced truncation needs only such factors.
+
+Every solver first requires a strictly stable A, by the one test of
+:mod:`plantwise.linalg.stability`: the equation also has solutions for unstable A, and
+they are not Gramians. This is the only place plantwise solves Lyapunov equations.
 """
 
 from __future__ import annotations
@@ -31,15 +36,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from plantwise.errors import ConvergenceError, ModelError, NumericalError, StabilityError
-from plantwise.validation import as_matrix, check_order
+from plantwise.linalg.stability import pole_text, require_stable, stable_poles
+from plantwise.validation import as_matrix, check_finite, check_order
 
-__all__ = ["LyapunovFactor", "lyapunov_dense", "lyapunov_factor"]
+__all__ = ["LyapunovFactor", "solve_lyapunov", "gramians", "lyapunov_factor"]
 
 _EPS = np.finfo(float).eps
-# A pole with Re(s) >= -_STABILITY_TOL * ||A||_1 (or |z| >= 1 - _STABILITY_TOL *
-# max(1, ||A||_1)) is taken as marginal: rounding alone moves eigenvalues by
-# about eps * ||A||, and the Gramian of a nearly marginal model is meaningless.
-_STABILITY_TOL = 1000 * _EPS
 # method="auto" solves densely up to this many states (O(n^3) is then seconds).
 _DENSE_MAX_STATES = 1500
 # Penzl's heuristic: Arnoldi steps on A and on A^{-1}, and the number of shifts
@@ -100,7 +102,7 @@ class LyapunovFactor:
 
 
 # ---------------------------------------------------------------------- public API
-def lyapunov_dense(A: Any, B: Any, discrete: bool) -> np.ndarray:
+def solve_lyapunov(A: Any, B: Any, *, discrete: bool) -> np.ndarray:
     r"""Solve the Lyapunov equation of ``(A, B)`` densely: the controllability Gramian.
 
     Parameters
@@ -125,7 +127,9 @@ def lyapunov_dense(A: Any, B: Any, discrete: bool) -> np.ndarray:
     StabilityError
         A is not strictly stable: a pole with ``Re(s) >= -tol ||A||_1``
         (continuous) or ``|z| >= 1 - tol max(1, ||A||_1)`` (discrete), with
-        ``tol = 1000 eps``; the message names the pole.
+        ``tol = 1000 eps`` (:mod:`plantwise.linalg.stability`); the message names the pole.
+    NumericalError
+        The solve returned NaN or inf (A nearly marginal or badly scaled).
 
     Notes
     -----
@@ -146,19 +150,65 @@ def lyapunov_dense(A: Any, B: Any, discrete: bool) -> np.ndarray:
     Examples
     --------
     >>> import numpy as np
-    >>> lyapunov_dense([[-2.0]], [[2.0]], discrete=False)
+    >>> solve_lyapunov([[-2.0]], [[2.0]], discrete=False)
     array([[1.]])
-    >>> lyapunov_dense(np.diag([0.5, 0.0]), np.eye(2), discrete=True).round(4)
+    >>> solve_lyapunov(np.diag([0.5, 0.0]), np.eye(2), discrete=True).round(4)
     array([[1.3333, 0.    ],
            [0.    , 1.    ]])
     """
     A, B = _check_system(A, B)
-    return _solve_dense(_dense(A), B, bool(discrete))
+    A = _dense(A)
+    require_stable(A, discrete=bool(discrete))
+    return _solve_dense(A, B, bool(discrete))
+
+
+def gramians(A: Any, B: Any, C: Any, *, discrete: bool) -> tuple[np.ndarray, np.ndarray]:
+    r"""Controllability and observability Gramians (P, Q) of ``(A, B, C)``, densely.
+
+    Parameters
+    ----------
+    A : array_like or scipy.sparse matrix, shape (n, n)
+        State matrix, strictly stable (a sparse A is converted to dense).
+    B : array_like or scipy.sparse matrix, shape (n, m)
+        Input matrix.
+    C : array_like or scipy.sparse matrix, shape (p, n)
+        Output matrix.
+    discrete : bool
+        Discrete time (``A P A^T - P + B B^T = 0``, ``A^T Q A - Q + C^T C = 0``) or
+        continuous time (``A P + P A^T + B B^T = 0``, ``A^T Q + Q A + C^T C = 0``).
+
+    Returns
+    -------
+    P, Q : ndarray, shape (n, n)
+        The symmetric positive semidefinite Gramians.
+
+    Raises
+    ------
+    ModelError, StabilityError, NumericalError
+        As for :func:`solve_lyapunov`; stability is checked once for both.
+
+    Notes
+    -----
+    Two calls of :func:`solve_lyapunov` (Q as the controllability Gramian of
+    ``(A^T, C^T)``) sharing one eigenvalue computation for the stability test.
+
+    Examples
+    --------
+    >>> P, Q = gramians([[-1.0]], [[1.0]], [[2.0]], discrete=False)
+    >>> float(P[0, 0]), float(Q[0, 0])
+    (0.5, 2.0)
+    """
+    A, B = _check_system(A, B)
+    A = _dense(A)
+    C = as_matrix(C.toarray() if sp.issparse(C) else C, "C", (None, A.shape[0]))
+    require_stable(A, discrete=bool(discrete), what="computing the Gramians")
+    return _solve_dense(A, B, bool(discrete)), _solve_dense(A.T, C.T, bool(discrete))
 
 
 def lyapunov_factor(
     A: Any,
     B: Any,
+    *,
     discrete: bool,
     method: str = "auto",
     tol: float = 1e-10,
@@ -178,7 +228,7 @@ def lyapunov_factor(
         True for discrete time (``A P A^T - P + B B^T = 0``), False for
         continuous time (``A P + P A^T + B B^T = 0``).
     method : {"auto", "dense", "adi"}, default "auto"
-        ``"dense"``: factor of :func:`lyapunov_dense`. ``"adi"``: LR-ADI with
+        ``"dense"``: factor of :func:`solve_lyapunov`. ``"adi"``: LR-ADI with
         sparse LU solves (a dense A is converted to sparse, which pays only
         if it has few nonzeros). ``"auto"``: dense for a dense A or at most
         1500 states, ADI for a larger sparse A.
@@ -311,6 +361,9 @@ def _check_system(A: Any, B: Any) -> tuple[Any, np.ndarray]:
         A = sp.csr_array(A, dtype=float, copy=True)
         if A.ndim != 2 or not np.all(np.isfinite(A.data)):
             raise ModelError("A must be a 2-D sparse matrix with finite entries.")
+    elif isinstance(A, np.ndarray) and A.dtype == np.float64 and A.ndim == 2:
+        # The solvers never write to A: validate a model's (possibly large) A without copying it.
+        check_finite(A, "A", ModelError)
     else:
         A = as_matrix(A, "A")
     if A.shape[0] != A.shape[1]:
@@ -352,38 +405,16 @@ def _format_pole(value: complex) -> str:
     return f"{value.real:.6g}" if value.imag == 0 else f"{value.real:.6g}{value.imag:+.6g}j"
 
 
-def _pole_text(value: complex, discrete: bool) -> str:
-    """Name a pole: ``z = ... (|z| = ...)`` or ``s = ...``."""
-    if discrete:
-        return f"z = {_format_pole(value)} (|z| = {abs(value):.6g})"
-    return f"s = {_format_pole(value)}"
-
-
 def _unstable_message(where: str) -> str:
     return (
-        f"A has a pole at {where}, on or outside the stability boundary, so the Gramian "
-        "does not exist; balanced reduction needs a strictly stable model (stabilize it, "
-        "e.g. close the level/pressure loops, or reduce its stable part)."
+        f"the Gramian needs a strictly stable model; A has a pole at {where}, on or outside the "
+        "stability boundary. An integrating or unstable mode has no finite Gramian: stabilize the "
+        "model (e.g. close the level or pressure loops), or reduce only its stable part."
     )
 
 
-def _check_stable_dense(A: np.ndarray, discrete: bool) -> None:
-    if A.shape[0] == 0:
-        return
-    poles = la.eigvals(A)
-    scale = float(np.linalg.norm(A, 1))
-    if discrete:
-        worst = poles[np.argmax(np.abs(poles))]
-        unstable = abs(worst) >= 1 - _STABILITY_TOL * max(1.0, scale)
-    else:
-        worst = poles[np.argmax(poles.real)]
-        unstable = worst.real >= -_STABILITY_TOL * scale
-    if unstable:
-        raise StabilityError(_unstable_message(_pole_text(complex(worst), discrete)))
-
-
 def _solve_dense(A: np.ndarray, B: np.ndarray, discrete: bool) -> np.ndarray:
-    _check_stable_dense(A, discrete)
+    """P of the Lyapunov equation for an A already known to be strictly stable."""
     BBt = B @ B.T
     if discrete:
         P = la.solve_discrete_lyapunov(A, BBt)
@@ -412,6 +443,7 @@ def _lyapunov_residual(A: np.ndarray, Z: np.ndarray, B: np.ndarray, discrete: bo
 
 
 def _dense_factor(A: np.ndarray, B: np.ndarray, discrete: bool, tol: float) -> LyapunovFactor:
+    require_stable(A, discrete=discrete)
     P = _solve_dense(A, B, discrete)
     lam, U = la.eigh(P)
     lam, U = lam[::-1], U[:, ::-1]
@@ -483,7 +515,7 @@ def _continuous_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
         matvec=lambda x: A @ x,
         inverse=lu_A.solve,
         shifted_solve=_shifted_solver(
-            lambda p: sp.csc_array(A + p * I), lambda V: V, lambda p: _pole_text(-p, False)
+            lambda p: sp.csc_array(A + p * I), lambda V: V, lambda p: pole_text(-p, False)
         ),
         rhs=B,
         residual_factor=lambda W: W,
@@ -504,7 +536,7 @@ def _cayley_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
         shifted_solve=_shifted_solver(
             lambda p: sp.csc_array((1 + p) * A + (p - 1) * I),
             lambda V: A_plus @ V,
-            lambda p: _pole_text((1 - p) / (1 + p), True),
+            lambda p: pole_text((1 - p) / (1 + p), True),
         ),
         rhs=np.sqrt(2.0) * lu_plus.solve(B),
         residual_factor=lambda W: (A_plus @ W) / np.sqrt(2.0),
@@ -555,11 +587,11 @@ def _stable_ritz_values(form: _ContinuousForm, n: int, discrete: bool) -> np.nda
         inner_res <= _RITZ_VERIFIED * np.max(np.abs(inner)),
     ])
     values = np.concatenate([outer, 1.0 / inner])
-    unstable = values.real >= -_STABILITY_TOL * scale
+    unstable = ~stable_poles(values, scale, discrete=False)
     if np.any(unstable & verified):
         s = values[unstable & verified][0]
         pole = (1 + s) / (1 - s) if discrete else s  # undo the Cayley transform
-        raise StabilityError(_unstable_message(_pole_text(pole, discrete)))
+        raise StabilityError(_unstable_message(pole_text(pole, discrete)))
     if not np.any(~unstable):
         raise NumericalError(
             "no stable Ritz value of A was found to compute ADI shifts from; pass shifts=... "

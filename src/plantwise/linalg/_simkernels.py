@@ -1,7 +1,8 @@
 """Compiled inner loops of discrete-time state-space simulation.
 
-Private module: :meth:`plantwise.models.StateSpace.simulate` validates every
-argument and calls these kernels with C-contiguous float64 arrays only.
+Private module: :meth:`plantwise.models.StateSpace.simulate` and the regressions of
+:mod:`plantwise.linalg.regression` validate every argument and call these kernels with
+C-contiguous float64 arrays only.
 
 The dense kernel takes the *transposed* matrices (``At = A.T`` etc., each
 C-contiguous). Then ``x_next = A x`` is accumulated as a sum of columns of

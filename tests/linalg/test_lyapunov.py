@@ -8,7 +8,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from plantwise.errors import ConvergenceError, ModelError, StabilityError
-from plantwise.reduce.lyapunov import lyapunov_dense, lyapunov_factor
+from plantwise.linalg.lyapunov import gramians, lyapunov_factor, solve_lyapunov
 
 RTOL_EQUATION = 1e-10
 RTOL_ADI = 1e-8
@@ -108,7 +108,7 @@ def sparse_cases():
 @pytest.mark.parametrize(("n", "m", "seed"), [(1, 1, 0), (5, 2, 1), (8, 1, 2), (12, 3, 3)])
 def test_dense_gramian_solves_the_equation_and_matches_the_kronecker_solve(n, m, seed, discrete):
     A, B = _random_stable(n, m, seed, discrete)
-    P = lyapunov_dense(A, B, discrete)
+    P = solve_lyapunov(A, B, discrete=discrete)
     assert _residual(A, P, B, discrete) < RTOL_EQUATION
     assert _rel(P, _kronecker_solution(A, B, discrete)) < RTOL_EQUATION
     np.testing.assert_array_equal(P, P.T)
@@ -118,7 +118,7 @@ def test_dense_gramian_solves_the_equation_and_matches_the_kronecker_solve(n, m,
 def test_dense_observability_gramian_from_the_transposed_pair():
     A, C = _random_stable(6, 2, seed=7, discrete=False)
     C = C.T
-    Q = lyapunov_dense(A.T, C.T, discrete=False)
+    Q = solve_lyapunov(A.T, C.T, discrete=False)
     assert np.linalg.norm(A.T @ Q + Q @ A + C.T @ C) < RTOL_EQUATION * np.linalg.norm(C.T @ C)
 
 
@@ -131,7 +131,7 @@ def test_dense_factor_reproduces_the_gramian_and_reveals_its_rank():
     fac = lyapunov_factor(A, B, discrete=False)
     assert fac.method == "dense" and fac.iterations == 0
     assert fac.rank == 4
-    assert _rel(fac.gramian(), lyapunov_dense(A, B, discrete=False)) < RTOL_EQUATION
+    assert _rel(fac.gramian(), solve_lyapunov(A, B, discrete=False)) < RTOL_EQUATION
     assert fac.residual < RTOL_EQUATION
     ZtZ = fac.Z.T @ fac.Z
     np.testing.assert_allclose(ZtZ, np.diag(np.diag(ZtZ)), atol=1e-12 * ZtZ[0, 0])
@@ -141,7 +141,7 @@ def test_dense_factor_reproduces_the_gramian_and_reveals_its_rank():
 def test_dense_accepts_a_sparse_state_matrix():
     A, B = _heat(5)
     np.testing.assert_allclose(
-        lyapunov_dense(A, B, discrete=False), lyapunov_dense(A.toarray(), B, discrete=False), rtol=1e-13
+        solve_lyapunov(A, B, discrete=False), solve_lyapunov(A.toarray(), B, discrete=False), rtol=1e-13
     )
 
 
@@ -149,7 +149,7 @@ def test_dense_accepts_a_sparse_state_matrix():
 @pytest.mark.parametrize("name", ["heat", "heat-discrete", "chain"])
 def test_adi_factor_matches_the_dense_gramian_at_low_rank(sparse_cases, name):
     A, B, discrete, P = sparse_cases[name]
-    fac = lyapunov_factor(A, B, discrete, method="adi")
+    fac = lyapunov_factor(A, B, discrete=discrete, method="adi")
     n = A.shape[0]
     assert fac.method == "adi" and fac.iterations > 0
     assert fac.rank < n // 5
@@ -169,7 +169,7 @@ def test_adi_complex_shift_pairs_give_a_real_factor_and_finite_termination():
     fac = lyapunov_factor(A, B, discrete=False, method="adi", shifts=poles, tol=1e-14)
     assert fac.Z.dtype == float
     assert fac.iterations == A.shape[0]
-    assert _rel(fac.gramian(), lyapunov_dense(A, B, discrete=False)) < 1e-12
+    assert _rel(fac.gramian(), solve_lyapunov(A, B, discrete=False)) < 1e-12
 
 
 def test_auto_uses_adi_for_a_large_sparse_model_and_dense_otherwise():
@@ -212,7 +212,7 @@ def test_unstable_or_marginal_continuous_model_raises_stability_error(margin, me
         lyapunov_factor(A, B, discrete=False, method=method)
     if method == "dense":
         with pytest.raises(StabilityError):
-            lyapunov_dense(A, B, discrete=False)
+            solve_lyapunov(A, B, discrete=False)
 
 
 @pytest.mark.parametrize("method", ["dense", "adi"])
@@ -228,7 +228,7 @@ def test_unstable_or_marginal_discrete_model_raises_stability_error(method, pole
 
 def test_dense_marginal_integrator_raises_stability_error():
     with pytest.raises(StabilityError, match=r"s = 0"):
-        lyapunov_dense([[0.0, 1.0], [0.0, -1.0]], [[0.0], [1.0]], discrete=False)
+        solve_lyapunov([[0.0, 1.0], [0.0, -1.0]], [[0.0], [1.0]], discrete=False)
 
 
 # ---------------------------------------------------------------------- input errors
@@ -253,7 +253,7 @@ def test_caller_arrays_are_left_untouched():
 )
 def test_malformed_matrices_raise_model_error(A, B):
     with pytest.raises(ModelError):
-        lyapunov_dense(A, B, discrete=False)
+        solve_lyapunov(A, B, discrete=False)
     with pytest.raises(ModelError):
         lyapunov_factor(A, B, discrete=False)
 
@@ -282,10 +282,36 @@ def test_invalid_options_raise_model_error(options):
 def test_adi_reports_the_exact_residual_of_its_iterate(sparse_cases, name, monkeypatch):
     # Without the final column compression Z is the ADI iterate, whose residual
     # (of the model's own equation, also in discrete time) is ||W^T W||.
-    import plantwise.reduce.lyapunov as lyapunov
+    import plantwise.linalg.lyapunov as lyapunov
 
     monkeypatch.setattr(lyapunov, "_compress", lambda Z, tol: Z)
     A, B, discrete, _ = sparse_cases[name]
-    fac = lyapunov_factor(A, B, discrete, method="adi", tol=1e-8)
+    fac = lyapunov_factor(A, B, discrete=discrete, method="adi", tol=1e-8)
     assert fac.residual < 1e-8
     assert _factor_residual(A, fac.Z, B, discrete) == pytest.approx(fac.residual, rel=1e-3)
+
+
+# ---------------------------------------------------------------------- both Gramians
+@pytest.mark.parametrize("discrete", [False, True])
+def test_gramians_are_the_kronecker_solutions_of_both_equations(discrete):
+    A, B = _random_stable(7, 2, seed=11, discrete=discrete)
+    C = np.random.default_rng(12).standard_normal((3, 7))
+    P, Q = gramians(A, B, C, discrete=discrete)
+    assert _rel(P, _kronecker_solution(A, B, discrete)) < RTOL_EQUATION
+    assert _rel(Q, _kronecker_solution(A.T, C.T, discrete)) < RTOL_EQUATION
+
+
+def test_gramians_of_a_sparse_model_equal_those_of_its_dense_copy():
+    A, B = _heat(6)
+    C = B.T
+    P, Q = gramians(A, B, C, discrete=False)
+    P_dense, Q_dense = gramians(A.toarray(), B, C, discrete=False)
+    np.testing.assert_allclose(P, P_dense, rtol=1e-13)
+    np.testing.assert_allclose(Q, Q_dense, rtol=1e-13)
+
+
+def test_gramians_refuse_an_integrator_and_a_wrong_output_matrix():
+    with pytest.raises(StabilityError, match="s = 0"):
+        gramians([[-1.0, 0.0], [0.0, 0.0]], [[1.0], [1.0]], [[1.0, 1.0]], discrete=False)
+    with pytest.raises(ModelError, match="C"):
+        gramians([[-1.0]], [[1.0]], [[1.0, 2.0]], discrete=False)
