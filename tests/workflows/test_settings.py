@@ -124,7 +124,8 @@ BAD = {
     "negative na": (GOOD.replace("na = 2", "na = -2"), r"na"),
     "nb of the wrong length": (GOOD.replace("nb = [2, 3]", "nb = [2, 3, 4]"), r"nb"),
     "zero subspace order": (GOOD.replace('method = "p4sid"\norder = 1', 'method = "p4sid"\norder = 0'), r"order"),
-    "text horizon": (GOOD.replace('order = 1\n', 'order = 1\nhorizon = "ten"\n'), r"horizon"),
+    "text future window": (GOOD.replace('order = 1\n', 'order = 1\nfuture = "ten"\n'), r"future must be a positive"),
+    "subspace horizon for p4sid": (GOOD.replace('order = 1\n', 'order = 1\nhorizon = 10\n'), r"unknown keys \['horizon'\]"),
 }
 
 

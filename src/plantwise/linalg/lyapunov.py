@@ -415,11 +415,11 @@ def _unstable_message(where: str) -> str:
 
 def _solve_dense(A: np.ndarray, B: np.ndarray, discrete: bool) -> np.ndarray:
     """P of the Lyapunov equation for an A already known to be strictly stable."""
-    BBt = B @ B.T
+    # One n x n right-hand side, not two: for thousands of states the memory counts.
     if discrete:
-        P = la.solve_discrete_lyapunov(A, BBt)
+        P = la.solve_discrete_lyapunov(A, B @ B.T)
     else:
-        P = la.solve_continuous_lyapunov(A, -BBt)
+        P = la.solve_continuous_lyapunov(A, (-B) @ B.T)
     if not np.all(np.isfinite(P)):
         raise NumericalError(
             "the dense Lyapunov solve returned NaN or inf; A is too close to instability "

@@ -11,7 +11,7 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
     [identification."h*_pipe"]
     method = "p4sid"                 # priors as tables with kind = a prior of plantwise.identify.priors
     order = 1
-    horizon = 10
+    future = 10
     priors = [{kind = "GainRatio", output = "F", numerator = "p_out", denominator = "p_in", ratio = -1.0}]
 
     [identification.main]
@@ -47,9 +47,11 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
     draws = 200                      # Monte Carlo draws of the identified units for the plant-wide bands
 
 The methods are those registered in :data:`plantwise.identify.ESTIMATORS`. Three keep the
-tables of the demo's plant descriptions (``arx``: ``na``, ``nb``, ``nk``; ``p4sid``: ``order``,
-``horizon``, ``past``, ``priors``; ``subspace``, the workflow's name for ``moesp``, ``n4sid`` and
-``cva`` chosen by ``weighting``: ``order``, ``horizon``, ``weighting``, ``stable``). Every other
+tables of the demo's plant descriptions, shorthands for a structure and options of the registered
+estimator (``arx``: ``na``, ``nb``, ``nk``; ``p4sid``: ``order``, ``future``, ``past``, ``priors``;
+``subspace``, the workflow's name for ``moesp``, ``n4sid`` and ``cva`` chosen by ``weighting``:
+``order``, ``horizon``, ``weighting``, ``stable``); every unit, whatever its method, is identified
+by the same call ``ESTIMATORS[estimator](data, structure, **options)``. Every other
 method takes ``structure`` (the estimator's second argument: a number, a list, or a
 ``"module:factory"`` string whose factory is called with no arguments, e.g. to build a
 :class:`~plantwise.identify.GreyBoxModel`) and exactly the keyword options of its registered
@@ -84,7 +86,7 @@ __all__ = ["UnitSettings", "ReductionSettings", "DetectionSettings", "WorkflowSe
 _UNIT_KEYS = {
     "arx": {"method", "na", "nb", "nk"},
     "subspace": {"method", "order", "horizon", "weighting", "stable"},
-    "p4sid": {"method", "order", "horizon", "past", "priors"},
+    "p4sid": {"method", "order", "future", "past", "priors"},
 }
 _PRIORS = {name: getattr(prior_module, name) for name in
            ("StaticGain", "ZeroGain", "GainRatio", "NoFeedthrough", "Smooth", "SettlingTime", "TimeConstant", "Stable")}
@@ -129,32 +131,43 @@ class UnitSettings:
         """The registered estimator that identifies the unit (``subspace``: its ``weighting``)."""
         return self.options.get("weighting", "moesp") if self.method == "subspace" else self.method
 
-    @property
-    def registered(self) -> bool:
-        """True if the unit is identified through the registry (``structure`` plus options)."""
-        return self.method not in _UNIT_KEYS
-
     def structure(self) -> Any:
         """The estimator's structure argument: ``"module:factory"`` called, a list as a tuple.
+
+        For the demo's shorthand tables: ``(na, nb, nk)`` for ``arx``, ``order`` for ``subspace``
+        and ``p4sid``.
 
         Returns
         -------
         object
             What the registered estimator takes as its second argument.
         """
-        value = self.options["structure"]
+        o = self.options
+        if self.method == "arx":
+            return o["na"], o["nb"], o.get("nk", 1)
+        if self.method in _UNIT_KEYS:
+            return o["order"]
+        value = o["structure"]
         if isinstance(value, str) and ":" in value:
             return _load(value)
         return tuple(value) if isinstance(value, list) else value
 
     def estimator_options(self) -> dict[str, Any]:
-        """The keyword options for the registered estimator (the table without ``structure``).
+        """The keyword options for the registered estimator (the table without its structure).
 
         Returns
         -------
         dict
+            For ``p4sid`` the priors as :mod:`plantwise.identify.priors` objects (``prior``).
         """
-        return {k: v for k, v in self.options.items() if k != "structure"}
+        o = self.options
+        if self.method == "arx":
+            return {}
+        if self.method == "subspace":
+            return {k: o[k] for k in ("horizon", "stable") if k in o}
+        if self.method == "p4sid":
+            return {**{k: o[k] for k in ("future", "past") if k in o}, "prior": self.priors()}
+        return {k: v for k, v in o.items() if k != "structure"}
 
     def key(self) -> str:
         """Digest of the settings, part of the key under which results are reused.
@@ -338,7 +351,7 @@ def _check_options(method: str, options: Mapping[str, Any], where: str, path: Pa
                 raise _fail(path, f"[{where}] {key} must be a non-negative integer or a list of them, one per "
                                   f"input; got {value!r}.")
         return
-    for key in ("order", "horizon", "past"):
+    for key in ("order", "horizon", "future", "past"):
         if key in options and not _is_int(options[key], 1):
             raise _fail(path, f"[{where}] {key} must be a positive integer; got {options[key]!r}.")
     if "weighting" in options and options["weighting"] not in ("moesp", "n4sid", "cva"):

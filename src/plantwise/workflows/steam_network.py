@@ -404,7 +404,7 @@ nk = [1, 1]
 [identification."h*_pipe"]
 method = "p4sid"
 order = 1
-horizon = 10
+future = 10
 priors = [
     {{kind = "GainRatio", output = "F", numerator = "p_out", denominator = "p_in", ratio = -1.0}},
     {{kind = "NoFeedthrough"}},

@@ -31,7 +31,7 @@ from plantwise.data import IOData
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
 from plantwise.errors import DataError, FileFormatError, PlantwiseWarning, StabilityError
-from plantwise.identify import ESTIMATORS, CascadeModel, arx, p4sid, subspace_id
+from plantwise.identify import ESTIMATORS, CascadeModel
 from plantwise.linalg.chunks import progress_bar
 from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
@@ -218,20 +218,10 @@ class UnitResult:
 
 
 def _one(settings: UnitSettings, data: IOData) -> tuple[Any, np.ndarray | None]:
-    o = settings.options
-    if settings.registered:
-        estimate = ESTIMATORS[settings.method](data, settings.structure(), **settings.estimator_options())
-        # a cascade enters the plant as its realization from u to (y1, y2), with the unit's names
-        model = estimate.model.realization() if isinstance(estimate.model, CascadeModel) else estimate.model
-        return model, estimate.diagnostics.get("singular_values")
-    if settings.method == "arx":
-        return arx(data, (o["na"], o["nb"], o.get("nk", 1))).model, None
-    if settings.method == "subspace":
-        result = subspace_id(data, o["order"], horizon=o.get("horizon", 20), weighting=o.get("weighting", "moesp"),
-                             stable=bool(o.get("stable", False)))
-        return result.model, result.singular_values
-    result = p4sid(data, o["order"], future=o.get("horizon", 20), prior=settings.priors(), past=o.get("past"))
-    return result.model, None
+    estimate = ESTIMATORS[settings.estimator](data, settings.structure(), **settings.estimator_options())
+    # a cascade enters the plant as its realization from u to (y1, y2), with the unit's names
+    model = estimate.model.realization() if isinstance(estimate.model, CascadeModel) else estimate.model
+    return model, estimate.diagnostics.get("singular_values")
 
 
 def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IOData]) -> UnitResult:
