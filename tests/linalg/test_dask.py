@@ -12,7 +12,7 @@ import pytest
 
 from plantwise.data import ArraySource, ExperimentSource, IOData, ParquetSource, SignalLayout, StreamSource, as_chunk_source
 from plantwise.errors import DataError, InsufficientDataError, MissingDependencyError, ModelError, PlantwiseError
-from plantwise.linalg import hankel_gram, hankel_r_factor
+from plantwise.linalg import Execution, hankel_gram, hankel_r_factor
 
 distributed = pytest.importorskip("distributed")
 dask = pytest.importorskip("dask")
@@ -57,8 +57,8 @@ def _sources(tmp_path):
 def test_dask_gram_equals_serial_for_memory_memmap_and_parquet(client, tmp_path):
     _, sources = _sources(tmp_path)
     assert [s.portable for s in sources[1:]] == [True, True]  # these are read on the workers
-    serial = hankel_gram(as_chunk_source(sources), 5, chunk_size=37)
-    dask = hankel_gram(as_chunk_source(sources), 5, chunk_size=37, client=client)
+    serial = hankel_gram(as_chunk_source(sources), 5, execution=Execution(chunk_size=37))
+    dask = hankel_gram(as_chunk_source(sources), 5, execution=Execution(chunk_size=37, client=client))
     assert _rel(dask.gram, serial.gram) < RTOL
     assert (dask.n_columns, dask.n_samples, dask.experiments) == (serial.n_columns, serial.n_samples, 3)
 
@@ -95,7 +95,7 @@ class _Recording(ExperimentSource):
 def test_portable_sources_are_read_by_the_workers_with_the_overlap(client):
     u, y = _data(100, 1, 1)
     READS.clear()
-    res = hankel_gram(as_chunk_source(_Recording(u, y)), 3, chunk_size=30, client=client)
+    res = hankel_gram(as_chunk_source(_Recording(u, y)), 3, execution=Execution(chunk_size=30, client=client))
     assert _rel(res.gram, hankel_gram(as_chunk_source((y, u)), 3).gram) < RTOL
     on_workers = sorted(r[:2] for r in READS if r[2])
     assert on_workers == [(0, 30), (25, 60), (55, 90), (85, 100)]  # own rows plus 2i - 1 = 5 before
@@ -104,8 +104,8 @@ def test_portable_sources_are_read_by_the_workers_with_the_overlap(client):
 
 def test_dask_r_factor_equals_serial(client, tmp_path):
     _, sources = _sources(tmp_path)
-    R_serial, j_serial = hankel_r_factor(as_chunk_source(sources), 3, chunk_size=29)
-    R_dask, j_dask = hankel_r_factor(as_chunk_source(sources), 3, chunk_size=29, client=client)
+    R_serial, j_serial = hankel_r_factor(as_chunk_source(sources), 3, execution=Execution(chunk_size=29))
+    R_dask, j_dask = hankel_r_factor(as_chunk_source(sources), 3, execution=Execution(chunk_size=29, client=client))
     assert j_dask == j_serial
     assert _rel(R_dask, R_serial) < 1e-10
     assert _rel(R_dask.T @ R_dask, R_serial.T @ R_serial) < RTOL
@@ -117,13 +117,13 @@ def test_dask_reads_streams_here_and_ships_the_chunks(client):
         lambda: ({"u": u[s : s + 11, 0], "y": y[s : s + 11, 0]} for s in range(0, 90, 11)), inputs=["u"], outputs=["y"]
     )
     serial = hankel_gram(as_chunk_source((y, u)), 4)
-    assert _rel(hankel_gram(as_chunk_source(stream), 4, chunk_size=11, client=client).gram, serial.gram) < RTOL
+    assert _rel(hankel_gram(as_chunk_source(stream), 4, execution=Execution(chunk_size=11, client=client)).gram, serial.gram) < RTOL
 
 
 def test_progress_bar_on_the_cluster_and_here(client, capsys):
     u, y = _data(300, 1, 1)
-    a = hankel_gram(as_chunk_source((y, u)), 2, chunk_size=40, client=client, progress=True)
-    b = hankel_gram(as_chunk_source((y, u)), 2, chunk_size=40, progress=True)
+    a = hankel_gram(as_chunk_source((y, u)), 2, execution=Execution(chunk_size=40, client=client, progress=True))
+    b = hankel_gram(as_chunk_source((y, u)), 2, execution=Execution(chunk_size=40, progress=True))
     assert _rel(a.gram, b.gram) < RTOL
     assert capsys.readouterr().err.count("300/300") >= 2
 
@@ -132,7 +132,7 @@ def test_scheduler_address_connects_and_disconnects(client):
     u, y = _data(200, 2, 1)
     address = client.scheduler.address
     assert address.startswith("tcp://")
-    res = hankel_gram(as_chunk_source((y, u)), 3, chunk_size=50, scheduler=address)
+    res = hankel_gram(as_chunk_source((y, u)), 3, execution=Execution(chunk_size=50, scheduler=address))
     assert _rel(res.gram, hankel_gram(as_chunk_source((y, u)), 3).gram) < RTOL
 
 
@@ -142,36 +142,36 @@ def test_worker_errors_reach_the_caller_as_plantwise_errors(client, tmp_path):
     pq.write_table(pa.table({"u": u[:, 0], "y": y[:, 0]}), tmp_path / "nan.parquet", row_group_size=20)
     source = ParquetSource(tmp_path / "nan.parquet", inputs=["u"], outputs=["y"])
     with pytest.raises(DataError, match="output 'y' is NaN or inf at sample 77 of experiment 0"):
-        hankel_gram(as_chunk_source(source), 2, chunk_size=25, client=client)
+        hankel_gram(as_chunk_source(source), 2, execution=Execution(chunk_size=25, client=client))
     with pytest.raises(DataError, match="sample 77"):
-        hankel_r_factor(as_chunk_source((y, u)), 2, chunk_size=25, client=client)
+        hankel_r_factor(as_chunk_source((y, u)), 2, execution=Execution(chunk_size=25, client=client))
     with pytest.raises(InsufficientDataError, match="experiment 1"):
-        hankel_gram(as_chunk_source([(y[:20], u[:20]), (y[:3], u[:3])]), 2, client=client)
+        hankel_gram(as_chunk_source([(y[:20], u[:20]), (y[:3], u[:3])]), 2, execution=Execution(client=client))
 
 
 def test_cluster_options_are_checked(client):
     u, y = _data(30, 1, 1)
     with pytest.raises(ModelError, match="at most one of"):
-        hankel_gram(as_chunk_source((y, u)), 2, client=client, parallel=True)
+        hankel_gram(as_chunk_source((y, u)), 2, execution=Execution(client=client, parallel=True))
     with pytest.raises(ModelError, match="dask.distributed.Client"):
-        hankel_gram(as_chunk_source((y, u)), 2, client="tcp://127.0.0.1:1")
+        hankel_gram(as_chunk_source((y, u)), 2, execution=Execution(client="tcp://127.0.0.1:1"))
     with (
         dask.config.set({"distributed.comm.timeouts.connect": "1s"}),
         pytest.raises(PlantwiseError, match="cannot reach the Dask scheduler"),
     ):
-        hankel_gram(as_chunk_source((y, u)), 2, scheduler="tcp://127.0.0.1:9")
+        hankel_gram(as_chunk_source((y, u)), 2, execution=Execution(scheduler="tcp://127.0.0.1:9"))
 
 
 def test_missing_dask_is_a_missing_dependency(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
     u, y = _data(30, 1, 1)
     with pytest.raises(MissingDependencyError, match=r"plantwise\[scale\]"):
-        hankel_gram(as_chunk_source((y, u)), 2, parallel=True)
+        hankel_gram(as_chunk_source((y, u)), 2, execution=Execution(parallel=True))
 
 
 def test_parallel_starts_and_closes_a_local_cluster():
     u, y = _data(400, 2, 2)
     start = time.perf_counter()
-    res = hankel_gram(as_chunk_source((y, u)), 4, chunk_size=100, parallel=True)
+    res = hankel_gram(as_chunk_source((y, u)), 4, execution=Execution(chunk_size=100, parallel=True))
     assert _rel(res.gram, hankel_gram(as_chunk_source((y, u)), 4).gram) < RTOL
     assert time.perf_counter() - start < 60

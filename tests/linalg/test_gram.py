@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from plantwise.data import HDF5Source, IOData, ParquetSource, StreamSource, ZarrSource, as_chunk_source
 from plantwise.errors import DataError, InsufficientDataError, ModelError
-from plantwise.linalg import GramResult, block_toeplitz, hankel_edge_terms, hankel_gram, lagged_correlations
+from plantwise.linalg import Execution, GramResult, block_toeplitz, hankel_edge_terms, hankel_gram, lagged_correlations
 
 RTOL = 1e-12
 
@@ -107,7 +107,7 @@ def test_edge_terms_validate_shapes():
 )
 def test_gram_equals_explicit_hankel_product(n, m, l, i, chunk):
     u, y = _data(n, m, l, seed=n + i)
-    res = hankel_gram(as_chunk_source((y, u)), i, chunk_size=chunk)
+    res = hankel_gram(as_chunk_source((y, u)), i, execution=Execution(chunk_size=chunk))
     H = _hankel(u, y, i)
     assert isinstance(res, GramResult)
     assert res.gram.shape == (2 * i * (m + l),) * 2
@@ -121,14 +121,14 @@ def test_gram_equals_explicit_hankel_product(n, m, l, i, chunk):
 def test_gram_of_data_with_a_large_mean_keeps_its_accuracy():
     u, y = _data(500, 2, 2)
     u, y = u + 1e3, 50.0 * y - 7e2
-    res = hankel_gram(as_chunk_source((y, u)), 5, chunk_size=37)
+    res = hankel_gram(as_chunk_source((y, u)), 5, execution=Execution(chunk_size=37))
     assert _rel(res.gram, _gram([(u, y)], 5)) < RTOL
 
 
 def test_multi_experiment_gram_is_the_sum_without_columns_across_joins():
     parts = [_data(n, 2, 1, seed=n) for n in (40, 9, 73)]
     data = IOData.merge(*[IOData(y, u) for u, y in parts])
-    res = hankel_gram(as_chunk_source(data), 3, chunk_size=8)
+    res = hankel_gram(as_chunk_source(data), 3, execution=Execution(chunk_size=8))
     assert _rel(res.gram, _gram(parts, 3)) < RTOL
     assert res.n_columns == sum(len(u) - 5 for u, _ in parts) and res.experiments == 3
     joined = np.vstack([u for u, _ in parts]), np.vstack([y for _, y in parts])
@@ -154,7 +154,7 @@ def test_gram_does_not_depend_on_the_chunking(n, i, m, l, chunk, seed):
     if n < 2 * i:
         n = 2 * i
     u, y = _data(n, m, l, seed)
-    assert _rel(hankel_gram(as_chunk_source((y, u)), i, chunk_size=chunk).gram, _gram([(u, y)], i)) < RTOL
+    assert _rel(hankel_gram(as_chunk_source((y, u)), i, execution=Execution(chunk_size=chunk)).gram, _gram([(u, y)], i)) < RTOL
 
 
 # ---------------------------------------------------------------------- sources
@@ -171,7 +171,7 @@ def test_gram_from_memmaps(tmp_path):
     np.save(tmp_path / "u.npy", u.astype(np.float32))
     np.save(tmp_path / "y.npy", y)
     mu, my = np.load(tmp_path / "u.npy", mmap_mode="r"), np.load(tmp_path / "y.npy", mmap_mode="r")
-    res = hankel_gram(as_chunk_source((my, mu)), 4, chunk_size=33)
+    res = hankel_gram(as_chunk_source((my, mu)), 4, execution=Execution(chunk_size=33))
     assert _rel(res.gram, _gram([(u.astype(np.float32).astype(float), y)], 4)) < RTOL
 
 
@@ -194,7 +194,7 @@ def test_gram_from_parquet_hdf5_zarr_and_streams(tmp_path):
         parquet, HDF5Source(tmp_path / "b.h5", u_key="u", y_key="y"), ZarrSource(tmp_path / "c.zarr", u_key="u", y_key="y"),
         stream,
     ]
-    res = hankel_gram(as_chunk_source(sources), 4, chunk_size=10)
+    res = hankel_gram(as_chunk_source(sources), 4, execution=Execution(chunk_size=10))
     assert _rel(res.gram, _gram(parts, 4)) < RTOL
     assert res.experiments == 4 and res.n_samples == 352
 
@@ -206,7 +206,7 @@ def test_nan_in_the_third_chunk_names_the_sample():
     u, y = _data(100, 2, 2)
     u[25, 1] = np.nan
     with pytest.raises(DataError, match="input 'u1' is NaN or inf at sample 25 of experiment 0"):
-        hankel_gram(as_chunk_source((y, u)), 3, chunk_size=10)
+        hankel_gram(as_chunk_source((y, u)), 3, execution=Execution(chunk_size=10))
 
 
 def test_too_short_experiment_names_it_and_the_minimum():
@@ -236,6 +236,6 @@ def test_schema_mismatch_between_experiments():
 def test_callers_arrays_are_untouched():
     u, y = _data(60, 2, 1)
     u0, y0 = u.copy(), y.copy()
-    hankel_gram(as_chunk_source((y, u)), 3, chunk_size=7)
+    hankel_gram(as_chunk_source((y, u)), 3, execution=Execution(chunk_size=7))
     np.testing.assert_array_equal(u, u0)
     np.testing.assert_array_equal(y, y0)

@@ -10,7 +10,7 @@ from scipy import linalg
 
 from plantwise.data import IOData, ParquetSource, as_chunk_source
 from plantwise.errors import DataError, InsufficientDataError, ModelError
-from plantwise.linalg import hankel_gram, hankel_r_factor
+from plantwise.linalg import Execution, hankel_gram, hankel_r_factor
 
 RTOL = 1e-12
 
@@ -36,7 +36,7 @@ def _rel(a, b):
 )
 def test_r_factor_reproduces_the_gram(n, m, l, i, chunk):
     u, y = _data(n, m, l, seed=n)
-    R, j = hankel_r_factor(as_chunk_source((y, u)), i, chunk_size=chunk)
+    R, j = hankel_r_factor(as_chunk_source((y, u)), i, execution=Execution(chunk_size=chunk))
     H = _hankel(u, y, i)
     assert j == H.shape[1] and R.shape == (H.shape[0],) * 2
     np.testing.assert_array_equal(R, np.triu(R))
@@ -46,7 +46,7 @@ def test_r_factor_reproduces_the_gram(n, m, l, i, chunk):
 
 def test_r_factor_is_the_cholesky_factor_up_to_row_signs():
     u, y = _data(500, 2, 2)
-    R, _ = hankel_r_factor(as_chunk_source((y, u)), 4, chunk_size=61)
+    R, _ = hankel_r_factor(as_chunk_source((y, u)), 4, execution=Execution(chunk_size=61))
     H = _hankel(u, y, 4)
     chol = linalg.cholesky(H @ H.T, lower=False)
     np.testing.assert_allclose(np.abs(R), np.abs(chol), rtol=0, atol=1e-10 * np.abs(chol).max())
@@ -56,7 +56,7 @@ def test_r_factor_is_the_cholesky_factor_up_to_row_signs():
 def test_large_blocks_of_windows_are_folded_into_the_running_r():
     # 2iq = 16 columns and 3000 windows per chunk: several QR blocks of window rows per chunk.
     u, y = _data(6000, 1, 1, seed=3)
-    R, j = hankel_r_factor(as_chunk_source((y, u)), 8, chunk_size=3000)
+    R, j = hankel_r_factor(as_chunk_source((y, u)), 8, execution=Execution(chunk_size=3000))
     H = _hankel(u, y, 8)
     assert _rel(R.T @ R, H @ H.T) < RTOL
 
@@ -71,11 +71,11 @@ def test_r_factor_is_accurate_where_the_gram_loses_the_small_directions():
     H = _hankel(u, y, i)
     reference = linalg.qr(H.T, mode="r")[0][: H.shape[0]]
     reference *= np.where(np.diagonal(reference) < 0, -1.0, 1.0)[:, None]
-    R, _ = hankel_r_factor(as_chunk_source((y, u)), i, chunk_size=97)
+    R, _ = hankel_r_factor(as_chunk_source((y, u)), i, execution=Execution(chunk_size=97))
     diag = np.diagonal(reference)
     assert diag.min() < 1e-6 * diag.max()  # the data are as poorly conditioned as intended
     assert np.max(np.abs(np.diagonal(R) - diag) / diag) < 1e-8
-    gram = hankel_gram(as_chunk_source((y, u)), i, chunk_size=97).gram
+    gram = hankel_gram(as_chunk_source((y, u)), i, execution=Execution(chunk_size=97)).gram
     try:
         gram_error = np.max(np.abs(np.diagonal(linalg.cholesky(gram, lower=False)) - diag) / diag)
     except linalg.LinAlgError:
@@ -86,7 +86,7 @@ def test_r_factor_is_accurate_where_the_gram_loses_the_small_directions():
 def test_multi_experiment_r_factor_sums_the_experiments(tmp_path):
     parts = [_data(n, 1, 2, seed=n) for n in (33, 10, 58)]
     data = IOData.merge(*[IOData(y, u) for u, y in parts])
-    R, j = hankel_r_factor(as_chunk_source(data), 3, chunk_size=8)
+    R, j = hankel_r_factor(as_chunk_source(data), 3, execution=Execution(chunk_size=8))
     gram = sum(_hankel(u, y, 3) @ _hankel(u, y, 3).T for u, y in parts)
     assert j == sum(len(u) - 5 for u, _ in parts)
     assert _rel(R.T @ R, gram) < RTOL
@@ -98,7 +98,7 @@ def test_r_factor_from_a_parquet_file(tmp_path):
 
     u, y = _data(150, 2, 1)
     pq.write_table(pa.table({"a": u[:, 0], "b": u[:, 1], "c": y[:, 0]}), tmp_path / "d.parquet", row_group_size=40)
-    R, _ = hankel_r_factor(as_chunk_source(ParquetSource(tmp_path / "d.parquet", inputs=["a", "b"], outputs=["c"])), 3, chunk_size=17)
+    R, _ = hankel_r_factor(as_chunk_source(ParquetSource(tmp_path / "d.parquet", inputs=["a", "b"], outputs=["c"])), 3, execution=Execution(chunk_size=17))
     H = _hankel(u, y, 3)
     assert _rel(R.T @ R, H @ H.T) < RTOL
 
@@ -108,7 +108,7 @@ def test_r_factor_from_a_parquet_file(tmp_path):
 def test_r_factor_does_not_depend_on_the_chunking(n, i, chunk, seed):
     n = max(n, 2 * i)
     u, y = _data(n, 1, 1, seed)
-    R, _ = hankel_r_factor(as_chunk_source((y, u)), i, chunk_size=chunk)
+    R, _ = hankel_r_factor(as_chunk_source((y, u)), i, execution=Execution(chunk_size=chunk))
     H = _hankel(u, y, i)
     assert _rel(R.T @ R, H @ H.T) < RTOL
 
@@ -121,4 +121,4 @@ def test_bad_input_is_refused_before_computing():
         hankel_r_factor(as_chunk_source((y, u)), 21)
     u[31, 0] = np.inf
     with pytest.raises(DataError, match="sample 31"):
-        hankel_r_factor(as_chunk_source((y, u)), 2, chunk_size=10)
+        hankel_r_factor(as_chunk_source((y, u)), 2, execution=Execution(chunk_size=10))

@@ -51,7 +51,6 @@ from plantwise.identify.priors import (
     TimeConstant,
 )
 from plantwise.identify.registry import register_estimator
-from plantwise.identify.subspace import pass_keywords
 from plantwise.linalg import Execution, as_execution, hankel_gram
 from plantwise.linalg.markov import markov_parameters
 from plantwise.models import StateSpace
@@ -535,7 +534,7 @@ def p4sid(
     order = check_order(order, "order", 1)
     if isinstance(data, tuple):
         data = as_iodata(data)
-    gram = hankel_gram(as_chunk_source(data), future, **pass_keywords(execution))
+    gram = hankel_gram(as_chunk_source(data), future, execution=execution)
     m, l = gram.n_inputs, gram.n_outputs
     r = (future - 1) // 2
     limit = min(l * r, m * (future - 1 - r))

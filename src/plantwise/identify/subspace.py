@@ -213,25 +213,7 @@ def _experiments(data: Any) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(exp.u, exp.y) for exp in data.experiments]
 
 
-def pass_keywords(execution: Execution) -> dict[str, Any]:
-    """The keywords of the Gram and TSQR passes for ``execution``.
-
-    Parameters
-    ----------
-    execution : Execution
-        Chunk size, Dask client, scheduler or local cluster, progress bar.
-
-    Returns
-    -------
-    dict
-        ``chunk_size``, ``client``, ``scheduler``, ``parallel`` and ``progress`` for
-        :func:`plantwise.linalg.hankel_gram` and :func:`plantwise.linalg.hankel_r_factor`.
-    """
-    return {"chunk_size": execution.chunk_size, "client": execution.client, "scheduler": execution.scheduler,
-            "parallel": execution.parallel, "progress": execution.progress}
-
-
-def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -> tuple[Any, ...]:
+def _coefficients(data: Any, horizon: int, method: str, execution: Execution) -> tuple[Any, ...]:
     """Return (L, j, m, l, input names, output names): L L^T = H H^T / j in time-block row order."""
     if method == "hankel":
         from plantwise.linalg.hankel import hankel_lq_factor
@@ -248,7 +230,7 @@ def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -
     m, l = source.n_inputs, source.n_outputs
     names = (source.input_names, source.output_names)
     if method == "gram":
-        res = hankel_gram(source, horizon, **scale)
+        res = hankel_gram(source, horizon, execution=execution)
         j = res.n_columns
         _check_columns(j, horizon, m + l)
         try:
@@ -260,7 +242,7 @@ def _coefficients(data: Any, horizon: int, method: str, scale: dict[str, Any]) -
                 PlantwiseWarning,
                 stacklevel=3,
             )
-    R, j = hankel_r_factor(source, horizon, **scale)
+    R, j = hankel_r_factor(source, horizon, execution=execution)
     _check_columns(j, horizon, m + l)
     return R.T / np.sqrt(j), j, m, l, *names
 
@@ -490,7 +472,7 @@ def subspace_id(
     i = check_order(horizon, "horizon", 1)
     if isinstance(data, tuple):
         data = as_iodata(data)
-    L, j, m, l, input_names, output_names = _coefficients(data, i, method, pass_keywords(execution))
+    L, j, m, l, input_names, output_names = _coefficients(data, i, method, execution)
     if order is not None:
         order = check_order(order, "order", 1)
         if order >= l * i:

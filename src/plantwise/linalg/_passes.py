@@ -24,6 +24,7 @@ import numpy as np
 
 from plantwise._optional import import_optional
 from plantwise.errors import InsufficientDataError, ModelError, PlantwiseError
+from plantwise.linalg.execution import Execution
 from plantwise.linalg.chunks import ChunkSource, ExperimentSource, progress_bar
 
 __all__ = ["Edges", "feed", "run_pass", "dask_client", "check_lengths"]
@@ -84,19 +85,15 @@ def check_lengths(lengths: list[int | None], source: ChunkSource, horizon: int) 
 
 
 @contextlib.contextmanager
-def dask_client(client: Any = None, scheduler: str | None = None, parallel: bool = False) -> Iterator[Any]:
+def dask_client(execution: Execution) -> Iterator[Any]:
     """The Dask client to compute on, or ``None`` for the serial path.
 
-    ``client`` is used as given and left open; a ``scheduler`` address gets a
+    ``execution.client`` is used as given and left open; a ``scheduler`` address gets a
     client that is closed afterwards; ``parallel=True`` starts a LocalCluster of
     two single-threaded worker processes and closes it afterwards.
     """
-    chosen = [name for name, value in (("client", client), ("scheduler", scheduler)) if value is not None]
-    if parallel:
-        chosen.append("parallel")
-    if len(chosen) > 1:
-        raise ModelError(f"pass at most one of client=, scheduler= and parallel=True; got {chosen}.")
-    if not chosen:
+    client, scheduler = execution.client, execution.scheduler
+    if not execution.distributed:
         yield None
         return
     distributed = import_optional("distributed", "scale")
@@ -106,8 +103,6 @@ def dask_client(client: Any = None, scheduler: str | None = None, parallel: bool
         yield client
         return
     if scheduler is not None:
-        if not isinstance(scheduler, str):
-            raise ModelError(f"scheduler must be an address such as 'tcp://host:8786'; got {scheduler!r}.")
         try:
             # The connect timeout is Dask's setting distributed.comm.timeouts.connect.
             own = distributed.Client(scheduler)
@@ -145,10 +140,7 @@ def run_pass(
     args: tuple[Any, ...],
     combine: Callable[[Any, Any], Any],
     horizon: int,
-    *,
-    client: Any = None,
-    scheduler: str | None = None,
-    parallel: bool = False,
+    execution: Execution,
 ) -> tuple[Any, list[Edges]]:
     """Reduce ``kernel`` over all chunks of all experiments; also return each experiment's edges.
 
@@ -160,7 +152,7 @@ def run_pass(
     """
     check_lengths([exp.n_samples for exp in source.experiments], source, horizon)
     edges = [Edges() for _ in source.experiments]
-    with dask_client(client, scheduler, parallel) as cluster:
+    with dask_client(execution) as cluster:
         if cluster is None:
             result = _serial(source, overlap, kernel, args, combine, edges)
         else:

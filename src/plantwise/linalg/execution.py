@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from plantwise.errors import DataError
+from plantwise.errors import ModelError
 
 __all__ = ["Execution", "as_execution"]
 
@@ -27,7 +27,8 @@ class Execution:
     progress : bool, default False
         Show a progress bar (tqdm).
 
-    At most one of ``client``, ``scheduler`` and ``parallel`` may be given.
+    At most one of ``client``, ``scheduler`` and ``parallel`` may be given, and ``chunk_size`` must
+    be a positive integer; otherwise a ModelError is raised, as by the chunk sources.
 
     Examples
     --------
@@ -45,14 +46,14 @@ class Execution:
     def __post_init__(self) -> None:
         if self.chunk_size is not None:
             if isinstance(self.chunk_size, bool) or not isinstance(self.chunk_size, int) or self.chunk_size < 1:
-                raise DataError(f"chunk_size must be a positive integer; got {self.chunk_size!r}.")
+                raise ModelError(f"chunk_size must be >= 1 (a positive integer); got {self.chunk_size!r}.")
         chosen = [name for name, value in (("client", self.client is not None),
                                            ("scheduler", self.scheduler is not None),
                                            ("parallel", bool(self.parallel))) if value]
         if len(chosen) > 1:
-            raise DataError(f"give at most one of client, scheduler and parallel; got {', '.join(chosen)}.")
+            raise ModelError(f"give at most one of client, scheduler and parallel; got {', '.join(chosen)}.")
         if self.scheduler is not None and not isinstance(self.scheduler, str):
-            raise DataError(f"scheduler must be an address such as 'tcp://host:8786'; got {self.scheduler!r}.")
+            raise ModelError(f"scheduler must be an address such as 'tcp://host:8786'; got {self.scheduler!r}.")
 
     @property
     def distributed(self) -> bool:
@@ -75,11 +76,11 @@ def as_execution(execution: Execution | None) -> Execution:
 
     Raises
     ------
-    DataError
+    ModelError
         If ``execution`` is something else.
     """
     if execution is None:
         return Execution()
     if not isinstance(execution, Execution):
-        raise DataError(f"execution must be a plantwise.linalg.Execution; got {type(execution).__name__}.")
+        raise ModelError(f"execution must be a plantwise.linalg.Execution; got {type(execution).__name__}.")
     return execution

@@ -29,6 +29,7 @@ import numpy as np
 
 from plantwise.errors import DataError
 from plantwise.linalg._passes import run_pass
+from plantwise.linalg.execution import Execution, as_execution
 from plantwise.linalg.chunks import ChunkSource, require_chunk_source
 from plantwise.validation import as_matrix, as_signal, check_order
 
@@ -258,11 +259,7 @@ def hankel_gram(
     source: ChunkSource,
     horizon: int,
     *,
-    chunk_size: int | None = None,
-    client: Any = None,
-    scheduler: str | None = None,
-    parallel: bool = False,
-    progress: bool = False,
+    execution: Execution | None = None,
 ) -> GramResult:
     """Gram H H^T of the stacked block-Hankel data matrix, exactly, in one pass (seed Sec. 2.5).
 
@@ -275,16 +272,11 @@ def hankel_gram(
         their Grams, with no Hankel column across a join.
     horizon : int
         i >= 1; H has 2i block rows.
-    chunk_size : int, optional
-        Samples per chunk (and per Dask task); the source's setting by default.
-    client : dask.distributed.Client, optional
-        Compute the chunks as tasks on this cluster (left open).
-    scheduler : str, optional
-        Address of a Dask scheduler, e.g. ``"tcp://host:8786"``: connect, compute, disconnect.
-    parallel : bool, default False
-        Start a local cluster of two worker processes for this call.
-    progress : bool, default False
-        Show a progress bar (tqdm).
+    execution : Execution, optional
+        Chunk size (samples per chunk and per Dask task; the source's setting by default),
+        a Dask client (left open), a scheduler address (connect, compute, disconnect) or
+        ``parallel=True`` (a local cluster of two worker processes for this call), and a
+        progress bar. Serial by default.
 
     Returns
     -------
@@ -295,8 +287,8 @@ def hankel_gram(
     Raises
     ------
     ModelError
-        If ``horizon`` or ``chunk_size`` is not a positive integer, or more than one of
-        ``client``, ``scheduler``, ``parallel`` is given.
+        If ``horizon`` is not a positive integer, or ``execution.client`` is not a
+        ``dask.distributed.Client``.
     InsufficientDataError
         If an experiment has fewer than 2i samples (it would have no Hankel column);
         the message names it.
@@ -327,22 +319,25 @@ def hankel_gram(
     --------
     >>> import numpy as np
     >>> from plantwise.data import IOData, as_chunk_source
+    >>> from plantwise.linalg import Execution
     >>> rng = np.random.default_rng(1)
     >>> u, y = rng.standard_normal((50, 1)), rng.standard_normal((50, 1))
-    >>> res = hankel_gram(as_chunk_source(IOData(y, u)), horizon=3, chunk_size=7)
+    >>> res = hankel_gram(as_chunk_source(IOData(y, u)), horizon=3, execution=Execution(chunk_size=7))
     >>> z = np.hstack([u, y])
     >>> H = np.vstack([z[k : k + res.n_columns].T for k in range(6)])
     >>> res.gram.shape, res.n_columns, bool(np.allclose(res.gram, H @ H.T, rtol=1e-13))
     ((12, 12), 45, True)
     """
     i = check_order(horizon, "horizon", 1)
-    src = require_chunk_source(source, "hankel_gram").with_options(chunk_size, True if progress else None)
+    execution = as_execution(execution)
+    src = require_chunk_source(source, "hankel_gram").with_options(
+        execution.chunk_size, True if execution.progress else None)
     lags = 2 * i
     q = src.n_inputs + src.n_outputs
     block = _block_rows(lags)
     M, edges = run_pass(
         src, lags - 1, _lag_products, (lags, block), np.add, i,
-        client=client, scheduler=scheduler, parallel=parallel,
+        execution=execution,
     )
     C = _correlations(M, lags, block, q)
     C[0] = (C[0] + C[0].T) / 2

@@ -27,6 +27,7 @@ from scipy.linalg import lapack
 
 from plantwise.errors import NumericalError
 from plantwise.linalg._passes import run_pass
+from plantwise.linalg.execution import Execution, as_execution
 from plantwise.linalg.chunks import ChunkSource, require_chunk_source
 from plantwise.validation import check_order
 
@@ -98,11 +99,7 @@ def hankel_r_factor(
     source: ChunkSource,
     horizon: int,
     *,
-    chunk_size: int | None = None,
-    client: Any = None,
-    scheduler: str | None = None,
-    parallel: bool = False,
-    progress: bool = False,
+    execution: Execution | None = None,
 ) -> tuple[np.ndarray, int]:
     """Upper-triangular R with R^T R = H H^T for the stacked block-Hankel matrix, by streaming TSQR.
 
@@ -112,9 +109,9 @@ def hankel_r_factor(
         As for :func:`plantwise.linalg.gram.hankel_gram`; experiments are never joined.
     horizon : int
         i >= 1.
-    chunk_size, client, scheduler, parallel, progress
-        As for :func:`plantwise.linalg.gram.hankel_gram`: the chunk QRs run as Dask tasks
-        and their R factors are combined in a tree on the workers.
+    execution : Execution, optional
+        As for :func:`plantwise.linalg.gram.hankel_gram`: on a cluster the chunk QRs run as
+        Dask tasks and their R factors are combined in a tree on the workers.
 
     Returns
     -------
@@ -147,19 +144,22 @@ def hankel_r_factor(
     >>> rng = np.random.default_rng(2)
     >>> y, u = rng.standard_normal((40, 1)), rng.standard_normal((40, 1))
     >>> from plantwise.data import as_chunk_source
-    >>> R, j = hankel_r_factor(as_chunk_source((y, u)), horizon=2, chunk_size=9)
+    >>> from plantwise.linalg import Execution
+    >>> R, j = hankel_r_factor(as_chunk_source((y, u)), horizon=2, execution=Execution(chunk_size=9))
     >>> z = np.hstack([u, y])
     >>> H = np.vstack([z[k : k + j].T for k in range(4)])
     >>> R.shape, j, bool(np.allclose(R.T @ R, H @ H.T, rtol=1e-13))
     ((8, 8), 37, True)
     """
     i = check_order(horizon, "horizon", 1)
-    src = require_chunk_source(source, "hankel_r_factor").with_options(chunk_size, True if progress else None)
+    execution = as_execution(execution)
+    src = require_chunk_source(source, "hankel_r_factor").with_options(
+        execution.chunk_size, True if execution.progress else None)
     lags = 2 * i
     width = lags * (src.n_inputs + src.n_outputs)
     R, edges = run_pass(
         src, lags - 1, _chunk_r, (lags,), _stack_r, i,
-        client=client, scheduler=scheduler, parallel=parallel,
+        execution=execution,
     )
     full = np.zeros((width, width))
     full[: R.shape[0]] = R
