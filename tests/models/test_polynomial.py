@@ -222,3 +222,23 @@ def test_malformed_description_names_the_missing_field():
     del values["nk"]
     with pytest.raises(ModelError, match="'nk'"):
         PolynomialModel.from_dict(values)
+
+
+def test_with_parameters_keeps_structure_copies_theta_and_rejects_bad_values():
+    model = ARX(a=[1, -0.5], b=[[1.0, 0.3]], nk=1, Ts=0.5, input_names=["valve"], output_names=["level"],
+                noise_variance=0.2)
+    theta = np.array([-0.7, 2.0, 0.1])
+    new = model.with_parameters(theta, covariance=np.eye(3))
+    theta[:] = 0.0
+    np.testing.assert_array_equal(new.parameters, [-0.7, 2.0, 0.1])
+    assert (new.Ts, new.input_names, new.output_names, new.nk) == (0.5, ("valve",), ("level",), (1,))
+    assert new.noise_variance == 0.2 and new.provenance is None
+    np.testing.assert_array_equal(new.normalized_covariance, np.eye(3))
+    np.testing.assert_allclose(new.simulate(np.ones((5, 1))),
+                               ARX(a=[1, -0.7], b=[[2.0, 0.1]], nk=1).simulate(np.ones((5, 1))))
+    with pytest.raises(ModelError, match="NaN or inf"):
+        model.with_parameters([np.nan, 1.0, 0.0])
+    with pytest.raises(ModelError, match="noise_variance"):
+        model.with_parameters([0.1, 1.0, 0.0], noise_variance=-1.0)
+    with pytest.raises(NumericalError, match="positive semidefinite"):
+        model.with_parameters([0.1, 1.0, 0.0], covariance=-np.eye(3))

@@ -375,14 +375,24 @@ class PolynomialModel:
         ``covariance`` (normalized P) and ``provenance`` are dropped unless given,
         since they described the old estimate.
         """
-        polys = self._split(theta)
-        own = {k: v for k, v in polys.items() if k in self._init_kwargs()}
-        return self._rebuild(
-            **own,
-            covariance=covariance,
-            noise_variance=self._s2 if noise_variance is None else noise_variance,
-            provenance=provenance,
-        )
+        polys = self._split(np.array(theta, dtype=float))  # a copy: the caller may go on changing theta
+        if not all(np.all(np.isfinite(p)) for p in (polys["a"], *polys["b"], polys["c"], polys["d"], *polys["f"])):
+            raise ModelError("theta contains NaN or inf.")
+        s2 = self._s2 if noise_variance is None else float(noise_variance)
+        if not np.isfinite(s2) or s2 < 0:
+            raise ModelError(f"noise_variance must be a finite number >= 0; got {noise_variance!r}.")
+        # Same structure, names and Ts as this validated model: copy them instead of re-checking
+        # (recursive estimators and LQID make a model per sample).
+        new = object.__new__(type(self))
+        new.__dict__.update({k: v for k, v in self.__dict__.items() if k != "_nonminimal"})
+        new._a, new._b, new._c, new._d, new._f = (
+            polys["a"], tuple(polys["b"]), polys["c"], polys["d"], tuple(polys["f"]))
+        new._s2 = s2
+        new._P = None if covariance is None else check_covariance(covariance, "covariance", self.n_params)
+        new._provenance = provenance
+        for arr in (new._a, *new._b, new._c, new._d, *new._f, *([] if new._P is None else [new._P])):
+            arr.setflags(write=False)
+        return new
 
     def with_provenance(self, provenance: Provenance | None) -> PolynomialModel:
         """Return a copy that records ``provenance`` (how the model was estimated)."""
@@ -885,6 +895,13 @@ class ARX(PolynomialModel):
         array([[0.5, 0.3],
                [0. , 0. ]])
         """
+        # the model is immutable, and LQID realizes the current estimate several times per sample
+        cached = self.__dict__.get("_nonminimal")
+        if cached is None:
+            cached = self._nonminimal = self._realize_nonminimal()
+        return cached
+
+    def _realize_nonminimal(self) -> StateSpace:
         if any(k < 1 for k in self._nk):
             raise ModelError(
                 f"the NMSS realization needs a delay nk >= 1 on every input; got nk = {list(self._nk)}."
