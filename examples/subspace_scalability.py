@@ -33,7 +33,7 @@ leaves out.
 Saves the figures under ``examples/output/subspace_scalability/`` (or ``--output``).
 
 Last line printed: one JSON object with ``methods``, ``gram_available``, ``order``, ``horizon``,
-``blas_threads``, ``figures`` (file names in the output folder), ``by_channels`` and
+``blas_threads``, ``figures`` (paths relative to the working directory), ``by_channels`` and
 ``by_samples`` (per point: m, l, N, P, seconds and MiB per method) and ``largest`` (the largest N:
 seconds, peak MiB, speedup and memory ratio).
 
@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> dict:
         "order": ORDER,
         "horizon": HORIZON,
         "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
-        "figures": [f.name for f in figures],
+        "figures": [os.path.relpath(f) for f in figures],
         "by_channels": [_compact(p, methods) for p in by_size],
         "by_samples": [_compact(p, methods) for p in by_length],
         "largest": {"N": largest["N"], "m": 10, "l": 10, "P": largest["P"]}

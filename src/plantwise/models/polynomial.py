@@ -335,11 +335,17 @@ class PolynomialModel:
             pos += k
             return out
 
-        a = np.r_[1.0, take(self.na)]
+        def monic(k: int) -> np.ndarray:
+            out = np.empty(k + 1)
+            out[0] = 1.0
+            out[1:] = take(k)
+            return out
+
+        a = monic(self.na)
         b = [take(nb) for nb in self.nb]
-        c = np.r_[1.0, take(self.nc)]
-        d = np.r_[1.0, take(self.nd)]
-        f = [np.r_[1.0, take(nf)] for nf in self.nf]
+        c = monic(self.nc)
+        d = monic(self.nd)
+        f = [monic(nf) for nf in self.nf]
         return {"a": a, "b": b, "c": c, "d": d, "f": f}
 
     def _init_kwargs(self) -> dict[str, Any]:
@@ -932,8 +938,8 @@ class ARX(PolynomialModel):
             offset += lag
         C = np.zeros((1, n))
         C[0, 0] = 1.0
-        return StateSpace(A, B, C, Ts=self._Ts, input_names=self._input_names,
-                          output_names=self._output_names, state_names=names)
+        return StateSpace._trusted(A, B, C, np.zeros((1, self.n_inputs)), self._Ts, self._input_names,
+                                   self._output_names, tuple(names))
 
 
 class FIR(ARX):

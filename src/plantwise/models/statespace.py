@@ -289,6 +289,26 @@ class StateSpace:
         self._provenance = provenance
         self._name = name
 
+    @classmethod
+    def _trusted(
+        cls, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Ts: float | None,
+        input_names: tuple[str, ...], output_names: tuple[str, ...], state_names: tuple[str, ...],
+    ) -> StateSpace:
+        """A model from matrices and names that plantwise built itself and knows to be consistent.
+
+        Skips the checks of ``__init__`` (a realization made per sample, as in LQID, spent most of
+        its time there); the arrays must be dense float arrays of matching shapes, not shared.
+        """
+        model = object.__new__(cls)
+        values = {"_A": A, "_B": B, "_C": C, "_D": D, "_Ts": Ts, "_input_names": input_names,
+                  "_output_names": output_names, "_state_names": state_names, "_provenance": None}
+        for key, value in values.items():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(model, key, value)
+        object.__setattr__(model, "_name", None)
+        return model
+
     def __setattr__(self, key: str, value: Any) -> None:
         if hasattr(self, "_name"):
             raise AttributeError(
