@@ -79,12 +79,17 @@ def arx_steady_state(model: ARX, r: float) -> tuple[np.ndarray, float]:
         nonzero reference.
     """
     na, nb = _check_model(model, "model")
-    a, b = model.a[1:], model.b[0]
+    u_ss = r * _inverse_static_gain(model)
+    return np.concatenate([np.full(na, r), np.full(nb - 1, u_ss)]), u_ss
+
+
+def _inverse_static_gain(model: ARX) -> float:
+    """``A(1) / B(1)`` of a SISO ARX model; ModelError for a (near) zero static gain."""
+    b = model.b[0]
     gain_den = float(np.sum(b))
     if abs(gain_den) < 1e-9 * max(1.0, float(np.sum(np.abs(b)))):
         raise ModelError("the model's static gain is zero; a constant reference cannot be tracked.")
-    u_ss = r * (1 + float(np.sum(a))) / gain_den
-    return np.concatenate([np.full(na, r), np.full(nb - 1, u_ss)]), u_ss
+    return float(np.sum(model.a)) / gain_den
 
 
 def _powers(A: np.ndarray, h: int) -> list[np.ndarray]:
@@ -341,6 +346,14 @@ class LQIDResult:
     estimate: ARX | None = None
 
 
+def _plant_ratio(plant: ARX) -> float | None:
+    """Steady input per unit reference of the true plant (None: zero gain, cost uses the model's)."""
+    try:
+        return _inverse_static_gain(plant)
+    except ModelError:
+        return None
+
+
 def _schedule(value, n: int, name: str) -> np.ndarray:
     if callable(value):
         arr = np.array([float(value(t)) for t in range(n)])
@@ -469,6 +482,7 @@ def simulate_lqid(
     noise = np.sqrt(plant.noise_variance) * rng.standard_normal(n_samples)
     dither = dither_std * rng.standard_normal(n_samples) if objective == "dither" else np.zeros(n_samples)
     true_theta = plant.parameters
+    plant_ratio = _plant_ratio(plant)
     lq = None
     lq_model = None
     violation = 0.0
@@ -481,6 +495,7 @@ def simulate_lqid(
         if plant_change is not None and t == plant_change[0]:
             plant = plant_change[1]
             true_theta = plant.parameters
+            plant_ratio = _plant_ratio(plant)
         current = estimator.model if estimator is not None else controller
         try:
             x_ss, u_ss = arx_steady_state(current, refs[t])
@@ -512,10 +527,7 @@ def simulate_lqid(
         extra += float(lq.Rb[0, 0]) * (u - u_ss - float(lq.lq_input(x_dev)[0])) ** 2
         phi = Sx @ x + Su * u
         y_new = float(phi @ true_theta) + noise[t]
-        try:
-            _, u_true = arx_steady_state(plant, refs[t])
-        except PlantwiseError:
-            u_true = u_ss
+        u_true = u_ss if plant_ratio is None else refs[t] * plant_ratio
         cost += q * (x[0] - refs[t]) ** 2 + rho * (u - u_true) ** 2
         if estimator is not None:
             z = estimator.update(phi, y_new)

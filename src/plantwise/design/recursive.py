@@ -75,8 +75,9 @@ class RecursiveARX:
     @property
     def model(self) -> ARX:
         """The current estimate: the prior's structure and names with the current mean, ``P`` and ``s2``."""
-        return self._prior.with_parameters(
-            self.parameters, covariance=self.normalized_covariance, noise_variance=self.noise_variance
+        # update() keeps theta finite, P symmetric PSD and s2 > 0: no re-validation per sample
+        return self._prior._with_checked_parameters(
+            self.parameters.copy(), self.normalized_covariance.copy(), self.noise_variance
         )
 
     def update(self, phi: np.ndarray, y: float) -> float:

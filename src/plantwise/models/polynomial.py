@@ -327,26 +327,13 @@ class PolynomialModel:
         theta = np.asarray(theta, dtype=float).ravel()
         if theta.size != self.n_params:
             raise ModelError(f"theta must have {self.n_params} entries ({self.structure} structure); got {theta.size}.")
-        pos = 0
-
-        def take(k: int) -> np.ndarray:
-            nonlocal pos
-            out = theta[pos : pos + k]
-            pos += k
-            return out
-
-        def monic(k: int) -> np.ndarray:
-            out = np.empty(k + 1)
-            out[0] = 1.0
-            out[1:] = take(k)
-            return out
-
-        a = monic(self.na)
-        b = [take(nb) for nb in self.nb]
-        c = monic(self.nc)
-        d = monic(self.nd)
-        f = [monic(nf) for nf in self.nf]
-        return {"a": a, "b": b, "c": c, "d": d, "f": f}
+        cuts = np.cumsum([0, self.na, *self.nb, self.nc, self.nd, *self.nf]).tolist()
+        parts = [theta[lo:hi] for lo, hi in zip(cuts[:-1], cuts[1:])]
+        one = np.ones(1)
+        n_in = len(self.nb)
+        a, b, c, d, f = parts[0], parts[1:1 + n_in], parts[1 + n_in], parts[2 + n_in], parts[3 + n_in:]
+        return {"a": np.concatenate([one, a]), "b": b, "c": np.concatenate([one, c]),
+                "d": np.concatenate([one, d]), "f": [np.concatenate([one, fj]) for fj in f]}
 
     def _init_kwargs(self) -> dict[str, Any]:
         """Keyword arguments that rebuild this model through its class constructor."""
@@ -381,22 +368,32 @@ class PolynomialModel:
         ``covariance`` (normalized P) and ``provenance`` are dropped unless given,
         since they described the old estimate.
         """
-        polys = self._split(np.array(theta, dtype=float))  # a copy: the caller may go on changing theta
-        if not all(np.all(np.isfinite(p)) for p in (polys["a"], *polys["b"], polys["c"], polys["d"], *polys["f"])):
+        theta = np.array(theta, dtype=float)  # a copy: the caller may go on changing theta
+        if not np.all(np.isfinite(theta)):
             raise ModelError("theta contains NaN or inf.")
         s2 = self._s2 if noise_variance is None else float(noise_variance)
         if not np.isfinite(s2) or s2 < 0:
             raise ModelError(f"noise_variance must be a finite number >= 0; got {noise_variance!r}.")
-        # Same structure, names and Ts as this validated model: copy them instead of re-checking
-        # (recursive estimators and LQID make a model per sample).
+        P = None if covariance is None else check_covariance(covariance, "covariance", self.n_params)
+        return self._with_checked_parameters(theta, P, s2, provenance)
+
+    def _with_checked_parameters(
+        self, theta: np.ndarray, P: np.ndarray | None, s2: float, provenance: Provenance | None = None
+    ) -> PolynomialModel:
+        """:meth:`with_parameters` for arguments already checked (finite theta, PSD ``P``, ``s2 >= 0``).
+
+        The structure, names and Ts are this validated model's, so they are copied instead of
+        re-checked: recursive estimators and LQID make a model per sample.
+        """
+        polys = self._split(theta)
         new = object.__new__(type(self))
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k != "_nonminimal"})
         new._a, new._b, new._c, new._d, new._f = (
             polys["a"], tuple(polys["b"]), polys["c"], polys["d"], tuple(polys["f"]))
-        new._s2 = s2
-        new._P = None if covariance is None else check_covariance(covariance, "covariance", self.n_params)
+        new._s2 = float(s2)
+        new._P = P
         new._provenance = provenance
-        for arr in (new._a, *new._b, new._c, new._d, *new._f, *([] if new._P is None else [new._P])):
+        for arr in (new._a, *new._b, new._c, new._d, *new._f, *([] if P is None else [P])):
             arr.setflags(write=False)
         return new
 
@@ -920,8 +917,6 @@ class ARX(PolynomialModel):
         A[0, : self.na] = -self._a[1:]
         for i in range(1, ny):
             A[i, i - 1] = 1.0
-        y_name = self._output_names[0]
-        names = [f"{y_name}(t)"] + [f"{y_name}(t-{i})" for i in range(1, ny)]
         offset = ny
         for j, (k, bj, lag) in enumerate(zip(self._nk, self._b, lags)):
             for i, coefficient in enumerate(bj):
@@ -934,12 +929,22 @@ class ARX(PolynomialModel):
                 B[offset, j] = 1.0
                 for i in range(1, lag):
                     A[offset + i, offset + i - 1] = 1.0
-            names += [f"{self._input_names[j]}(t-{i})" for i in range(1, lag + 1)]
             offset += lag
         C = np.zeros((1, n))
         C[0, 0] = 1.0
         return StateSpace._trusted(A, B, C, np.zeros((1, self.n_inputs)), self._Ts, self._input_names,
-                                   self._output_names, tuple(names))
+                                   self._output_names, self._nonminimal_state_names(ny, lags))
+
+    def _nonminimal_state_names(self, ny: int, lags: list[int]) -> tuple[str, ...]:
+        # names depend on the structure only, which with_parameters copies: build them once
+        names = self.__dict__.get("_nonminimal_names")
+        if names is None:
+            y_name = self._output_names[0]
+            listed = [f"{y_name}(t)"] + [f"{y_name}(t-{i})" for i in range(1, ny)]
+            for u_name, lag in zip(self._input_names, lags):
+                listed += [f"{u_name}(t-{i})" for i in range(1, lag + 1)]
+            names = self._nonminimal_names = tuple(listed)
+        return names
 
 
 class FIR(ARX):
