@@ -24,6 +24,7 @@ __all__ = [
     "PlantwiseWarning",
     "StoreError",
     "ClusterError",
+    "located",
 ]
 
 
@@ -85,3 +86,30 @@ class StoreError(PlantwiseError):
 
 class ClusterError(PlantwiseError, ConnectionError):
     """A Dask scheduler cannot be reached or a cluster cannot be started."""
+
+
+def located(exc: PlantwiseError, where: str) -> PlantwiseError:
+    """The same kind of error with ``where`` (a unit, a signal, a file and line) in front of its message.
+
+    At plant scale an error must say where it happened: ``raise located(exc, "unit 'h3_pipe'") from exc``.
+
+    Parameters
+    ----------
+    exc : PlantwiseError
+        The error raised deep down.
+    where : str
+        Where it happened, e.g. ``"unit 'h3_pipe', experiment 'step'"``.
+
+    Returns
+    -------
+    PlantwiseError
+        A new instance of ``type(exc)`` (so handlers keep matching) with the message
+        ``"<where>: <message>"``; an error already located there is returned as it is.
+    """
+    message = str(exc)
+    if message.startswith(f"{where}:"):
+        return exc
+    try:
+        return type(exc)(f"{where}: {message}")
+    except TypeError:  # a subclass with another constructor: keep the kind, add the place
+        return PlantwiseError(f"{where}: {message}")

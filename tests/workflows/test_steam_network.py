@@ -38,7 +38,7 @@ def _noise_std(unit: str) -> float:
 
 
 def test_true_plant_is_stable():
-    for houses in (1, 2, 5):
+    for houses in (1, 2, 5, 10, 15, 40):  # the main header grows with the plant beyond 10 houses
         model = sn.steam_network(sn.network_spec(houses, 0)).global_model(sparse=False)
         rho = np.max(np.abs(np.linalg.eigvals(np.asarray(model.A))))
         assert model.is_stable() and rho < 1.0, (houses, rho)

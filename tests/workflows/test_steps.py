@@ -11,11 +11,14 @@ import pytest
 from scipy import signal, stats
 
 from plantwise.combine import propagate
+from plantwise.data import IOData
+from plantwise.errors import DataError, ExcitationError
 from plantwise.plant import read_plant
 from plantwise.workflows.settings import UnitSettings
 from plantwise.workflows.steps import (
     assemble,
     boundary_data,
+    boundary_datasets,
     identify_unit,
     plant_uncertainty,
     read_experiment,
@@ -52,6 +55,34 @@ def test_boundary_inputs_are_the_connections_applied_to_the_recorded_columns(dem
     np.testing.assert_array_equal(boiler.u, frame[["FF_h2b3", "h2_header.p"]].to_numpy())
     pipe = boundary_data(plant2, data, "h2_pipe")
     np.testing.assert_array_equal(pipe.u, frame[["h2_header.p", "main.p"]].to_numpy())
+
+
+def test_boundary_data_of_all_units_at_once_equal_those_of_each_unit(plant2, experiments2):
+    data = experiments2[1]
+    every = boundary_datasets(plant2, data)
+    assert list(every) == list(plant2.submodels)
+    for name, local in every.items():
+        one = boundary_data(plant2, data, name)
+        assert (local.input_names, local.output_names) == (one.input_names, one.output_names)
+        np.testing.assert_array_equal(local.u, one.u)
+        np.testing.assert_array_equal(local.y, one.y)
+
+
+def test_a_missing_signal_names_the_unit_that_needs_it(plant2, experiments2):
+    data = experiments2[0]
+    keep = [k for k, n in enumerate(data.output_names) if n != "h2_header.p"]
+    cut = IOData(data.y[:, keep], data.u, Ts=data.Ts, input_names=data.input_names,
+                 output_names=[data.output_names[k] for k in keep], name="cut")
+    with pytest.raises(DataError, match=r"unit 'h2_boiler1': experiment 'cut' lacks signals \['h2_header.p'\]"):
+        boundary_datasets(plant2, cut, ["h1_boiler1", "h2_boiler1"])
+
+
+def test_an_estimation_error_names_the_unit_and_the_experiment(plant2, experiments2):
+    local = boundary_data(plant2, experiments2[0], "h1_header")
+    flat = IOData(local.y, np.column_stack([local.u[:, 0], local.u[:, 0]]), Ts=local.Ts,
+                  input_names=local.input_names, output_names=local.output_names, name="step_test")
+    with pytest.raises(ExcitationError, match=r"^unit 'h1_header' \(arx\), experiment 'step_test': the regressor"):
+        identify_unit("h1_header", FIRST_ORDER_ARX, [flat])
 
 
 @pytest.mark.parametrize(("unit", "settings"), [("h2_boiler1", BOILER_ARX), ("h1_header", FIRST_ORDER_ARX),

@@ -136,7 +136,7 @@ def run(plant_file: Path, data: tuple[Path, ...], validation: Path | None, monit
 @click.command("demo")
 @click.option("--output", "output_dir", default=Path("demo-output"), show_default=True,
               type=click.Path(file_okay=False, path_type=Path), help="Folder for the data, store and report.")
-@click.option("--houses", default=5, show_default=True, type=click.IntRange(1, 15),
+@click.option("--houses", default=5, show_default=True, type=click.IntRange(1),
               help="Boiler houses (each: 3 boilers, a header and a pipe; 5 houses = 26 submodels).")
 @click.option("--samples", default=3000, show_default=True, type=click.IntRange(min=300),
               help="Samples per estimation experiment.")
@@ -195,7 +195,7 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
     from plantwise.workflows.run import store_unit, unit_key
     from plantwise.workflows.settings import methods as known_methods
     from plantwise.workflows.settings import read_settings
-    from plantwise.workflows.steps import boundary_data, identify_unit, read_experiment
+    from plantwise.workflows.steps import boundary_datasets, identify_unit, read_experiment
 
     unknown_methods = [m for m in methods if m not in known_methods()]
     if unknown_methods:
@@ -210,7 +210,8 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
     models = ModelStore(store)
     chosen = [n for n in (list(units) or list(settings.identification))
               if not methods or settings.identification[n].method in methods]
-    todo = {n: [boundary_data(plant, d, n) for d in experiments] for n in chosen}
+    boundary = [boundary_datasets(plant, d, chosen) for d in experiments]
+    todo = {n: [per_unit[n] for per_unit in boundary] for n in chosen}
     with _dask(parallel, scheduler) as client:
         if client is None:
             results = {n: identify_unit(n, settings.identification[n], local) for n, local in todo.items()}
@@ -413,12 +414,13 @@ def detect(plant_file: Path, calibration: Path, monitoring: Path, store: str) ->
     Example:
       plantwise detect plant.toml routine.csv monitoring.csv --store models.db
     """
-    from plantwise.workflows.steps import boundary_data, detect_faults, noise_model, read_experiment
+    from plantwise.workflows.steps import boundary_datasets, detect_faults, noise_model, read_experiment
 
     identified, settings, units = _stored_plant(plant_file, store)
     cal = read_experiment(calibration, identified)
     mon = read_experiment(monitoring, identified)
-    noise = {n: noise_model(m, [boundary_data(identified, cal, n)]) for n, m in units.items()}
+    local = boundary_datasets(identified, cal, list(units))
+    noise = {n: noise_model(m, [local[n]]) for n, m in units.items()}
     result = detect_faults(identified, cal, mon, settings.detection, noise)
     alarms = result.result.alarms
     for d in result.result.diagnoses[:20]:

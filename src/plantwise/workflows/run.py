@@ -46,6 +46,7 @@ from plantwise.workflows.steps import (
     Validation,
     assemble,
     boundary_data,
+    boundary_datasets,
     detect_faults,
     identify_unit,
     merge_estimates,
@@ -505,8 +506,9 @@ def run_workflow(
     record = _Record(out / RECORD_FILE)
     units: dict[str, UnitResult] = {}
     todo = {}
+    boundary = [boundary_datasets(plant, d, list(settings.identification)) for d in experiments.values()]
     for name, unit_settings in settings.identification.items():
-        local = [boundary_data(plant, d, name) for d in experiments.values()]
+        local = [per_unit[name] for per_unit in boundary]
         key = unit_key(name, unit_settings, local)
         reused = _reuse(model_store, record, name, key, unit_settings, local)
         if reused is not None:

@@ -103,7 +103,9 @@ def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
         T uniform in [4, 14] s, V in [250, 750], K in [90, 160] per boiler (the
         seed's boilers have V = 300-700, K = 100-150); header volumes in
         [900, 1300], pipe gains in [250, 400], pipe lags in [2, 5] s per house;
-        V_M = 3000, k_L = 300. Values are rounded as written to the description.
+        V_M = 3000, k_L = 300 up to ten houses, both growing in proportion to the houses beyond
+        (the plant stays stable, largest pole modulus 0.991). Values are rounded as written to
+        the description.
 
     Raises
     ------
@@ -135,8 +137,12 @@ def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
         volume[f"h{h}"] = float(np.round(gen.uniform(900.0, 1300.0), 0))
         gain[f"h{h}"] = float(np.round(gen.uniform(250.0, 400.0), 0))
         lag[f"h{h}"] = float(np.round(gen.uniform(2.0, 5.0), 2))
-    return NetworkSpec(houses, boilers, volume, gain, lag, main_volume=3000.0, consumer_gain=300.0,
-                       noise_std=dict(_NOISE_STD))
+    # Above ten houses the main header and its consumers grow with the plant: with V_M and k_L
+    # fixed, the pipes' total conductance outgrows the header and the sampled plant turns
+    # unstable (|z| = 1.04 at 14 houses, 1.12 at 20).
+    size = max(1.0, houses / 10)
+    return NetworkSpec(houses, boilers, volume, gain, lag, main_volume=float(np.round(3000.0 * size)),
+                       consumer_gain=float(np.round(300.0 * size)), noise_std=dict(_NOISE_STD))
 
 
 def fault_unit(spec: NetworkSpec) -> str:

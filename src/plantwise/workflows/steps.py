@@ -30,7 +30,7 @@ from plantwise.combine import merge
 from plantwise.data import IOData
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
-from plantwise.errors import DataError, FileFormatError, PlantwiseWarning, StabilityError
+from plantwise.errors import DataError, FileFormatError, PlantwiseError, PlantwiseWarning, StabilityError, located
 from plantwise.identify import ESTIMATORS, CascadeModel
 from plantwise.linalg.chunks import progress_bar
 from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
@@ -41,7 +41,7 @@ from plantwise.reduce import hinf_norm, structured_reduction
 from plantwise.validation import check_rng
 from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
 
-__all__ = ["read_experiment", "measured_signals", "boundary_data", "UnitResult", "identify_unit", "merge_estimates", "assemble",
+__all__ = ["read_experiment", "measured_signals", "boundary_data", "boundary_datasets", "UnitResult", "identify_unit", "merge_estimates", "assemble",
            "PlantUncertainty", "plant_uncertainty", "ConfigurationReduction", "reduce_configuration", "reduce_groups", "Validation",
            "validate", "Monitoring", "detect_faults", "TIME_COLUMN"]
 
@@ -137,7 +137,8 @@ def boundary_data(plant: Plant, data: IOData, unit: str) -> IOData:
 
     Each input is ``L_uw w + L_uy y`` of the measured external inputs and unit outputs
     (:meth:`Plant.interconnection`), so a unit is identified from what it sees,
-    whatever drives it (seed Sec. 2.1).
+    whatever drives it (seed Sec. 2.1). For many units use :func:`boundary_datasets`,
+    which forms the interconnection once.
 
     Parameters
     ----------
@@ -152,20 +153,65 @@ def boundary_data(plant: Plant, data: IOData, unit: str) -> IOData:
     -------
     IOData
         The unit's inputs and outputs under the unit's own signal names.
+
+    Raises
+    ------
+    DataError
+        The experiment lacks a signal the unit's inputs or outputs are formed from.
     """
-    sub = plant[unit]
+    return boundary_datasets(plant, data, [unit])[unit]
+
+
+def boundary_datasets(plant: Plant, data: IOData, units: Sequence[str] | None = None) -> dict[str, IOData]:
+    """:func:`boundary_data` of several units (all submodels by default) from one interconnection.
+
+    Each unit reads only the columns its rows of ``L`` touch, so the cost is linear in the
+    plant size (the rows of a unit's inputs are sparse).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    data : IOData
+        An experiment with the measured signals.
+    units : sequence of str, optional
+        The submodels; default every submodel of the plant.
+
+    Returns
+    -------
+    dict of str to IOData
+        Unit name to its boundary data, in the order of ``units``.
+
+    Raises
+    ------
+    DataError
+        The experiment lacks a signal a unit's inputs or outputs are formed from (named with the unit).
+    """
     conn = plant.interconnection(unconnected="external")
     signals = _signals(data)
-    missing = [s for s in (*conn.w, *conn.y) if s not in signals]
-    if missing:
-        raise DataError(f"experiment {data.name!r} lacks signals {missing[:8]} needed to form the units' inputs.")
-    w = np.column_stack([signals[s] for s in conn.w]) if conn.w else np.zeros((data.n_samples, 0))
-    y = np.column_stack([signals[s] for s in conn.y])
-    rows = [conn.u.index(sub.signal(i)) for i in sub.inputs]
-    u = (conn.L_uw[rows] @ w.T).T + (conn.L_uy[rows] @ y.T).T
-    out = np.column_stack([signals[sub.signal(o)] for o in sub.outputs])
-    return IOData(out, u, Ts=data.Ts, output_names=list(sub.outputs), input_names=list(sub.inputs),
-                  name=data.name)
+    u_row = {name: k for k, name in enumerate(conn.u)}
+    out = {}
+    for unit in (list(plant.submodels) if units is None else units):
+        sub = plant[unit]
+        rows = [u_row[sub.signal(i)] for i in sub.inputs]
+        u = np.zeros((data.n_samples, len(rows)))
+        for L, names in ((conn.L_uw, conn.w), (conn.L_uy, conn.y)):
+            block = L[rows]
+            used = np.unique(block.indices)  # the columns (signals) these CSR rows touch
+            needed = [names[k] for k in used]
+            missing = [name for name in needed if name not in signals]
+            if missing:
+                raise DataError(f"unit {unit!r}: experiment {data.name!r} lacks signals {missing[:8]} "
+                                "that its inputs are formed from.")
+            if used.size:
+                u += np.column_stack([signals[name] for name in needed]) @ block[:, used].toarray().T
+        missing = [sub.signal(o) for o in sub.outputs if sub.signal(o) not in signals]
+        if missing:
+            raise DataError(f"unit {unit!r}: experiment {data.name!r} lacks its measured outputs {missing}.")
+        y = np.column_stack([signals[sub.signal(o)] for o in sub.outputs])
+        out[unit] = IOData(y, u, Ts=data.Ts, output_names=list(sub.outputs), input_names=list(sub.inputs),
+                           name=data.name)
+    return out
 
 
 # ----------------------------------------------------------------------------- identification
@@ -253,16 +299,24 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
         raise DataError(f"unit {name!r}: no experiment to identify it from.")
     individual, svs = {}, None
     for k, data in enumerate(experiments):
-        individual[data.name or f"experiment{k + 1}"], svs = _one(settings, data)
+        label = data.name or f"experiment{k + 1}"
+        try:
+            individual[label], svs = _one(settings, data)
+        except PlantwiseError as exc:
+            raise located(exc, f"unit {name!r} ({settings.method}), experiment {label!r}") from exc
     models = list(individual.values())
     consistency = None
-    if len(models) == 1:
-        model = models[0]
-    elif settings.method == "arx":
-        model, consistency = merge_estimates(models)
-    else:
-        model, svs = _one(settings, IOData.merge(*experiments, name="+".join(individual)))
-    return UnitResult(name, settings, model, individual, svs, consistency, noise=noise_model(model, experiments))
+    try:
+        if len(models) == 1:
+            model = models[0]
+        elif settings.method == "arx":
+            model, consistency = merge_estimates(models)
+        else:
+            model, svs = _one(settings, IOData.merge(*experiments, name="+".join(individual)))
+        noise = noise_model(model, experiments)
+    except PlantwiseError as exc:
+        raise located(exc, f"unit {name!r} ({settings.method}), experiments {'+'.join(individual)}") from exc
+    return UnitResult(name, settings, model, individual, svs, consistency, noise=noise)
 
 
 def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, np.ndarray]:
@@ -624,8 +678,9 @@ def validate(plant: Plant, data: IOData, units: Mapping[str, UnitResult] | None 
     measured = _outputs_of(plant, data)
     simulated = {name: z[:, k] for k, name in enumerate(model.output_names)}
     fit = {name: nrmse_fit(measured[name], simulated[name]) for name in simulated}
+    local_data = boundary_datasets(plant, data, list(units or {}))
     for name, result in (units or {}).items():
-        local = boundary_data(plant, data, name)
+        local = local_data[name]
         sys = result.model.to_statespace() if isinstance(result.model, PolynomialModel) else result.model
         y_hat = sys.simulate(local.u)
         result.fit = {o: nrmse_fit(local.y[:, k], y_hat[:, k]) for k, o in enumerate(local.output_names)}
