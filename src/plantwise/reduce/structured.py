@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 
 from plantwise.errors import ModelError, StructureError
-from plantwise.linalg.lyapunov import lyapunov_factor, solve_lyapunov
-from plantwise.linalg.stability import is_stable
+from plantwise.linalg.lyapunov import lyapunov_factor
+from plantwise.linalg.norms import h2_norm as linalg_h2_norm, hinf_norm as linalg_hinf_norm, hinf_norm_grid
 from plantwise.models import StateSpace
 from plantwise.plant.assembly import Block, assemble, stack_models
 from plantwise.reduce.balanced import (
@@ -63,6 +63,8 @@ __all__ = [
     "hinf_norm",
     "h2_norm",
 ]
+
+_NORM_METHODS = ("levelset", "grid")
 
 
 @dataclass(frozen=True)
@@ -457,46 +459,50 @@ def reduce_configurations(plant: Any, group: Sequence[str], order: int, **option
     return out
 
 
-def hinf_norm(model: StateSpace, n_points: int = 2000) -> float:
-    """H-infinity norm by a dense log-spaced frequency grid refined around the peak.
+def hinf_norm(model: StateSpace, n_points: int = 2000, *, method: str = "levelset", tol: float = 1e-10) -> float:
+    """H-infinity norm of a model: exact by level sets, or a frequency-grid estimate.
 
     Parameters
     ----------
     model : StateSpace
-        Continuous or discrete time.
+        Continuous or discrete time (a sparse model is converted to dense).
     n_points : int, default 2000
-        Frequencies of the coarse grid (200 more around its peak).
+        Frequencies of the coarse grid of ``method="grid"`` (200 more around its peak).
+    method : {"levelset", "grid"}, default "levelset"
+        ``"levelset"``: :func:`plantwise.linalg.norms.hinf_norm` (Bruinsma-Steinbuch, relative
+        accuracy ``tol``). ``"grid"``: :func:`plantwise.linalg.norms.hinf_norm_grid`, the
+        estimate used before, a lower bound up to the grid's resolution.
+    tol : float, default 1e-10
+        Relative accuracy of the level-set method.
 
     Returns
     -------
     float
-        A grid estimate (a lower bound up to the grid's resolution); ``inf`` for a model with
-        poles on or beyond the imaginary axis or the unit circle, which is not in H-infinity.
+        The norm; ``inf`` for a model with poles on or beyond the imaginary axis or the unit
+        circle, which is not in H-infinity.
+
+    Raises
+    ------
+    ModelError
+        An unknown ``method``, or ``tol`` / ``n_points`` out of range.
     """
-    if not model.n_states:
-        return float(np.linalg.norm(_dense(model.D), 2))
-    if not is_stable(model.A, discrete=model.is_discrete):
-        return float("inf")  # on or beyond the stability boundary: no finite H-inf norm
-    poles = model.poles()
-    if model.is_discrete:
-        w = np.linspace(0, np.pi / model.Ts, n_points)
-    else:
-        scale = np.abs(poles)
-        w = np.r_[0.0, np.logspace(np.log10(max(scale.min(), 1e-6)) - 2, np.log10(scale.max()) + 2, n_points)]
-    gains = np.linalg.svd(model.freqresp(w).response, compute_uv=False)[:, 0]
-    k = int(np.argmax(gains))
-    lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
-    fine = np.linspace(lo, hi, 200)
-    return float(max(gains.max(), np.linalg.svd(model.freqresp(fine).response, compute_uv=False)[:, 0].max()))
+    if method not in _NORM_METHODS:
+        raise ModelError(f"method must be one of {_NORM_METHODS}; got {method!r}.")
+    A, B, C, D = (_dense(M) for M in (model.A, model.B, model.C, model.D))
+    Ts = model.Ts if model.is_discrete else None
+    if method == "grid":
+        return hinf_norm_grid(A, B, C, D, discrete=model.is_discrete, Ts=Ts, n_points=n_points)[0]
+    return linalg_hinf_norm(A, B, C, D, discrete=model.is_discrete, Ts=Ts, tol=tol)[0]
 
 
 def h2_norm(model: StateSpace) -> float:
-    """H2 norm from the controllability Gramian: sqrt(trace(C P C^T) (+ trace(D D^T) in discrete time)).
+    """H2 norm from a Gramian: sqrt(trace(C P C^T) (+ trace(D D^T) in discrete time)).
 
     Parameters
     ----------
     model : StateSpace
-        Strictly stable.
+        Strictly stable; a sparse model of more than 1500 states takes the low-rank ADI path of
+        :func:`plantwise.linalg.norms.h2_norm`.
 
     Returns
     -------
@@ -508,10 +514,4 @@ def h2_norm(model: StateSpace) -> float:
     StabilityError
         If the model is not strictly stable.
     """
-    D = _dense(model.D)
-    if not model.is_discrete and np.any(D):
-        return float("inf")
-    P = solve_lyapunov(model.A, model.B, discrete=model.is_discrete)
-    C = _dense(model.C)
-    value = np.trace(C @ P @ C.T) + (np.trace(D @ D.T) if model.is_discrete else 0.0)
-    return float(np.sqrt(max(value, 0.0)))
+    return linalg_h2_norm(model.A, model.B, model.C, model.D, discrete=model.is_discrete)
