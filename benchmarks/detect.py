@@ -9,16 +9,23 @@ Kalman predictors, 2000 states in one sparse bank), a two-sided CUSUM per unit, 
 chi-square test on windows of 10 samples and a GLR variance test (window 20) per
 unit, false-alarm rate 1e-3 per sample in total, isolation after every alarm episode.
 
-Measured: set-up time (1000 Riccati equations, whitening, thresholds), the batch run
-(``Detector.run``) in samples per second, the residual filter alone, and the alarms
-per 10^4 samples. The plant-wide Kalman filter is left out (a dense 2000-state filter
-costs 4 x 10^6 flops a sample; it is timed on the boiler house in the example).
+Measured, side by side on the same record: the per-sample loop (``Detector.update``
+for every sample, the streaming path) and the block run (``Detector.run``: residual
+bank time-parallel, tests vectorized over samples, without and with every test
+statistic kept), in samples per second; whether both give the same alarms (sample,
+test, residual); the largest residual difference of the block filter from the
+per-sample recursion; set-up time (1000 Riccati equations, whitening, thresholds);
+the residual filter alone; alarms per 10^4 samples. The plant-wide Kalman filter is
+left out (a dense 2000-state filter costs 4 x 10^6 flops a sample; it is timed on the
+boiler house in the example).
 
 Writes ``<output>/detect.json`` (default ``benchmarks/results``; ``detect_quick.json``
 with ``--quick``) and a bar chart under ``<output>/detect/``.
 
 Last line printed: one JSON object with ``units``, ``samples``, ``setup_s``, ``run_s``,
-``samples_per_second``, ``residual_samples_per_second`` and ``alarms_per_1e4``.
+``samples_per_second`` (block run), ``residual_samples_per_second``, ``alarms_per_1e4``,
+``per_sample_samples_per_second``, ``statistics_samples_per_second``, ``detect_speedup``
+(block / per-sample samples per second), ``same_alarms`` and ``residual_max_difference``.
 
 Usage::
 
@@ -90,11 +97,30 @@ def main() -> None:
     start = time.perf_counter()
     generator.run(signals[: min(samples, 20_000)])
     filter_rate = min(samples, 20_000) / (time.perf_counter() - start)
+    check = min(samples, 2000)
+    r_block, _ = generator.run(signals[:check])
+    x, r_step = generator.initial_state(), np.empty_like(r_block)
+    for k in range(check):
+        x, r_step[k] = generator.step(x, signals[k])
+    residual_diff = float(np.max(np.abs(r_block - r_step)))
 
     start = time.perf_counter()
-    result = detector.run(signals)
+    result = detector.run(signals, statistics=False)
     run = time.perf_counter() - start
     alarms = int(np.sum(result.alarm_indices() >= 100))
+
+    start = time.perf_counter()
+    detector.run(signals, statistics=True)
+    run_stats = time.perf_counter() - start
+
+    detector.reset()
+    start = time.perf_counter()
+    streamed = []
+    for row in signals:
+        streamed += detector.update(row)
+    per_sample = time.perf_counter() - start
+    key = [(a.index, a.test, a.signal) for a in result.alarms]
+    same = key == [(a.index, a.test, a.signal) for a in streamed] and len(detector.diagnoses) == len(result.diagnoses)
 
     summary = {
         "units": args.units,
@@ -104,6 +130,11 @@ def main() -> None:
         "samples_per_second": round(samples / run, 1),
         "residual_samples_per_second": round(filter_rate, 1),
         "alarms_per_1e4": round(1e4 * alarms / (samples - 100), 3),
+        "per_sample_samples_per_second": round(samples / per_sample, 1),
+        "statistics_samples_per_second": round(samples / run_stats, 1),
+        "detect_speedup": round(per_sample / run, 1),
+        "same_alarms": bool(same),
+        "residual_max_difference": residual_diff,
     }
     record_doc = {
         **summary,
@@ -119,15 +150,20 @@ def main() -> None:
         plt = pyplot()
 
         fig, ax = plt.subplots(figsize=(5, 3))
-        ax.bar(["residuals only", "residuals + tests"], [filter_rate, samples / run])
+        ax.bar(["per-sample loop", "block, statistics kept", "block", "residuals only"],
+               [samples / per_sample, samples / run_stats, samples / run, filter_rate])
+        ax.set_yscale("log")
+        ax.tick_params(axis="x", labelsize=7)
         ax.set_ylabel("samples / s")
         ax.set_title(f"{args.units} submodels")
         fig.tight_layout()
         save_figure(fig, args.output / "detect" / ("throughput_quick.png" if args.quick else "throughput.png"))
     except ImportError:
         pass
-    print(f"{args.units} submodels, {samples} samples: set-up {setup:.2f} s, run {run:.2f} s "
-          f"({samples / run:.0f} samples/s; residual filter alone {filter_rate:.0f} samples/s), "
+    print(f"{args.units} submodels, {samples} samples: set-up {setup:.2f} s; block run {run:.2f} s "
+          f"({samples / run:.0f} samples/s; {samples / run_stats:.0f} with statistics kept; residual filter "
+          f"alone {filter_rate:.0f} samples/s), per-sample loop {per_sample:.2f} s ({samples / per_sample:.0f} "
+          f"samples/s): speed-up {per_sample / run:.1f}, same alarms {same}, residuals within {residual_diff:.1e}; "
           f"{alarms} alarms ({summary['alarms_per_1e4']} per 10^4, requested {1e4 * RATE:g})")
     print_headline(summary)
 

@@ -235,6 +235,21 @@ def _detector(calibrate=True):
     return det
 
 
+def _same_alarms(a, b):
+    assert [(x.index, x.time, x.test, x.group, x.signal, x.threshold) for x in a] == \
+        [(x.index, x.time, x.test, x.group, x.signal, x.threshold) for x in b]
+    np.testing.assert_allclose([x.statistic for x in a], [x.statistic for x in b], rtol=1e-9, atol=1e-9)
+
+
+def _same_diagnoses(a, b):
+    # Scores equal in exact arithmetic may come out in either order; compare them by candidate.
+    assert [(d.alarm_index, d.window, d.best, set(d.ties), d.signal, d.invalidated) for d in a] == \
+        [(d.alarm_index, d.window, d.best, set(d.ties), d.signal, d.invalidated) for d in b]
+    for x, y in zip(a, b):
+        np.testing.assert_allclose([x.scores[c] for c in y.scores], list(y.scores.values()), atol=1e-9)
+        np.testing.assert_allclose([x.evidence[c] for c in y.evidence], list(y.evidence.values()), atol=1e-8)
+
+
 def test_online_updates_and_batch_run_agree_sample_by_sample():
     det = _detector()
     s = _switched(np.random.default_rng(10), _pipe_drop_plant(), 600, 1200)
@@ -245,10 +260,105 @@ def test_online_updates_and_batch_run_agree_sample_by_sample():
     online = []
     for k in range(s.shape[0]):
         online += det.update(dict(zip(names, s[k])), time=k * TS)
-        np.testing.assert_array_equal(det._history[k % det._history.shape[0]], batch.residuals[k])
-    assert online == batch.alarms
-    assert det.diagnoses == batch.diagnoses
+        np.testing.assert_allclose(det._history[k % det._history.shape[0]], batch.residuals[k], atol=1e-10)
+    _same_alarms(online, batch.alarms)
+    _same_diagnoses(det.diagnoses, batch.diagnoses)
     assert len(batch.alarms) > 0 and batch.alarm_indices()[-1] >= 600
+
+
+def _chain(units, rng, n, faults):
+    """Signals of a chain of second-order units with sensor biases and gain faults injected."""
+    unit = StateSpace([[0.9, 0.0], [0.05, 0.95]], [[0.1], [0.0]], [[0.0, 1.0]],
+                      input_names=["inflow"], output_names=["level"])
+    plant = Plant("chain", Ts=1.0)
+    plant.add_input("feed")
+    for i in range(units):
+        plant.add_submodel(f"u{i}", unit)
+        plant.connect(f"u{i}.inflow", "feed" if i == 0 else {"feed": 0.5, f"u{i - 1}.level": 0.5})
+        plant.add_output(f"l{i}", f"u{i}.level")
+    feed = _steps(n, 1.0, 0.02, rng)
+    s = np.column_stack([feed, plant.global_model(sparse=True).simulate(feed[:, None])])
+    for column, start, size in faults:
+        s[start:, column] += size
+    s += 0.01 * rng.standard_normal(s.shape)
+    sensors = {"feed": 0.01, **{f"u{i}.level": 0.01 for i in range(units)}}
+    return unit_residuals(plant, sensors), s
+
+
+def _per_sample(det, s):
+    det.reset()
+    alarms = []
+    for row in s:
+        alarms += det.update(row)
+    return alarms, list(det.diagnoses)
+
+
+def test_block_run_gives_the_alarms_and_residuals_of_the_per_sample_loop_with_injected_faults():
+    rng = np.random.default_rng(21)
+    gen, s = _chain(30, rng, 3000, [(5, 900, 0.03), (17, 1500, -0.05), (29, 2200, 0.02)])
+    s = s[:, [0] + [1 + int(n[1:].split(".")[0]) for n in gen.signals[1:]]]
+    det = Detector(gen, [CusumTest(1.0), ChiSquareTest(window=10), GLRVarianceTest(window=12), GLRMeanTest(window=8)],
+                   false_alarm_rate=1e-2, warmup=30, diagnosis_window=25, lookback=10)
+    batch = det.run(s)
+    reference, diagnoses = _per_sample(det, s)
+    r, _ = det.generator.run(s)
+    x = det.generator.initial_state()
+    for k in range(s.shape[0]):
+        x, rk = det.generator.step(x, s[k])
+        np.testing.assert_allclose(r[k], rk, atol=1e-10)
+    _same_alarms(batch.alarms, reference)
+    _same_diagnoses(batch.diagnoses, diagnoses)
+    faulty = {a.group for a in batch.alarms if a.index >= 900}
+    assert {"u4", "u5", "u16", "u17", "u28", "u29"} & faulty
+    assert len(batch.alarms) > 50
+
+
+def test_blocks_of_any_size_interleave_with_single_sample_updates():
+    rng = np.random.default_rng(22)
+    gen, s = _chain(12, rng, 2500, [(3, 700, 0.04), (8, 1600, -0.04)])
+    s = s[:, [0] + [1 + int(n[1:].split(".")[0]) for n in gen.signals[1:]]]
+    det = Detector(gen, [CusumTest(1.0), ChiSquareTest(window=7), GLRVarianceTest(window=10)],
+                   false_alarm_rate=1e-2, warmup=20, diagnosis_window=15)
+    reference, diagnoses = _per_sample(det, s)
+    det.reset()
+    mixed, k = [], 0
+    for size in [1, 3, 17, 200, 1, 1, 64, 999, 5, 1209]:
+        block = s[k:k + size]
+        if size == 1:
+            mixed += det.update(block[0])
+        else:
+            mixed += det.update_block(block)
+        k += size
+    assert k == s.shape[0]
+    _same_alarms(mixed, reference)
+    _same_diagnoses(det.diagnoses, diagnoses)
+
+
+@pytest.mark.parametrize("test", [CusumTest(1.0), ChiSquareTest(window=7), GLRVarianceTest(window=8),
+                                  GLRMeanTest(window=6)])
+def test_a_change_test_on_blocks_leaves_the_state_and_statistics_of_its_steps(test):
+    rng = np.random.default_rng(23)
+    dims = np.array([1, 2, 1])
+    z = rng.standard_normal((3000, 4))
+    z[1500:, 1] += 1.0
+    z[2000:, 3] *= 2.0
+    stepped, blocked = (test.state(dims, np.repeat(np.arange(3), dims)) for _ in range(2))
+    stepped.set_thresholds(1e-2)
+    blocked.set_thresholds(1e-2)
+    out = [stepped.step(row) for row in z]
+    ref_stat, ref_alarm = np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    samples, which, stats, pos = [], [], [], 0
+    for size in [1, 5, 700, 13, 1000, 1281]:
+        k, i, _, st = blocked.block(np.ascontiguousarray(z[pos:pos + size].T), statistics=True)
+        samples += list(k + pos)
+        which += list(i)
+        stats.append(st)
+        pos += size
+    rows, cols = np.nonzero(ref_alarm)
+    np.testing.assert_array_equal(samples, rows)
+    np.testing.assert_array_equal(which, cols)
+    np.testing.assert_allclose(np.hstack(stats).T, ref_stat, atol=1e-8, rtol=1e-9)
+    assert rows.size > 20
 
 
 def test_missing_channel_in_a_sample_is_refused():

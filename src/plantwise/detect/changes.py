@@ -560,6 +560,35 @@ class _State:
     def _group_sum(self, x: np.ndarray) -> np.ndarray:
         return np.add.reduceat(x, self.starts, axis=-1)
 
+    def _group_rows(self, x: np.ndarray) -> np.ndarray:
+        """Sums of the rows of ``x`` (channels, T) over each group (groups, T)."""
+        if x.shape[0] == len(self.dims):
+            return x
+        return np.add.reduceat(x, self.starts, axis=0)
+
+    def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
+        """A block of samples at once, leaving the state as ``T`` calls of ``step`` would.
+
+        Parameters
+        ----------
+        z : ndarray, shape (n_channels, T)
+            Whitened residuals of the watched channels, channel-major.
+        statistics : bool
+            Whether to return the statistic of every sample.
+
+        Returns
+        -------
+        sample : ndarray of int
+            Block sample of each alarm, ascending (ties in statistic order).
+        which : ndarray of int
+            Statistic (channel or group position) of each alarm.
+        value : ndarray
+            The statistic at each alarm (it is reset afterwards).
+        stats : ndarray, shape (n_statistics, T), or None
+            The statistics, when asked for.
+        """
+        raise NotImplementedError  # pragma: no cover - every state overrides it
+
 
 class _ChiSquareState(_State):
     def __init__(self, spec: ChiSquareTest, dims: np.ndarray, channel_group: np.ndarray) -> None:
@@ -577,6 +606,27 @@ class _ChiSquareState(_State):
         self.q[:] = 0.0
         self.count = 0
         return stat, alarm
+
+    def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
+        W = int(self.spec.window)
+        e = self._group_rows(z * z)
+        T = e.shape[1]
+        # Partial sums restart after every window end; the first window carries q and count.
+        ends = np.arange(W - self.count - 1, T, W)
+        acc = np.cumsum(e, axis=1)
+        acc += self.q[:, None]
+        bases = np.zeros((e.shape[0], ends.size + 1))
+        bases[:, 1:] = acc[:, ends]
+        seg = np.searchsorted(ends, np.arange(T))
+        stats = acc - bases[:, seg]
+        closed = stats[:, ends] > self.h[:, None]
+        which, where = np.nonzero(closed)
+        sample = ends[where]
+        order = np.lexsort((which, sample))
+        last = ends[-1] if ends.size else -1
+        self.count = (self.count + T) % W if last < 0 else T - 1 - last
+        self.q = stats[:, -1].copy() if self.count else np.zeros(e.shape[0])
+        return sample[order], which[order], stats[which, sample][order], stats if statistics else None
 
 
 class _CusumState(_State):
@@ -596,6 +646,67 @@ class _CusumState(_State):
         self.down[alarm] = 0.0
         return stat, alarm
 
+    def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
+        # g_t = max(0, g_{t-1} + x_t) is g_t = S_t - min(-g_0, min_{k<=t} S_k) with S the running
+        # sum of x (Page 1954); after an alarm the channel restarts at 0 from the next sample.
+        nu = self.spec.shift
+        drift = nu * nu / 2
+        a = nu * z
+        n, T = z.shape
+        x = np.empty((2 * z.shape[0], z.shape[1]))
+        np.subtract(a, drift, out=x[:z.shape[0]])
+        np.subtract(-drift, a, out=x[z.shape[0]:])
+        g0 = np.concatenate([self.up, self.down])
+        h = self.h
+        stats = np.empty((n, T)) if statistics else None
+        samples, whichs, values = [], [], []
+        rows, start, g_start = np.arange(n), np.zeros(n, dtype=int), g0
+        up, down = self.up.copy(), self.down.copy()
+        while rows.size:
+            t0 = int(start.min())
+            seg = x[:, t0:] if rows.size == n else x[np.concatenate([rows, rows + n]), t0:]
+            # Columns before a row's own start are masked out by a zero increment and a -inf floor.
+            offset = start - t0
+            if offset.any():
+                mask = np.arange(seg.shape[1])[None, :] < np.concatenate([offset, offset])[:, None]
+                seg = np.where(mask, 0.0, seg)
+                S = np.cumsum(seg, axis=1)
+                floor = np.minimum.accumulate(np.where(mask, np.inf, S), axis=1)
+                g = S - np.minimum(floor, -g_start[:, None])
+                g[mask] = 0.0
+            else:
+                S = np.cumsum(seg, axis=1)
+                g = np.minimum.accumulate(S, axis=1)
+                np.minimum(g, -g_start[:, None], out=g)
+                np.subtract(S, g, out=g)
+            stat = np.maximum(g[:rows.size], g[rows.size:])
+            over = stat > h[rows][:, None]
+            fired = over.any(axis=1)
+            first = np.where(fired, over.argmax(axis=1), seg.shape[1] - 1)
+            cols = np.arange(seg.shape[1])[None, :]
+            if stats is not None:
+                keep = (cols >= offset[:, None]) & (cols <= first[:, None])
+                r, c = np.nonzero(keep)
+                stats[rows[r], t0 + c] = stat[r, c]
+            end = ~fired
+            up[rows[end]] = g[:rows.size][end, -1]
+            down[rows[end]] = g[rows.size:][end, -1]
+            k = t0 + first[fired]
+            values.append(stat[fired, first[fired]])
+            samples.append(k)
+            whichs.append(rows[fired])
+            nxt = k + 1
+            cont = nxt < T
+            done = rows[fired][~cont]
+            up[done] = 0.0
+            down[done] = 0.0
+            rows, start = rows[fired][cont], nxt[cont]
+            g_start = np.zeros(2 * rows.size)
+        sample, which = np.concatenate(samples).astype(int), np.concatenate(whichs).astype(int)
+        order = np.lexsort((which, sample))
+        self.up, self.down = up, down
+        return sample[order], which[order], np.concatenate(values)[order], stats
+
 
 class _GLRState(_State):
     def __init__(self, spec: ChangeTest, dims: np.ndarray, channel_group: np.ndarray, kind: str) -> None:
@@ -607,6 +718,11 @@ class _GLRState(_State):
         self.count = np.zeros(len(self.dims), dtype=int)
         self.pos = -1
         self.n = np.arange(1, W + 1, dtype=float)[:, None]
+        self._bounds: tuple | None = None
+
+    def set_thresholds(self, alpha: float) -> None:
+        super().set_thresholds(alpha)
+        self._bounds = None
 
     def step(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         W = self.buffer.shape[0]
@@ -632,3 +748,148 @@ class _GLRState(_State):
             else:
                 self.buffer[:, alarm] = 0.0
         return stat, alarm
+
+    def _history(self) -> np.ndarray:
+        """The ring buffer oldest first, shape (W, width)."""
+        W = self.buffer.shape[0]
+        return self.buffer[(self.pos - np.arange(W)[::-1]) % W]
+
+    def _values(self, q: np.ndarray, k: np.ndarray, groups: np.ndarray) -> np.ndarray:
+        """GLR terms for windows n = 1..W ending at extended sample ``k`` of ``groups``, shape (len(k), W)."""
+        W = self.buffer.shape[0]
+        n = np.arange(1, W + 1)
+        if self.kind == "mean":
+            cols = [np.arange(self.starts[g], self.starts[g] + self.dims[g]) for g in groups]
+            out = np.empty((len(k), W))
+            for i, (kk, cc) in enumerate(zip(k, cols)):
+                S = q[kk + 1][cc][None, :] - q[kk + 1 - n][:, cc]
+                out[i] = np.sum(S * S, axis=1) / (2 * n)
+            return out
+        m = self.dims[groups][:, None]
+        v = (q[k + 1][np.arange(len(k)), groups][:, None] - q[(k[:, None] + 1 - n[None, :]), groups[:, None]]) / (n * m)
+        g = n * m / 2 * (v - 1 - np.log(np.maximum(v, 1e-300)))
+        g[:, 0] = 0.0
+        return g
+
+    def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
+        # The statistic without resets (every window of up to W samples) bounds the reset one from
+        # above and equals it once W samples have passed since the last reset; only samples where it
+        # exceeds the threshold are resolved one by one, with the window limited to the samples
+        # since the last alarm.
+        W = self.buffer.shape[0]
+        T = z.shape[1]
+        e = (z if self.kind == "mean" else self._group_rows(z * z)).T
+        ext = np.vstack([self._history(), e])
+        q = np.vstack([np.zeros((1, ext.shape[1])), np.cumsum(ext, axis=0)])
+        G = len(self.dims)
+        if self.kind == "variance" and not statistics:
+            kk, gg = self._screen(q, T)
+        else:
+            kk, gg = self._exceeding(q, T)
+        # Index (block-relative) of the last reset: the window may reach back to the sample after it.
+        last_alarm = -np.minimum(self.count, W) - 1
+        order = np.lexsort((gg, kk))
+        kk, gg = kk[order], gg[order]
+        table = np.maximum.accumulate(self._values(q, kk + W, gg), axis=1) if kk.size else np.zeros((0, W))
+        samples, whichs, stat_at = [], [], []
+        for i, (k, g) in enumerate(zip(kk, gg)):
+            cap = min(W, k - last_alarm[g])
+            stat = table[i, cap - 1] if cap >= 1 else 0.0
+            if stat > self.h[g]:
+                stat_at.append(stat)
+                samples.append(k)
+                whichs.append(g)
+                last_alarm[g] = k
+        sample, which = np.array(samples, dtype=int), np.array(whichs, dtype=int)
+        stats = None
+        if statistics:
+            stats = self._path(q, T).T.copy()
+            starts = [(-int(min(self.count[g], W)) - 1, g) for g in range(G)] + list(zip(sample, which))
+            pk, pg, pcap = [], [], []
+            for a, g in starts:
+                for k in range(a + 1, min(a + W, T)):
+                    if k >= 0:
+                        pk.append(k)
+                        pg.append(g)
+                        pcap.append(k - a)
+            if pk:
+                pk, pg, pcap = np.array(pk), np.array(pg), np.array(pcap)
+                vals = np.maximum.accumulate(self._values(q, pk + W, pg), axis=1)
+                restricted = vals[np.arange(pk.size), pcap - 1]
+                # A later alarm's restriction wins over an earlier one: take the smallest cap per sample.
+                best = {}
+                for k, g, c, v in zip(pk, pg, pcap, restricted):
+                    if (k, g) not in best or c < best[(k, g)][0]:
+                        best[(k, g)] = (c, v)
+                for (k, g), (c, v) in best.items():
+                    stats[g, k] = v
+        # The step method zeroes a reset group's buffer; its old values are masked by count either way.
+        count = np.minimum(self.count + T, W)
+        for g in range(G):
+            hits = sample[which == g]
+            if hits.size:
+                count[g] = min(W, T - 1 - int(hits[-1]))
+        self.count = count
+        self.buffer = ext[-W:].copy()
+        self.pos = W - 1
+        return sample, which, np.array(stat_at, dtype=float), stats
+
+    def _path(self, q: np.ndarray, T: int) -> np.ndarray:
+        """The statistic without resets (every window of up to W samples), shape (T, n_groups)."""
+        W = self.buffer.shape[0]
+        path = np.zeros((T, len(self.dims)))
+        for n in range(1 if self.kind == "mean" else 2, W + 1):
+            S = q[W + 1:] - q[W + 1 - n:q.shape[0] - n]
+            if self.kind == "mean":
+                g = self._group_sum(S * S) / (2 * n)
+            else:
+                mn = n * self.dims[None, :]
+                v = S / mn
+                g = mn / 2 * (v - 1 - np.log(np.maximum(v, 1e-300)))
+            np.maximum(path, g, out=path)
+        return path
+
+    def _exceeding(self, q: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray]:
+        """(sample, group) where the statistic without resets exceeds the threshold."""
+        return np.nonzero(self._path(q, T) > self.h[None, :])
+
+    def _screen(self, q: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray]:
+        """(sample, group) where a window's variance GLR may exceed the threshold, without logarithms.
+
+        ``(n m / 2)(v - 1 - ln v) > h`` holds exactly when the window's sum of squares
+        Q_n lies outside ``[lo_n, hi_n]``; Q_n and both bounds grow with n, so over
+        window lengths a <= n <= b it can only hold if ``Q_a < lo_b`` or ``Q_b > hi_a``.
+        The bounds are widened by 1e-9 so rounding cannot hide an exceedance.
+        """
+        W = self.buffer.shape[0]
+        if self._bounds is None:
+            self._bounds = self._variance_bounds(W)
+        ends, lo, hi = self._bounds
+        Q = {n: q[W + 1:] - q[W + 1 - n:q.shape[0] - n] for n in ends}
+        flag = np.zeros((T, len(self.dims)), dtype=bool)
+        for a, b in zip(ends[:-1], ends[1:]):
+            flag |= Q[a] < lo[b]
+            flag |= Q[b] > hi[a]
+        return np.nonzero(flag)
+
+    def _variance_bounds(self, W: int) -> tuple[list[int], dict[int, np.ndarray], dict[int, np.ndarray]]:
+        ends = sorted({n for n in (2, 3, 5, 8, 13, 21, 34, 55, 89) if n < W} | {W})
+        lo, hi = {}, {}
+        pairs, which = np.unique(np.column_stack([self.dims, self.h]), axis=0, return_inverse=True)
+        for n in ends:
+            roots = np.array([_variance_roots(n * m, h) for m, h in pairs])
+            lo[n], hi[n] = roots[which.reshape(-1), 0], roots[which.reshape(-1), 1]
+        return ends, lo, hi
+
+
+def _variance_roots(c: float, h: float) -> tuple[float, float]:
+    """Sums of squares Q below and above c where ``(c / 2)(Q / c - 1 - ln(Q / c)) = h``, widened by 1e-9."""
+    target = 2 * h / c
+
+    def f(v: float) -> float:
+        return v - 1 - np.log(v) - target
+
+    # Below v = 1e-300 the statistic is clamped (as in the per-sample step): no low root, no low alarm.
+    lo = 0.0 if f(1e-300) <= 0 else c * optimize.brentq(f, 1e-300, 1.0, xtol=1e-300, rtol=1e-15) * (1 + 1e-9)
+    hi = c * optimize.brentq(f, 1.0, 2 * target + 10 * np.log(target + 2) + 10, rtol=1e-15) * (1 - 1e-9)
+    return lo, hi

@@ -5,8 +5,10 @@ model-predicted covariance, or with the mean and covariance estimated on fault-f
 data by :meth:`Detector.calibrate`), feeds them to change tests whose thresholds
 share a requested false-alarm rate, and after the first alarm of an episode scores
 fault candidates over a diagnosis window (:mod:`plantwise.detect.isolation`).
-``update(sample)`` and ``run(data)`` execute the same per-sample code, so they agree
-sample by sample.
+``update(sample)`` processes one sample (streaming); ``update_block(samples)`` and
+``run(data)`` process blocks of samples at once (the residual bank time-parallel,
+the change tests vectorized over samples) and give the same alarms, residuals to
+rounding, and diagnoses.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import scipy.sparse as sp
 from plantwise.data import IOData
 from plantwise.detect.changes import ChangeTest, check_rate
 from plantwise.detect.isolation import Diagnosis, Isolator, inconsistent_groups
-from plantwise.detect.residuals import ResidualGenerator
+from plantwise.detect.residuals import BlockFilter, ResidualGenerator
 from plantwise.errors import DataError, InsufficientDataError, ModelError, NumericalError
 
 __all__ = ["Alarm", "DetectionResult", "Detector"]
@@ -215,6 +217,7 @@ class Detector:
         self._mean = np.zeros(generator.n_residuals)
         self._white = self._whitener(generator.covariance)
         self._model_white = self._white
+        self._filter = BlockFilter(generator)
         self._isolator = Isolator(generator)
         self._candidates = {c.label: c for c in self._isolator.candidates}
         self.reset()
@@ -429,7 +432,9 @@ class Detector:
         span = self._history.shape[0]
         start = max(0, self._episode - self.lookback)
         idx = np.arange(start, k + 1) % span
-        z = self._history[idx]
+        return self._diagnosis(k, start, self._history[idx], self._history_raw[idx])
+
+    def _diagnosis(self, k: int, start: int, z: np.ndarray, raw: np.ndarray) -> Diagnosis:
         scores, evidence = self._isolator.scores(z)
         best = next(iter(scores))
         ties = tuple(c for c, v in scores.items() if abs(v - scores[best]) < 1e-12)
@@ -439,12 +444,141 @@ class Detector:
         signal = names[inside[0]] if inside else ""
         invalid = ()
         if chosen.kind == "unit":
-            bad = inconsistent_groups(self._history_raw[idx], self.generator)
+            bad = inconsistent_groups(raw, self.generator)
             invalid = tuple(g for g in bad if g == chosen.name)
         return Diagnosis(self._episode, (start, k + 1), scores, evidence, best, ties, signal, invalid)
 
-    def run(self, data: IOData | np.ndarray, time: Sequence[float] | None = None) -> DetectionResult:
-        """Process a whole record from a fresh start; same results as :meth:`update` per sample.
+    # -------------------------------------------------------------- blocks
+    def update_block(self, samples: IOData | np.ndarray, time: Sequence[float] | None = None) -> list[Alarm]:
+        """Process a block of samples at once and return its alarms; same as :meth:`update` per sample.
+
+        The residual bank runs time-parallel (:class:`~plantwise.detect.BlockFilter`)
+        and every change test on the whole block (running sums and minima, resets
+        resolved exactly), so interleaving blocks and single samples gives the
+        alarms, diagnoses and (to rounding) residuals of the per-sample loop.
+
+        Parameters
+        ----------
+        samples : IOData or ndarray (T, n_signals)
+            The next samples, every signal of the generator (array columns in
+            generator order).
+        time : sequence of float, optional
+            Timestamps of an array block, s, increasing and after the previous
+            sample (None: continue with steps of ``Ts``).
+
+        Returns
+        -------
+        list of Alarm
+            Alarms of the block in sample order; completed diagnoses are
+            appended to ``self.diagnoses``.
+
+        Raises
+        ------
+        DataError
+            Missing channels or non-finite values, another sample time, or
+            timestamps of the wrong length, out of order or not after the
+            previous sample.
+
+        Notes
+        -----
+        Seed Sec. 1, subtask T3.1.4 (fault detection in large-scale systems).
+        Cost O(T (nnz of the bank + statistics)) in a few dozen array operations
+        per block instead of a few dozen per sample.
+        """
+        s = self._signal_matrix(samples)
+        times = self._block_times(samples, time, s.shape[0])
+        alarms: list[Alarm] = []
+        for start in range(0, s.shape[0], self._filter.block):
+            stop = min(start + self._filter.block, s.shape[0])
+            z = np.empty((self.generator.n_residuals, stop - start))
+            alarms += self._block(s[start:stop], times[start:stop], z, None)
+        return alarms
+
+    def _block_times(self, data: object, time: Sequence[float] | None, N: int) -> np.ndarray:
+        if isinstance(data, IOData):
+            times = np.asarray(data.time, dtype=float)
+        elif time is not None:
+            times = np.asarray(time, dtype=float).reshape(-1)
+            if times.size != N:
+                raise DataError(f"time has {times.size} entries for {N} samples.")
+        else:
+            first = (self._t + self.Ts) if self._t is not None else 0.0
+            return first + np.arange(N) * self.Ts
+        step = np.diff(times)
+        if not np.all(np.isfinite(times)) or np.any(step <= 0):
+            k = int(np.flatnonzero(~(step > 0))[0]) + 1 if np.any(~(step > 0)) else 0
+            raise DataError(f"timestamps must be finite and increasing; sample {k} is out of order.")
+        if N and self._t is not None and times[0] <= self._t:
+            raise DataError(
+                f"timestamp {times[0]} is not after the previous one {self._t}: samples must arrive in order."
+            )
+        return times
+
+    def _block(self, s: np.ndarray, times: np.ndarray, z: np.ndarray,
+               stats: list[np.ndarray] | None) -> list[Alarm]:
+        """One block: residuals into ``z`` (n_residuals, T), statistics into ``stats`` (n_stat, T) each."""
+        gen = self.generator
+        T = s.shape[0]
+        r = np.empty_like(z)
+        self._x = self._filter.block_into(s, self._x, r)
+        z[...] = self._white @ (r - self._mean[:, None])
+        k0 = self._k
+        tested = max(0, min(T, self.warmup - k0))
+        events = []
+        for t, (test, state, (groups, cols)) in enumerate(zip(self.tests, self._states, self._plan)):
+            if stats is not None:
+                stats[t][:, :tested] = 0.0
+            if tested == T:
+                continue
+            sample, which, value, st = state.block(z[cols, tested:], stats is not None)
+            if stats is not None:
+                stats[t][:, tested:] = st
+            for k, i, v in zip(sample + tested, which, value):
+                if test.per_channel:
+                    res, group = gen.residuals[cols[i]], gen.groups[gen.group_index[cols[i]]]
+                else:
+                    group = gen.groups[groups[i]]
+                    res = group
+                events.append((int(k), t, int(i), Alarm(k0 + int(k), float(times[k]), test.name, group, res,
+                                                        float(v), float(state.h[i]))))
+        events.sort(key=lambda e: e[:3])
+        alarms = [e[3] for e in events]
+        span = self._history.shape[0]
+
+        def window(stop: int) -> None:
+            start = max(0, self._episode - self.lookback)
+            idx = np.arange(start, stop + 1)
+            inside = idx >= k0
+            zw = np.empty((idx.size, gen.n_residuals))
+            rw = np.empty_like(zw)
+            zw[~inside] = self._history[idx[~inside] % span]
+            rw[~inside] = self._history_raw[idx[~inside] % span]
+            zw[inside] = z[:, idx[inside] - k0].T
+            rw[inside] = (self._model_white @ r[:, idx[inside] - k0]).T
+            self.diagnoses.append(self._diagnosis(stop, start, zw, rw))
+            self._episode = None
+
+        dw = self.diagnosis_window
+        for k in sorted({a.index for a in alarms}):
+            if self._episode is not None and self._episode + dw < k:
+                window(self._episode + dw)
+            if self._episode is None:
+                self._episode = k
+            if k - self._episode >= dw:
+                window(k)
+        if self._episode is not None and self._episode + dw <= k0 + T - 1:
+            window(self._episode + dw)
+        keep = np.arange(max(0, T - span), T)
+        self._history[(k0 + keep) % span] = z[:, keep].T
+        self._history_raw[(k0 + keep) % span] = (self._model_white @ r[:, keep]).T
+        self._k = k0 + T
+        if T:
+            self._t = float(times[-1])
+        return alarms
+
+    def run(self, data: IOData | np.ndarray, time: Sequence[float] | None = None,
+            statistics: bool = True) -> DetectionResult:
+        """Process a whole record from a fresh start on blocks of samples (:meth:`update_block`).
 
         Parameters
         ----------
@@ -453,42 +587,42 @@ class Detector:
         time : sequence of float, optional
             Timestamps of an array record, s, increasing (IOData carries its
             own; default ``k * Ts``).
+        statistics : bool
+            Whether to keep every test statistic of every sample (an array of
+            N x n_statistics per test; for GLR tests it costs a logarithm per
+            window length and sample). Without, ``statistics`` is empty.
 
         Returns
         -------
         DetectionResult
-            Whitened residuals, statistics, alarms and diagnoses of the record.
+            Whitened residuals, statistics, alarms and diagnoses of the record:
+            the alarms and diagnoses of :meth:`update` sample by sample, the
+            residuals and statistics to rounding.
 
         Raises
         ------
         DataError
             Missing channels or non-finite values, another sample time, several
             experiments in one IOData, or timestamps of the wrong length or order.
+
+        Notes
+        -----
+        Seed Sec. 1, subtask T3.1.4 (fault detection in large-scale systems).
         """
         s = self._signal_matrix(data)
-        if isinstance(data, IOData):
-            times = data.time
-        elif time is not None:
-            times = np.asarray(time, dtype=float).reshape(-1)
-            if times.size != s.shape[0]:
-                raise DataError(f"time has {times.size} entries for {s.shape[0]} samples.")
-            if np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
-                k = int(np.flatnonzero(~(np.diff(times) > 0))[0]) + 1 if np.any(np.diff(times) <= 0) else 0
-                raise DataError(f"timestamps must be finite and increasing; sample {k} is out of order.")
-        else:
-            times = np.arange(s.shape[0]) * self.Ts
         self.reset()
+        times = self._block_times(data, time, s.shape[0])
         N = s.shape[0]
-        residuals = np.empty((N, self.generator.n_residuals))
-        stats = {t.name: [] for t in self.tests}
+        residuals = np.empty((self.generator.n_residuals, N))
+        sizes = [len(cols) if t.per_channel else len(gs) for t, (gs, cols) in zip(self.tests, self._plan)]
+        stats = [np.empty((m, N)) for m in sizes] if statistics else None
         alarms: list[Alarm] = []
-        for k in range(N):
-            self._t = float(times[k])
-            alarms += self._step(s[k], float(times[k]))
-            residuals[k] = self._history[k % self._history.shape[0]]
-            for test, st in zip(self.tests, self._last_stats):
-                stats[test.name].append(st)
-        return DetectionResult(residuals, {k: np.array(v) for k, v in stats.items()}, alarms, list(self.diagnoses))
+        for start in range(0, N, self._filter.block):
+            stop = min(start + self._filter.block, N)
+            part = None if stats is None else [st[:, start:stop] for st in stats]
+            alarms += self._block(s[start:stop], times[start:stop], residuals[:, start:stop], part)
+        table = {} if stats is None else {t.name: st.T for t, st in zip(self.tests, stats)}
+        return DetectionResult(residuals.T, table, alarms, list(self.diagnoses))
 
     @property
     def thresholds(self) -> dict[str, np.ndarray]:

@@ -290,13 +290,12 @@ def inconsistent_groups(
     own uncertainty (model invalidation, Smith & Doyle 1992 in spirit).
     """
     n = r_model_white.shape[0]
-    out = []
-    for g, name in enumerate(generator.groups):
-        cols = generator.group_index == g
-        e = float(np.sum(r_model_white[:, cols] ** 2))
-        if e > stats.chi2.isf(level, n * int(cols.sum())):
-            out.append(name)
-    return out
+    G = len(generator.groups)
+    energy = np.bincount(generator.group_index, weights=np.sum(r_model_white ** 2, axis=0), minlength=G)
+    dims = np.bincount(generator.group_index, minlength=G)
+    sizes, which = np.unique(dims, return_inverse=True)
+    bound = stats.chi2.isf(level, n * sizes)[which]
+    return [name for name, e, b in zip(generator.groups, energy, bound) if e > b]
 
 
 def flag_suspect(store: object, name: str, reason: str) -> int:

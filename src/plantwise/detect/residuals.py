@@ -35,7 +35,7 @@ from plantwise.linalg.kalman import kalman_gain
 from plantwise.models import StateSpace
 from plantwise.plant import Plant
 
-__all__ = ["ResidualGenerator", "unit_residuals", "plant_innovations"]
+__all__ = ["BlockFilter", "ResidualGenerator", "unit_residuals", "plant_innovations"]
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ class ResidualGenerator:
         return self.F @ x + self.G @ s, r
 
     def run(self, s: np.ndarray, x0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Residuals of a whole record ``s`` (N, n_s); returns ``(r, x_end)``.
+        """Residuals of a whole record ``s`` (N, n_s), computed on blocks of samples; returns ``(r, x_end)``.
 
         Parameters
         ----------
@@ -120,17 +120,18 @@ class ResidualGenerator:
         Returns
         -------
         r : ndarray, shape (N, n_residuals)
-            Residuals (not whitened).
+            Residuals (not whitened); equal to repeated :meth:`step` up to rounding.
         x_end : ndarray, shape (n_states,)
             Filter state after the last sample.
+
+        Notes
+        -----
+        Seed Sec. 1, subtask T3.1.4. The time-parallel recursion of
+        :class:`BlockFilter`; its cost is O(N nnz(F, G, H, J)) in a few large
+        sparse products instead of N small ones.
         """
-        x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float).copy()
-        # Simulating the filter as one sparse model in time would be faster, but the
-        # same arithmetic as :meth:`step` keeps batch and online results identical.
-        out = np.empty((s.shape[0], self.n_residuals))
-        for k in range(s.shape[0]):
-            x, out[k] = self.step(x, s[k])
-        return out, x
+        x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float)
+        return BlockFilter(self).run(np.asarray(s, dtype=float), x)
 
     def stack(self, other: ResidualGenerator) -> ResidualGenerator:
         """Both banks side by side on the union of their measured signals.
@@ -164,6 +165,121 @@ class ResidualGenerator:
             np.concatenate([self.group_index, other.group_index + len(self.groups)]),
             cov, self.sources + other.sources,
         )
+
+
+class BlockFilter:
+    """The residual bank of a :class:`ResidualGenerator` run on blocks of samples, vectorized in time.
+
+    The predictor bank ``x+ = F x + G s``, ``r = H x + J s`` is linear and time
+    invariant, so a block of ``C * L`` samples is cut into C chunks of ``lag = L``
+    samples that run side by side as the columns of one matrix: ``L`` sparse
+    products ``F X`` give every chunk's response from a zero state, one short
+    recursion ``x_{c+1} = F^L x_c + e_c`` over the chunks gives their true
+    starting states, and ``r += (H F^j) x_c`` adds those in. The arithmetic is
+    that of :meth:`ResidualGenerator.step` reordered, equal to it up to rounding.
+
+    Parameters
+    ----------
+    generator : ResidualGenerator
+        The bank to run.
+    lag : int
+        Chunk length L (fewer when the powers ``H F^j`` would hold more than
+        ``max_nonzeros`` entries, as for a dense plant-wide filter).
+    block : int
+        Samples per block (sparse products stay in cache).
+    max_nonzeros : int
+        Budget for the stored powers ``H F^j``.
+
+    Notes
+    -----
+    Seed Sec. 1, subtask T3.1.4 (fault detection at scale). Cost per sample:
+    ``2 nnz(F) + nnz(G) + nnz(J) + nnz(H F^j)`` multiply-adds, the same order as
+    the per-sample recursion, in ``2 L + C`` sparse products per block.
+    """
+
+    def __init__(self, generator: ResidualGenerator, lag: int = 32, block: int = 4096,
+                 max_nonzeros: int = 4_000_000) -> None:
+        self.F, self.G, self.H, self.J = generator.F, generator.G, generator.H, generator.J
+        powers, P, total = [sp.csr_array(self.H)], sp.csr_array(self.H), self.H.nnz
+        FL = sp.csr_array(self.F)
+        while len(powers) < int(lag):
+            P = sp.csr_array(P @ self.F)
+            if total + P.nnz > max_nonzeros:
+                break
+            powers.append(P)
+            total += P.nnz
+            FL = sp.csr_array(FL @ self.F)
+        self.powers = powers
+        self.lag = len(powers)
+        self.F_lag = FL if self.lag > 1 else sp.csr_array(self.F)
+        self.block = max(int(block), self.lag)
+
+    def run(self, s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals of the samples ``s`` (N, n_signals) from state ``x``; returns ``(r, x_end)``.
+
+        Parameters
+        ----------
+        s : ndarray, shape (N, n_signals)
+            Measured signals, generator order.
+        x : ndarray, shape (n_states,)
+            Filter state before the first sample.
+
+        Returns
+        -------
+        r : ndarray, shape (N, n_residuals)
+            Residuals, not whitened (a transposed view of a channel-major array).
+        x_end : ndarray, shape (n_states,)
+            Filter state after the last sample.
+        """
+        N = s.shape[0]
+        out = np.empty((self.H.shape[0], N))
+        x = np.array(x, dtype=float)
+        for start in range(0, N, self.block):
+            stop = min(start + self.block, N)
+            x = self.block_into(s[start:stop], x, out[:, start:stop])
+        return out.T, x
+
+    def block_into(self, seg: np.ndarray, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Residuals of one block ``seg`` (T, n_signals) into ``out`` (n_residuals, T); returns the end state.
+
+        Parameters
+        ----------
+        seg : ndarray, shape (T, n_signals)
+            Measured signals of the block.
+        x : ndarray, shape (n_states,)
+            Filter state before the block.
+        out : ndarray, shape (n_residuals, T)
+            Where the residuals go (channel-major).
+
+        Returns
+        -------
+        ndarray, shape (n_states,)
+            Filter state after the block.
+        """
+        T, L = seg.shape[0], self.lag
+        C = T // L if T >= 2 * L else 0
+        head = C * L
+        if C:
+            # Chunk c, step j is sample c L + j; store it at [:, j, c] so every step is contiguous.
+            s_perm = np.ascontiguousarray(seg[:head].reshape(C, L, -1).transpose(2, 1, 0)).reshape(-1, head)
+            V = (self.G @ s_perm).reshape(-1, L, C)
+            R = (self.J @ s_perm).reshape(-1, L, C)
+            X = np.zeros((V.shape[0], C))
+            for j in range(L):
+                R[:, j] += self.H @ X
+                X = self.F @ X
+                X += V[:, j]
+            starts = np.empty_like(X)
+            for c in range(C):
+                starts[:, c] = x
+                x = self.F_lag @ x + X[:, c]
+            for j in range(L):
+                R[:, j] += self.powers[j] @ starts
+            out[:, :head].reshape(-1, C, L)[...] = R.transpose(0, 2, 1)
+        for k in range(head, T):
+            out[:, k] = self.H @ x + self.J @ seg[k]
+            x = self.F @ x + self.G @ seg[k]
+        return x
 
 
 def _check_sensors(sensors: Mapping[str, float]) -> dict[str, float]:
