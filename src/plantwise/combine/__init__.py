@@ -1,6 +1,8 @@
 """Combining models: merging models of one unit (seed Sec. 2.2) and uncertainty through
-interconnections (seed Sec. 2.3)."""
+interconnections (seed Sec. 2.3): exact moments (propagation) and first-order propagation through the
+sparse interconnection, with its Monte Carlo check (delta)."""
 
+from plantwise.combine.delta import PlantResponseUncertainty, delta_method, monte_carlo_response, plant_response
 from plantwise.combine.merging import (
     Consistency,
     EquivalentData,
@@ -31,4 +33,5 @@ __all__ = [
     "merge_parameters", "merge_frequency", "merge_outputs", "fir_from_statespace",
     "gaussian_moment", "collapse_convolution", "convolve_pair", "product_cross_covariance", "convolution_moments",
     "propagate", "monte_carlo", "Propagation", "MonteCarloResult",
+    "delta_method", "monte_carlo_response", "plant_response", "PlantResponseUncertainty",
 ]

@@ -235,36 +235,65 @@ def _second_moment(p: _Polynomial, q: _Polynomial, joint: _Joint) -> np.ndarray:
     """E[p q^T] exactly: per term pair, the product over independent groups of their 2-D moments."""
     out = np.zeros((p.length, q.length))
     cache: dict[tuple[int, tuple[int, ...], tuple[int, ...]], np.ndarray] = {}
-    for kp, rp in zip(p.kappa, p.factors):
-        for kq, rq in zip(q.kappa, q.factors):
-            acc = np.ones((1, 1))
-            for g, (mean, cov) in enumerate(joint.group_stats):
-                members = joint.groups[g]
-                key = (g, tuple(rp[members]), tuple(rq[members]))
-                S = cache.get(key)
+    keys_p = _group_keys(p, joint)
+    keys_q = keys_p if q is p else _group_keys(q, joint)
+    for kp, rp, key_p in zip(p.kappa, p.factors, keys_p):
+        for kq, rq, key_q in zip(q.kappa, q.factors, keys_q):
+            acc = None
+            for g, key in enumerate(zip(key_p, key_q)):
+                S = cache.get((g, *key))
                 if S is None:
                     sp_, sq_ = joint.slots(g, p, rp), joint.slots(g, q, rq)
-                    S = collapse_convolution(gaussian_moment(sp_ + sq_, mean, cov), (len(sp_), len(sq_)))
-                    cache[key] = S
-                acc = signal.convolve2d(acc, S)
+                    S = collapse_convolution(gaussian_moment(sp_ + sq_, joint.group_stats[g][0],
+                                                             joint.group_stats[g][1]), (len(sp_), len(sq_)))
+                    cache[(g, *key)] = S
+                acc = S if acc is None else _convolve2d(acc, S)
+            if acc is None:
+                acc = np.ones((1, 1))
             out[: acc.shape[0], : acc.shape[1]] += kp * kq * acc
     return out
 
 
+def _group_keys(poly: _Polynomial, joint: _Joint) -> list[tuple[tuple[int, ...], ...]]:
+    """Per term, the factors it takes from each correlation group (the key of the group's moment)."""
+    return [tuple(tuple(row[members].tolist()) for members in joint.groups) for row in poly.factors]
+
+
+def _convolve2d(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """2-D full convolution; a 1 x 1 factor (every moment at z = 1, constant slots) is a product."""
+    if a.size == 1:
+        return a[0, 0] * b
+    if b.size == 1:
+        return a * b[0, 0]
+    return signal.convolve2d(a, b)
+
+
 def _jacobian(poly: _Polynomial, units: Sequence[_Unit]) -> np.ndarray:
-    """d coefficients / d theta at the means, (length, sum d_i)."""
-    x = [np.r_[1.0, u.mean][None, :] for u in units]
-    blocks = []
-    for i, u in enumerate(units):
-        cols = []
-        for k in range(u.mean.size):
-            xi = [v.copy() for v in x]
-            xi[i] = np.zeros_like(x[i])
-            xi[i][0, 1 + k] = 1.0
-            # multilinear: the derivative wrt theta_i,k is the expansion with x_i replaced by e_k
-            cols.append(_evaluate(poly, xi)[0])
-        blocks.append(np.column_stack(cols) if cols else np.zeros((poly.length, 0)))
-    return np.hstack(blocks) if blocks else np.zeros((poly.length, 0))
+    """d coefficients / d theta at the means, (length, sum d_i).
+
+    Each term is multilinear in its factors, so its derivative with respect to theta_i is the
+    convolution of the other factors at the means with the linear part of factor i: one pass over
+    the terms with leave-one-out products, instead of one expansion per parameter.
+    """
+    x = [np.r_[1.0, u.mean] for u in units]
+    sizes = [u.mean.size for u in units]
+    edges = np.cumsum([0, *sizes])
+    out = np.zeros((poly.length, edges[-1]))
+    n = len(units)
+    for kappa, row in zip(poly.kappa, poly.factors):
+        maps = [poly.entries[i][col] for i, col in enumerate(row)]
+        values = [T @ xi for T, xi in zip(maps, x)]
+        prefix = [np.ones(1)]
+        for v in values[:-1]:
+            prefix.append(np.convolve(prefix[-1], v))
+        suffix = np.ones(1)
+        for i in range(n - 1, -1, -1):
+            if sizes[i]:
+                others = np.convolve(prefix[i], suffix)
+                block = signal.convolve2d(others[:, None], maps[i][:, 1:])
+                out[: block.shape[0], edges[i]: edges[i + 1]] += kappa * block
+            suffix = np.convolve(values[i], suffix)
+    return out
 
 
 # ----------------------------------------------------------------------------- results
@@ -480,7 +509,8 @@ def propagate(plant: Any, cross_covariances: Mapping[tuple[str, str], Any] | Non
         cov = second - np.outer(mean, mean)
         n1, d1 = _at_one(ch.num), _at_one(ch.den)
         mean_1 = np.r_[_mean(n1, joint), _mean(d1, joint)]
-        second_1 = np.array([[_second_moment(a, b, joint)[0, 0] for b in (n1, d1)] for a in (n1, d1)])
+        nd_1 = _second_moment(n1, d1, joint)[0, 0]
+        second_1 = np.array([[_second_moment(n1, n1, joint)[0, 0], nd_1], [nd_1, _second_moment(d1, d1, joint)[0, 0]]])
         proper[(ch.input, ch.output)] = _tf(ch, m_num, m_den, (cov + cov.T) / 2, spec.Ts,
                                             (mean_1, second_1 - np.outer(mean_1, mean_1)))
         x = [np.r_[1.0, u.mean][None, :] for u in ch.units]
