@@ -7,6 +7,8 @@ r"""System norms of a state-space model ``(A, B, C, D)``: H-infinity and H2 (see
   of those frequencies, quadratically convergent;
 - :func:`hinf_norm_grid`: the estimate from a dense frequency grid, a lower bound kept as a
   documented fallback and for comparison;
+- :func:`hinf_norm_sweep`: for large sparse models, the largest gain over a frequency sweep refined
+  at its peaks, each gain from one sparse LU and a block power iteration (a lower bound);
 - :func:`h2_norm`: the H2 norm from a Gramian of :mod:`plantwise.linalg.lyapunov` (dense, or its
   low-rank ADI factor for a large sparse A).
 
@@ -30,7 +32,7 @@ from plantwise.linalg.lyapunov import _DENSE_MAX_STATES, lyapunov_factor, solve_
 from plantwise.linalg.stability import is_stable
 from plantwise.validation import as_matrix, check_order, check_sample_time
 
-__all__ = ["hinf_norm", "hinf_norm_grid", "h2_norm"]
+__all__ = ["hinf_norm", "hinf_norm_grid", "hinf_norm_sweep", "h2_norm"]
 
 _EPS = np.finfo(float).eps
 _MAX_ITER = 60
@@ -239,6 +241,104 @@ def hinf_norm_grid(
         return float("inf"), float("nan")
     norm, peak = _grid(_Gain(A, B, C, D, discrete), discrete, n_points)
     return norm, peak / Ts
+
+
+def hinf_norm_sweep(
+    A: Any, B: Any, C: Any, D: Any, *, discrete: bool, Ts: float | None = None, n_points: int = 80,
+    peaks: int = 3, block: int = 8, power_steps: int = 2,
+) -> tuple[float, float]:
+    """Largest gain of a large sparse model over a frequency sweep refined at its peaks.
+
+    Parameters
+    ----------
+    A : scipy.sparse matrix or array_like, shape (n, n)
+        Strictly stable state matrix (kept sparse).
+    B, C, D : array_like or scipy.sparse matrix
+        Input, output and feedthrough matrices.
+    discrete : bool
+        Discrete or continuous time.
+    Ts : float, optional
+        Sample time of a discrete-time model (default 1); None for continuous time.
+    n_points : int, default 80
+        Frequencies of the sweep: 0 and log-spaced from 1e-4 to pi rad/sample (discrete), or 0
+        and log-spaced over six decades around the spread of the diagonal of A (continuous).
+    peaks : int, default 3
+        Local maxima of the sweep refined by a bounded scalar search.
+    block : int, default 8
+        Columns of the block power iteration that gives sigma_max at one frequency; exact in
+        one step when G has rank at most ``block`` (as the error of replacing one group).
+    power_steps : int, default 2
+        Power steps after the first.
+
+    Returns
+    -------
+    norm : float
+        The largest gain found: a lower bound of the H-infinity norm, equal to it when the
+        peak is among the refined local maxima (``inf`` if A is not strictly stable).
+    peak : float
+        Its frequency in rad/s.
+
+    Raises
+    ------
+    ModelError
+        Shapes that do not agree, ``n_points < 2``.
+
+    Notes
+    -----
+    For models beyond the size at which the O(n^3) level-set method of :func:`hinf_norm` pays
+    (thousands of states). Each gain costs one sparse LU of ``zI - A`` and ``2 (power_steps + 1)``
+    block solves (Halko, Martinsson & Tropp, SIAM Rev. 53(2), 2011, for the range finder).
+    """
+    import scipy.sparse.linalg as spla
+    from scipy.optimize import minimize_scalar
+
+    A = sp.csc_array(A) if sp.issparse(A) else sp.csc_array(np.asarray(A, dtype=float))
+    B, C, D = (_dense(M) if sp.issparse(M) else np.asarray(M, dtype=float) for M in (B, C, D))
+    n = A.shape[0]
+    if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n or D.shape != (C.shape[0], B.shape[1]):
+        raise ModelError(f"shapes do not agree: A {A.shape}, B {B.shape}, C {C.shape}, D {D.shape}.")
+    unit = _check_Ts(Ts, discrete)
+    n_points = check_order(n_points, "n_points", 2)
+    if n == 0:
+        return _sigma_max(D), 0.0
+    if not is_stable(A, discrete=discrete):
+        return float("inf"), float("nan")
+    rng = np.random.default_rng(0)
+    k = min(block, B.shape[1], C.shape[0])
+    start = rng.standard_normal((B.shape[1], k))
+    eye = sp.identity(n, format="csc")
+
+    def gain(w: float) -> float:
+        z = np.exp(1j * w) if discrete else 1j * w
+        lu = spla.splu((z * eye - A).tocsc())
+        X = start
+        for step in range(power_steps + 1):
+            Y = C @ lu.solve(B @ X) + D @ X
+            Q, _ = np.linalg.qr(Y)
+            Gh = (lu.solve(C.T.conj() @ Q, trans="H").conj().T @ B).conj().T + D.T @ Q.conj()  # G^H Q
+            if step == power_steps:
+                return float(np.linalg.svd(Gh, compute_uv=False)[0])
+            X, _ = np.linalg.qr(Gh.conj())
+
+    if discrete:
+        w = np.r_[0.0, np.logspace(-4, np.log10(np.pi), n_points - 1)]
+    else:
+        scale = np.abs(A.diagonal())
+        scale = scale[scale > 0]
+        low = np.log10(scale.min()) - 2 if scale.size else -3.0
+        w = np.r_[0.0, np.logspace(low, low + 6, n_points - 1)]
+    gains = np.array([gain(wk) for wk in w])
+    best, at = float(gains.max()), float(w[int(np.argmax(gains))])
+    interior = [j for j in range(w.size) if gains[j] >= gains[max(j - 1, 0)] and gains[j] >= gains[min(j + 1, w.size - 1)]]
+    for j in sorted(interior, key=lambda j: -gains[j])[:peaks]:
+        lo, hi = w[max(j - 1, 0)], w[min(j + 1, w.size - 1)]
+        if hi <= lo:
+            continue
+        found = minimize_scalar(lambda x: -gain(x), bounds=(lo, hi), method="bounded",
+                                options={"xatol": 1e-8 * max(hi, 1e-3)})
+        if -found.fun > best:
+            best, at = float(-found.fun), float(found.x)
+    return best, at / unit
 
 
 def h2_norm(A: Any, B: Any, C: Any, D: Any, *, discrete: bool) -> float:

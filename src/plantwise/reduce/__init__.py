@@ -23,10 +23,12 @@ from plantwise.reduce.structured import (
     stable_gramians,
     structured_gramians,
     structured_reduction,
+    structured_reduction_from_blocks,
 )
+from plantwise.reduce.gramian_update import ConfigurationGramians
 
 __all__ = [
-    "structured_reduction", "naive_reduction", "global_reduction", "reduce_configurations", "StructuredReduction",
+    "structured_reduction", "structured_reduction_from_blocks", "ConfigurationGramians", "naive_reduction", "global_reduction", "reduce_configurations", "StructuredReduction",
     "stable_gramians", "structured_gramians", "hinf_norm", "h2_norm",
     "gramians", "hankel_singular_values", "balanced_truncation", "ReductionResult", "error_bound",
     "stable_part",

@@ -54,6 +54,7 @@ from plantwise.reduce.balanced import (
 __all__ = [
     "StructuredReduction",
     "structured_reduction",
+    "structured_reduction_from_blocks",
     "naive_reduction",
     "global_reduction",
     "reduce_configurations",
@@ -331,12 +332,69 @@ def structured_reduction(
             require_stable_model(full, "structured reduction")
             P, Q = lyapunov_gramians(full)
         factors = {g: (psd_factor(P[np.ix_(i, i)]), psd_factor(Q[np.ix_(i, i)])) for g, i in idx.items()}
+    modes = {g: (V_u[idx[g]], W_u[idx[g]]) for g in named} if stable_only else None
+    return _reduce_with_factors(plant, named, factors, order_map, method, modes)
+
+
+def structured_reduction_from_blocks(
+    plant: Any, group: Sequence[str], blocks: tuple[np.ndarray, np.ndarray], order: int, *,
+    method: str = "truncate", name: str = "group",
+) -> StructuredReduction:
+    """Reduce one group with given diagonal blocks of the plant-wide Gramians (seed Sec. 2.7, steps 3-4).
+
+    Steps 1-2 of :func:`structured_reduction` done elsewhere, e.g. for every on/off
+    configuration from the all-on Gramians by
+    :class:`plantwise.reduce.gramian_update.ConfigurationGramians`.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (in the configuration the blocks belong to).
+    group : sequence of str
+        The group's units, all on.
+    blocks : (P_gg, Q_gg)
+        The blocks of the global Gramians on the group's states, in the order of the units'
+        states in the global model.
+    order : int
+        States kept.
+    method : {"truncate", "spa"}
+        Truncation or singular perturbation of the balanced group.
+    name : str
+        The group's name (its reduced states are ``name.x1``, ...).
+
+    Returns
+    -------
+    StructuredReduction
+
+    Raises
+    ------
+    StructureError
+        A unit that does not exist, is off, or repeats.
+    ModelError
+        An unknown method, an order outside 0..(the group's states), blocks of the wrong size.
+    """
+    if method not in ("truncate", "spa"):
+        raise ModelError(f"method must be 'truncate' or 'spa'; got {method!r}.")
+    named, order_map = _groups(plant, {name: list(group)}, order)
+    n_group = sum(plant[u].model.n_states for u in named[name])
+    P, Q = (np.asarray(M, dtype=float) for M in blocks)
+    if P.shape != (n_group, n_group) or Q.shape != (n_group, n_group):
+        raise ModelError(f"the Gramian blocks must be {n_group} x {n_group} (the group's states); "
+                         f"got {P.shape} and {Q.shape}.")
+    return _reduce_with_factors(plant, named, {name: (psd_factor(P), psd_factor(Q))}, order_map, method, None)
+
+
+def _reduce_with_factors(plant: Any, named: Mapping[str, tuple[str, ...]],
+                         factors: Mapping[str, tuple[np.ndarray, np.ndarray]], order_map: Mapping[str, int],
+                         method: str, modes: Mapping[str, tuple[np.ndarray, np.ndarray]] | None
+                         ) -> StructuredReduction:
+    """Balance each group with its Gramian factors, truncate or residualize, re-assemble the plant."""
     replaced, hsvs, bound = {}, {}, 0.0
     for g, units in named.items():
         G = _group_model(plant, units, g)
         s, T, W = balance_factors(*factors[g])
-        if stable_only:
-            T, W, r = _with_modes(T, W, V_u[idx[g]], W_u[idx[g]], order_map[g])
+        if modes is not None:
+            T, W, r = _with_modes(T, W, *modes[g], order_map[g])
         else:
             r = min(order_map[g], s.size)
         reduced = project(G, T[:, :r], W[:, :r]) if method == "truncate" else residualize(project(G, T, W), r)

@@ -37,7 +37,8 @@ from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
 from plantwise.models.polynomial import PolynomialModel, nrmse_fit
 from plantwise.plant import Plant
-from plantwise.reduce import hinf_norm, structured_reduction
+from plantwise.linalg.norms import hinf_norm_sweep
+from plantwise.reduce import ConfigurationGramians, hinf_norm, structured_reduction, structured_reduction_from_blocks
 from plantwise.validation import check_rng
 from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
 
@@ -509,6 +510,9 @@ class ConfigurationReduction:
     stable : bool
         Whether the reduced model is stable (else ``hinf_error`` is inf).
     full, reduced : StateSpace
+    hinf_method : str
+        How the norms were computed: ``"levelset"`` (exact), ``"sweep"`` (refined sparse sweep,
+        a lower bound) or ``"unstable"``.
     """
 
     group: str
@@ -522,14 +526,34 @@ class ConfigurationReduction:
     stable: bool
     full: StateSpace
     reduced: StateSpace
+    hinf_method: str = "levelset"
 
     @property
     def relative_error(self) -> float:
         return self.hinf_error / self.hinf_full if self.hinf_full > 0 else float("nan")
 
 
+# Above this many states of the plant-wide model, each configuration's Gramian blocks come from
+# low-rank updates of the all-on Gramians (ConfigurationGramians) instead of a dense solve.
+GRAMIAN_UPDATE_STATES = 300
+# Above this many states of the error system, its H-infinity norm is the refined sparse sweep
+# (linalg.norms.hinf_norm_sweep, a lower bound) instead of the exact level-set method, O(n^3).
+# (0.3 s at 160 states on this 2-core machine, 13 s at 400).
+EXACT_NORM_STATES = 200
+
+
+def _norm(model: StateSpace, low_rank: bool = False) -> tuple[float, str]:
+    """H-inf norm, exact or swept; ``low_rank``: G has rank <= 8 (a group's error), one power step."""
+    if model.n_states <= EXACT_NORM_STATES:
+        return hinf_norm(model), "levelset"
+    return hinf_norm_sweep(model.A, model.B, model.C, model.D, discrete=model.is_discrete,
+                           Ts=model.Ts if model.is_discrete else None, n_points=48, peaks=2,
+                           block=8 if low_rank else 16, power_steps=1 if low_rank else 2)[0], "sweep"
+
+
 def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Sequence[str],
-                         settings: ReductionSettings) -> ConfigurationReduction:
+                         settings: ReductionSettings, gramians: ConfigurationGramians | None = None
+                         ) -> ConfigurationReduction:
     """Structured reduction of ``group`` with only the units ``on`` switched on (the rest of the plant as it is).
 
     Parameters
@@ -544,23 +568,36 @@ def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Seq
         Those switched on.
     settings : ReductionSettings
         Order and method.
+    gramians : ConfigurationGramians, optional
+        The all-on Gramians: the configuration's Gramian blocks by low-rank update (exact to
+        the update's tolerance) instead of a dense solve of the configuration's global model.
 
     Returns
     -------
     ConfigurationReduction
+        With ``hinf_method``: ``"levelset"`` (exact) up to :data:`EXACT_NORM_STATES` states of
+        the error system, ``"sweep"`` (a refined lower bound) above.
     """
     variant = plant.copy()
     off = [u for u in units if u not in on]
     if off:
         variant.switch_off(*off)
-    full = variant.global_model(sparse=False)
     n_group = sum(variant[u].model.n_states for u in on)
     r = min(settings.order, n_group)
-    reduced = structured_reduction(variant, list(on), r, method=settings.method).model
+    if gramians is None:
+        full = variant.global_model(sparse=False)
+        reduced = structured_reduction(variant, list(on), r, method=settings.method).model
+    else:
+        full = variant.global_model(sparse=True)
+        states = [f"{u}.{s}" for u in on for s in variant[u].model.state_names]
+        blocks = gramians.blocks(full, states)
+        reduced = structured_reduction_from_blocks(variant, list(on), blocks, r, method=settings.method,
+                                                   name=group).model
     stable = reduced.is_stable()
-    err = hinf_norm(full - reduced) if stable else float("inf")
+    err, how = _norm(full - reduced, low_rank=True) if stable else (float("inf"), "unstable")
+    norm_full, _ = _norm(full)
     return ConfigurationReduction(group, tuple(on), n_group, r, full.n_states, reduced.n_states, err,
-                                  hinf_norm(full), stable, full, reduced)
+                                  norm_full, stable, full, reduced, how)
 
 
 def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None, progress: bool = False
@@ -599,17 +636,21 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
     for group, units in settings.groups.items():
         sizes = range(len(units), 0, -1) if settings.configurations == "all" else [len(units)]
         jobs += [(group, units, on) for size in sizes for on in itertools.combinations(units, size)]
+    n_states = sum(plant[u].model.n_states for u in plant.active_submodels)
+    gramians = ConfigurationGramians(plant) if jobs and n_states > GRAMIAN_UPDATE_STATES else None
     with progress_bar(len(jobs), progress, unit="configurations") as bar:
         if client is None:
             out = []
             for group, units, on in jobs:
-                out.append(reduce_configuration(plant, group, units, on, settings))
+                out.append(reduce_configuration(plant, group, units, on, settings, gramians))
                 bar.update(1)
             return out
         from dask.distributed import as_completed
 
         shared = client.scatter(plant, broadcast=True)
-        futures = [client.submit(reduce_configuration, shared, group, units, on, settings, pure=False)
+        shared_gramians = client.scatter(gramians, broadcast=True) if gramians is not None else None
+        futures = [client.submit(reduce_configuration, shared, group, units, on, settings, shared_gramians,
+                                 pure=False)
                    for group, units, on in jobs]
         for _ in as_completed(futures):
             bar.update(1)
