@@ -84,7 +84,7 @@ order = 2
 
 def test_defaults_and_priors_of_a_good_description(describe):
     settings = describe(GOOD)
-    assert settings.draws == 200 and settings.reduction.groups == {} and settings.reduction.outputs is None
+    assert settings.draws == 200 and settings.uncertainty_method == "auto" and settings.reduction.groups == {} and settings.reduction.outputs is None
     assert settings.detection.false_alarm_rate == 1e-3 and settings.detection.calibration is None
     (prior,) = settings.identification["h1_pipe"].priors()
     assert isinstance(prior, priors.GainRatio)
@@ -121,6 +121,8 @@ BAD = {
     "unknown detection key": (GOOD + "\n[detection]\nwindow = 5\n", r"unknown keys \['window'\] in \[detection\]"),
     "negative draws": (GOOD + "\n[uncertainty]\ndraws = -5\n", r"uncertainty.draws.*-5"),
     "fractional draws": (GOOD + "\n[uncertainty]\ndraws = 2.5\n", r"uncertainty.draws.*2.5"),
+    "unknown uncertainty method": (GOOD + "\n[uncertainty]\nmethod = \"bootstrap\"\n", r"uncertainty.method.*bootstrap"),
+    "unknown uncertainty key": (GOOD + "\n[uncertainty]\ndraw = 5\n", r"unknown keys \[.draw.\] in \[uncertainty\]"),
     "negative na": (GOOD.replace("na = 2", "na = -2"), r"na"),
     "nb of the wrong length": (GOOD.replace("nb = [2, 3]", "nb = [2, 3, 4]"), r"nb"),
     "zero subspace order": (GOOD.replace('method = "p4sid"\norder = 1', 'method = "p4sid"\norder = 0'), r"order"),

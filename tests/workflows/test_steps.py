@@ -12,7 +12,7 @@ from scipy import signal, stats
 
 from plantwise.combine import propagate
 from plantwise.data import IOData
-from plantwise.errors import DataError, ExcitationError
+from plantwise.errors import DataError, ExcitationError, ModelError
 from plantwise.plant import read_plant
 from plantwise.workflows.settings import UnitSettings
 from plantwise.workflows.steps import (
@@ -215,6 +215,25 @@ def test_monte_carlo_dc_gain_spread_matches_exact_propagation(spread1):
         mean, std = tf.dcgain().item(), np.sqrt(tf.dcgain_variance().item())
         assert abs(mc.dcgain_std[i, j] - std) < 4 * std / np.sqrt(2 * (mc.draws - 1)) + 0.02 * std, (w, z)
         assert abs(mc.dcgain_mean[i, j] - mean) < 4 * std / np.sqrt(mc.draws) + 0.01 * abs(mean), (w, z)
+
+
+def test_first_order_dc_gain_spread_matches_the_first_order_of_exact_propagation(arx_plant1, spread1):
+    # the delta method is first order: its variance is the first-order term of propagate's (exact
+    # moments of the same Gaussian parameters), up to the second-order terms, small at these stds
+    _, exact = spread1
+    delta = plant_uncertainty(arx_plant1, method="delta")
+    assert delta.method == "delta" and delta.response.shape[0] == 1
+    nominal = arx_plant1.global_model(sparse=False)
+    np.testing.assert_allclose(delta.dcgain_mean, nominal.dcgain(), rtol=1e-8, atol=1e-10)
+    for w, z in CHANNELS:
+        i, j = delta.outputs.index(z), delta.inputs.index(w)
+        std = np.sqrt(exact.proper[(w, z)].dcgain_variance().item())
+        assert delta.dcgain_std[i, j] == pytest.approx(std, rel=0.05), (w, z)
+
+
+def test_an_unknown_uncertainty_method_is_refused(arx_plant1):
+    with pytest.raises(ModelError, match="method must be"):
+        plant_uncertainty(arx_plant1, method="bootstrap")
 
 
 def test_fault_is_detected_quickly_in_the_leaking_boiler_with_few_false_alarms(run2, demo2):

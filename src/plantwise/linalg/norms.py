@@ -305,20 +305,22 @@ def hinf_norm_sweep(
         return float("inf"), float("nan")
     rng = np.random.default_rng(0)
     k = min(block, B.shape[1], C.shape[0])
-    start = rng.standard_normal((B.shape[1], k))
+    start = rng.standard_normal((B.shape[1], k)).astype(complex)
     eye = sp.identity(n, format="csc")
+    # complex copies once: the products below would convert the real matrices at every call
+    Bc, Ct, Dc = B.astype(complex), np.ascontiguousarray(C.T).astype(complex), D.astype(complex)
 
     def gain(w: float) -> float:
         z = np.exp(1j * w) if discrete else 1j * w
         lu = spla.splu((z * eye - A).tocsc())
         X = start
         for step in range(power_steps + 1):
-            Y = C @ lu.solve(B @ X) + D @ X
-            Q, _ = np.linalg.qr(Y)
-            Gh = (lu.solve(C.T.conj() @ Q, trans="H").conj().T @ B).conj().T + D.T @ Q.conj()  # G^H Q
+            Q, _ = np.linalg.qr(Ct.T @ lu.solve(Bc @ X) + Dc @ X)
+            # G^H Q = B^T (zI - A)^{-H} C^H Q + D^H Q, with real B, C, D
+            Gh = Bc.T @ lu.solve(Ct @ Q, trans="H") + Dc.T @ Q
             if step == power_steps:
                 return float(np.linalg.svd(Gh, compute_uv=False)[0])
-            X, _ = np.linalg.qr(Gh.conj())
+            X, _ = np.linalg.qr(Gh)
 
     if discrete:
         w = np.r_[0.0, np.logspace(-4, np.log10(np.pi), n_points - 1)]

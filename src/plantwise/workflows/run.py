@@ -20,6 +20,7 @@ continues where it stopped.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import platform
 import tempfile
@@ -530,11 +531,11 @@ def run_workflow(
     identified = assemble(plant, units)
     if model_store is not None:
         model_store.put(identified.name or plant_file.stem, identified, note="plantwise run: assembled plant")
-    uncertainty = plant_uncertainty(identified, settings.draws) if settings.draws > 1 else None
+    uncertainty = (plant_uncertainty(identified, settings.draws, method=settings.uncertainty_method)
+                   if settings.draws > 1 else None)
     timings["assemble"] = time.perf_counter() - t
-    say(f"assembled the plant-wide model: {identified.global_model(sparse=False).n_states} states"
-        + ("" if uncertainty is None else f", {uncertainty.draws} Monte Carlo draws of "
-                                          f"{len(uncertainty.uncertain_units)} uncertain units"))
+    n_states = sum(identified[u].model.n_states for u in identified.active_submodels)
+    say(f"assembled the plant-wide model: {n_states} states" + _uncertainty_text(uncertainty))
 
     t = time.perf_counter()
     reductions = (reduce_groups(identified, settings.reduction, client, progress)
@@ -575,9 +576,31 @@ def run_workflow(
     return result
 
 
+def _uncertainty_text(uncertainty: PlantUncertainty | None) -> str:
+    if uncertainty is None:
+        return ""
+    units = len(uncertainty.uncertain_units)
+    if uncertainty.method == "delta":
+        return f", first-order propagation of {units} uncertain units through the sparse interconnection"
+    return f", {uncertainty.draws} Monte Carlo draws of {units} uncertain units"
+
+
+# Units per Dask task (fewer, larger tasks: the scheduler's overhead per task is about a
+# millisecond, a unit's identification a few tens), and batches in flight per worker (the data
+# of the others wait on the client, so a worker holds a bounded amount).
+UNITS_PER_TASK = 16
+TASKS_IN_FLIGHT_PER_WORKER = 2
+
+
+def _identify_batch(jobs: Sequence[tuple[str, Any, list[IOData]]]) -> list[tuple[str, UnitResult]]:
+    return [(name, identify_unit(name, unit_settings, local)) for name, unit_settings, local in jobs]
+
+
 def _identify(todo: Mapping[str, tuple[Any, list[IOData], str]], client: Any, bar: Any
               ) -> Iterator[tuple[str, UnitResult]]:
-    """Identify the units serially or as Dask tasks, yielding each as it is done (to be stored at once)."""
+    """Identify the units serially or as Dask tasks of :data:`UNITS_PER_TASK` units, yielding each unit
+    as its task is done (to be stored at once); at most :data:`TASKS_IN_FLIGHT_PER_WORKER` tasks per
+    worker hold data at a time."""
     if client is None:
         for name, (unit_settings, local, _) in todo.items():
             yield name, identify_unit(name, unit_settings, local)
@@ -585,10 +608,22 @@ def _identify(todo: Mapping[str, tuple[Any, list[IOData], str]], client: Any, ba
         return
     from dask.distributed import as_completed
 
-    futures = {client.submit(identify_unit, name, s, local, pure=False): name for name, (s, local, _) in todo.items()}
+    jobs = [(name, s, local) for name, (s, local, _) in todo.items()]
+    batches = iter([jobs[k:k + UNITS_PER_TASK] for k in range(0, len(jobs), UNITS_PER_TASK)])
+    limit = TASKS_IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info().get("workers", {})))
+    running = as_completed()
+    submitted = []
+    for batch in itertools.islice(batches, limit):
+        submitted.append(client.submit(_identify_batch, batch, pure=False))
+        running.add(submitted[-1])
     try:
-        for future in as_completed(futures):
-            yield futures[future], future.result()
-            bar.update(1)
+        for future in running:
+            for name, result in future.result():
+                yield name, result
+                bar.update(1)
+            following = next(batches, None)
+            if following is not None:
+                submitted.append(client.submit(_identify_batch, following, pure=False))
+                running.add(submitted[-1])
     finally:
-        client.cancel(list(futures))
+        client.cancel(submitted)

@@ -45,6 +45,7 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
 
     [uncertainty]
     draws = 200                      # Monte Carlo draws of the identified units for the plant-wide bands
+    method = "auto"                  # "monte_carlo", "delta" (first order, sparse) or "auto" (by size)
 
 The methods are those registered in :data:`plantwise.identify.ESTIMATORS`. Three keep the
 tables of the demo's plant descriptions, shorthands for a structure and options of the registered
@@ -90,6 +91,10 @@ _UNIT_KEYS = {
 }
 _PRIORS = {name: getattr(prior_module, name) for name in
            ("StaticGain", "ZeroGain", "GainRatio", "NoFeedthrough", "Smooth", "SettlingTime", "TimeConstant", "Stable")}
+
+
+UNCERTAINTY_METHODS = ("auto", "monte_carlo", "delta")
+"""The values of ``[uncertainty] method``."""
 
 
 def methods() -> list[str]:
@@ -247,12 +252,15 @@ class WorkflowSettings:
     detection : DetectionSettings
     draws : int
         Monte Carlo draws of the identified units for the plant-wide uncertainty bands.
+    uncertainty_method : {"auto", "monte_carlo", "delta"}
+        How the plant-wide uncertainty is computed (:func:`plantwise.workflows.steps.plant_uncertainty`).
     """
 
     identification: dict[str, UnitSettings]
     reduction: ReductionSettings
     detection: DetectionSettings
     draws: int = 200
+    uncertainty_method: str = "auto"
 
 
 def _fail(path: Path, message: str) -> FileFormatError:
@@ -475,4 +483,10 @@ def read_settings(path: str | Path, plant: Plant) -> WorkflowSettings:
     draws = unc.get("draws", 200)
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 0:
         raise _fail(path, f"uncertainty.draws must be a non-negative integer; got {draws!r}.")
-    return WorkflowSettings(identification, reduction, detection, draws)
+    method = unc.get("method", "auto")
+    if method not in UNCERTAINTY_METHODS:
+        raise _fail(path, f"uncertainty.method must be one of {list(UNCERTAINTY_METHODS)}; got {method!r}.")
+    extra = sorted(set(unc) - {"draws", "method"})
+    if extra:
+        raise _fail(path, f"unknown keys {extra} in [uncertainty].")
+    return WorkflowSettings(identification, reduction, detection, draws, method)

@@ -26,11 +26,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from plantwise.combine import merge
+from plantwise.combine import delta_method, merge
 from plantwise.data import IOData
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
-from plantwise.errors import DataError, FileFormatError, PlantwiseError, PlantwiseWarning, StabilityError, located
+from plantwise.errors import (
+    DataError, FileFormatError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError, located,
+)
 from plantwise.identify import ESTIMATORS, CascadeModel
 from plantwise.linalg.chunks import progress_bar
 from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
@@ -422,6 +424,11 @@ class PlantUncertainty:
     stable_fraction : float
     draws : int
     uncertain_units : tuple of str
+    method : str
+        ``"monte_carlo"`` or ``"delta"`` (first order; ``response`` is then the nominal
+        response, shape (1, n_omega, outputs, inputs), and ``stable_fraction`` 1).
+    response_std : ndarray (n_omega, outputs, inputs) or None
+        Standard deviation of the response magnitude (delta method).
     """
 
     inputs: tuple[str, ...]
@@ -433,10 +440,17 @@ class PlantUncertainty:
     stable_fraction: float
     draws: int
     uncertain_units: tuple[str, ...]
+    method: str = "monte_carlo"
+    response_std: np.ndarray | None = None
+
+
+# Above this many states of the plant-wide model, plant_uncertainty(method="auto") propagates to
+# first order through the sparse interconnection instead of drawing dense plant-wide models.
+MONTE_CARLO_STATES = 300
 
 
 def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator | int = 0,
-                      n_omega: int = 60) -> PlantUncertainty:
+                      n_omega: int = 60, method: str = "auto") -> PlantUncertainty:
     """Draw every unit with a covariance from its parameter distribution and reassemble the plant.
 
     The seed's exact moments (:func:`plantwise.combine.propagate`) grow with the
@@ -455,6 +469,13 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
     n_omega : int, default 60
         Log-spaced frequencies up to Nyquist.
 
+    method : {"auto", "monte_carlo", "delta"}, default "auto"
+        "monte_carlo": the draws above; "delta": first-order propagation of the units'
+        covariances through the sparse interconnection (:func:`plantwise.combine.delta_method`,
+        one sparse LU per frequency; ``response`` then holds the nominal response and
+        ``response_std`` its standard deviation); "auto": Monte Carlo up to
+        :data:`MONTE_CARLO_STATES` plant-wide states, the delta method above.
+
     Returns
     -------
     PlantUncertainty
@@ -462,8 +483,17 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
     Raises
     ------
     StabilityError
-        No draw is stable.
+        No draw is stable (Monte Carlo), or the nominal plant is not (delta method).
+    ModelError
+        An unknown method.
     """
+    if method not in ("auto", "monte_carlo", "delta"):
+        raise ModelError(f"method must be 'auto', 'monte_carlo' or 'delta'; got {method!r}.")
+    if method == "auto":
+        n_states = sum(plant[u].model.n_states for u in plant.active_submodels)
+        method = "monte_carlo" if n_states <= MONTE_CARLO_STATES else "delta"
+    if method == "delta":
+        return _delta_uncertainty(plant, n_omega)
     gen = check_rng(rng)
     nominal = plant.global_model(sparse=False)
     uncertain = tuple(n for n, s in plant.submodels.items()
@@ -489,6 +519,14 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
     return PlantUncertainty(nominal.input_names, nominal.output_names, gains_a.mean(axis=0),
                             gains_a.std(axis=0, ddof=1) if len(gains) > 1 else np.zeros_like(gains_a[0]),
                             omega, np.asarray(responses), stable / max(draws, 1), draws, uncertain)
+
+
+def _delta_uncertainty(plant: Plant, n_omega: int) -> PlantUncertainty:
+    Ts = plant.Ts or 1.0
+    omega = np.logspace(-3, np.log10(np.pi / Ts), n_omega)
+    result = delta_method(plant, omega=omega)
+    return PlantUncertainty(result.inputs, result.outputs, result.dcgain, result.dcgain_std, omega,
+                            result.response[None], 1.0, 0, result.uncertain_units, "delta", result.response_std)
 
 
 # ----------------------------------------------------------------------------- reduction
