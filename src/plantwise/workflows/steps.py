@@ -446,7 +446,7 @@ class PlantUncertainty:
 
 # Above this many states of the plant-wide model, plant_uncertainty(method="auto") propagates to
 # first order through the sparse interconnection instead of drawing dense plant-wide models.
-MONTE_CARLO_STATES = 300
+MONTE_CARLO_STATES = 100
 
 
 def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator | int = 0,
