@@ -1,4 +1,5 @@
-"""Headless Chromium: a real report renders with every image and no console error; a broken one does not.
+"""Headless Chromium: a real report renders with every image and no console error; a broken one does not;
+tables sort and filter, plant-map boxes open.
 
 Skipped when Playwright or Chromium is missing, unless PLANTWISE_REQUIRE_BROWSER=1.
 """
@@ -11,8 +12,8 @@ from support.browser import PNG_SIGNATURE, require_browser
 
 from plantwise.errors import MissingDependencyError
 from plantwise.models import StateSpace
-from plantwise.report import Report, figures, render_check
-from plantwise.workflows import boiler_house
+from plantwise.report import Link, Report, figures, open_page, render_check
+from plantwise.workflows import boiler_house, network_spec, steam_network
 
 
 @pytest.fixture
@@ -68,3 +69,56 @@ def test_missing_chromium_is_a_missing_dependency_error(tmp_path, monkeypatch):
     monkeypatch.setenv("PLANTWISE_CHROMIUM", str(tmp_path / "no-such-chromium"))
     with pytest.raises(MissingDependencyError, match="PLANTWISE_CHROMIUM"):
         render_check(path)
+
+
+def _interactive_page(tmp_path):
+    plant = steam_network(network_spec(houses=3))
+    groups = {f"h{h}": [f"h{h}_boiler{b}" for b in (1, 2, 3)] for h in (1, 2, 3)}
+    report = Report("Interactive")
+    report.section("Plant")
+    report.plant_map(plant, groups=groups, unit_href={"main": "main.html"})
+    report.section("Units")
+    fits = {name: (7 * i) % 11 + 0.5 for i, name in enumerate(plant.submodels)}
+    report.table([{"unit": Link(n, f"{n}.html"), "fit": f, "note": None if i % 4 else "x"}
+                  for i, (n, f) in enumerate(fits.items())], interactive=True)
+    return report.write(tmp_path / "interactive.html"), fits
+
+
+def _column(page, col):
+    return page.eval_on_selector_all(
+        "table[data-pw-table] tbody tr:not([hidden])", f"rows => rows.map(r => r.cells[{col}].textContent)")
+
+
+def test_clicking_a_header_sorts_and_typing_filters_the_rows(browser, tmp_path):
+    path, fits = _interactive_page(tmp_path)
+    with open_page(path) as (page, errors):
+        header = page.locator("table[data-pw-table] th", has_text="fit")
+        header.click()
+        assert [float(v) for v in _column(page, 1)] == sorted(fits.values())
+        assert header.get_attribute("aria-sort") == "ascending"
+        header.click()
+        assert [float(v) for v in _column(page, 1)] == sorted(fits.values(), reverse=True)
+        page.locator("table[data-pw-table] th", has_text="note").click()
+        assert _column(page, 2)[-1] == ""  # empty cells last
+        page.fill(".pw-filter input", "h2 boiler")
+        assert sorted(_column(page, 0)) == ["h2_boiler1", "h2_boiler2", "h2_boiler3"]
+        assert page.text_content(".pw-filter output") == f"3 of {len(fits)} rows"
+        page.fill(".pw-filter input", "")
+        assert len(_column(page, 0)) == len(fits)
+        assert errors == []
+
+
+def test_clicking_a_house_opens_it_and_the_trail_leads_back(browser, tmp_path):
+    path, _ = _interactive_page(tmp_path)
+    with open_page(path) as (page, errors):
+        view = page.locator(".pw-view")
+        assert "h2_boiler1" not in view.inner_text()
+        page.click('.pw-view [data-open="L2"]')
+        assert all(u in view.inner_text() for u in ("h2_boiler1", "h2_header", "h2_pipe", "main"))
+        assert page.inner_text(".pw-crumbs").split() == ["steam", "network", "\u203a", "h2"]
+        page.click(".pw-crumbs button")
+        assert "h2_boiler1" not in view.inner_text()
+        page.focus('.pw-view [data-open="L3"]')
+        page.keyboard.press("Enter")
+        assert "h3_header" in view.inner_text()
+        assert errors == []

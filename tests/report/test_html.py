@@ -164,3 +164,43 @@ def test_figures_are_also_written_as_the_same_png_files(tmp_path):
     assert [p.name for p in paths] == ["01-order-evidence.png", "02-second.png"]
     embedded = [base64.b64decode(img["src"].split(",", 1)[1]) for img in page.of("img")]
     assert [p.read_bytes() for p in paths] == embedded
+
+
+def test_interactive_table_is_marked_for_the_script_and_still_a_plain_table():
+    from plantwise.report import Link
+
+    report = Report("t")
+    report.table([{"unit": Link("h1_boiler1", "units/h1_boiler1.html"), "fit": 97.5}], interactive=True)
+    text = report.to_html()
+    page = _parse(text)
+    assert {"data-pw-table": None} in page.of("table")
+    assert '<td><a href="units/h1_boiler1.html">h1_boiler1</a></td>' in text
+    assert text.count("<script>") == 1 and "table[data-pw-table]" in text
+    assert "http" not in text.lower().replace("http-equiv", "")
+
+
+def test_links_must_stay_inside_the_report():
+    from plantwise.report import Link
+
+    for href in ("https://example.org/x.html", "//cdn/x.js", "javascript:alert(1)", "file:///etc/passwd"):
+        with pytest.raises(DataError, match="relative URL"):
+            Link("x", href)
+    report = Report("t")
+    report.links([Link("back", "../report.html")])
+    assert '<p class="links"><a href="../report.html">back</a></p>' in report.to_html()
+
+
+def test_svg_chart_is_inline_and_checked():
+    from plantwise.report import line_chart
+
+    report = Report("t")
+    report.chart(line_chart({"m": ([1.0, 10.0, 100.0], [1.0, 0.5, 0.01])}, xlog=True, ylog=True, marker=10.0),
+                 caption="c")
+    text = report.to_html()
+    assert '<figure class="chart"><svg' in text and "<polyline" in text and "<img" not in text
+    with pytest.raises(DataError, match="svg"):
+        report.chart("<img>")
+    with pytest.raises(DataError, match="two finite points"):
+        line_chart({"m": ([1.0, 2.0], [1.0, -1.0])}, ylog=True)
+    with pytest.raises(DataError, match="equal lengths"):
+        line_chart({"m": ([1.0, 2.0], [1.0])})

@@ -1,13 +1,15 @@
-"""Reports of a plant-wide run: figures, one self-contained HTML page, and a browser check.
+"""Reports of a plant-wide run: figures, self-contained HTML pages, and a browser check.
 
 :mod:`~plantwise.report.figures` draws the plant, frequency and step
 responses, reductions, validation and alarms as matplotlib figures (the
-``plot`` extra); :class:`Report` collects sections, tables and figures into
-one HTML file with nothing outside it; :func:`render_check` opens that file
-in headless Chromium to confirm it renders (Playwright, the ``test`` extra).
+``plot`` extra); :class:`Report` collects sections, tables (sortable and
+filterable on request), figures, inline SVG charts (:func:`line_chart`) and
+the opening plant map (:func:`plant_map`) into one HTML file with nothing
+from outside; :func:`render_check` opens that file in headless Chromium to
+confirm it renders (Playwright, the ``test`` extra).
 """
 
-from plantwise.report.browser import BrowserCheck, find_chromium, render_check
+from plantwise.report.browser import BrowserCheck, find_chromium, open_page, render_check
 from plantwise.report.figures import (
     alarm_timeline,
     bode,
@@ -17,13 +19,20 @@ from plantwise.report.figures import (
     step_responses,
     validation,
 )
-from plantwise.report.html import Report
+from plantwise.report.html import Link, Report
+from plantwise.report.plant_map import plant_map, unit_paths
+from plantwise.report.svgchart import line_chart
 
 __all__ = [
     "Report",
+    "Link",
+    "plant_map",
+    "unit_paths",
+    "line_chart",
     "BrowserCheck",
     "render_check",
     "find_chromium",
+    "open_page",
     "plant_diagram",
     "bode",
     "step_responses",

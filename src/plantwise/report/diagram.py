@@ -21,11 +21,23 @@ from plantwise.report.canvas import figure as _figure
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["plant_diagram"]
+__all__ = ["plant_diagram", "signal_edges"]
 
 
-def _edges(plant: Plant) -> list[tuple[str, str]]:
-    """Distinct (source node, target node) pairs; nodes are 'in:w', 'unit:name', 'out:z'."""
+def signal_edges(plant: Plant) -> list[tuple[str, str, str, str]]:
+    """Every connection of a plant as (source node, target node, source signal, target signal).
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    list of tuple of str
+        One entry per pair of connected signals (patterns resolved), nodes
+        named ``in:w`` (external input), ``unit:name`` and ``out:z`` (plant
+        output), signals as in the plant (``unit.signal``, ``w``, ``z``).
+    """
     sources = plant.sources()
     known = set(sources)
     cache: dict[str, list[str]] = {}
@@ -33,11 +45,16 @@ def _edges(plant: Plant) -> list[tuple[str, str]]:
     def node(signal: str) -> str:
         return f"unit:{signal.split('.', 1)[0]}" if "." in signal else f"in:{signal}"
 
-    pairs: list[tuple[str, str]] = []
+    found: list[tuple[str, str, str, str]] = []
     for target, terms in [*plant.connections.items(), *((f"out:{z}", t) for z, t in plant.outputs.items())]:
         dst = target if target.startswith("out:") else f"unit:{target.split('.', 1)[0]}"
-        pairs += [(node(src), dst) for src in resolve(terms, sources, known, cache)]
-    return list(dict.fromkeys(pairs))
+        found += [(node(src), dst, src, target.removeprefix("out:")) for src in resolve(terms, sources, known, cache)]
+    return found
+
+
+def _edges(plant: Plant) -> list[tuple[str, str]]:
+    """Distinct (source node, target node) pairs; nodes are 'in:w', 'unit:name', 'out:z'."""
+    return list(dict.fromkeys((a, b) for a, b, _, _ in signal_edges(plant)))
 
 
 def _acyclic_order(nodes: list[str], edges: list[tuple[str, str]]) -> list[str]:

@@ -32,6 +32,7 @@ __all__ = [
     "reduced_vs_full",
     "validation",
     "alarm_timeline",
+    "frequency_grid",
 ]
 
 Model = LTIModel
@@ -59,21 +60,34 @@ def _union(groups: Sequence[Sequence[str]]) -> list[str]:
     return list(dict.fromkeys(name for names in groups for name in names))
 
 
-def _frequency_grid(models: Sequence[Model]) -> np.ndarray:
-    """Three decades below the lowest Nyquist frequency, or around the poles in continuous time."""
+def frequency_grid(models: Sequence[Model], points: int = _N_FREQUENCIES) -> np.ndarray:
+    """Frequencies (rad/s) to draw models on: three decades below the lowest Nyquist frequency.
+
+    Parameters
+    ----------
+    models : sequence of LTIModel
+    points : int
+        Number of log-spaced frequencies.
+
+    Returns
+    -------
+    ndarray
+        Up to pi / Ts for the smallest Ts among the discrete models; with
+        continuous models only, a decade beyond their slowest and fastest poles.
+    """
     nyquist = [np.pi / m.Ts for m in models if m.Ts is not None]
     if nyquist:
         top = min(nyquist)
-        return np.logspace(np.log10(top) - 3, np.log10(top), _N_FREQUENCIES)
+        return np.logspace(np.log10(top) - 3, np.log10(top), points)
     radii = np.concatenate([np.abs(m.poles()) for m in models])
     radii = radii[radii > 1e-12]
     low, high = (radii.min() / 10, radii.max() * 10) if radii.size else (1e-2, 1e2)
-    return np.logspace(np.log10(low), np.log10(high), _N_FREQUENCIES)
+    return np.logspace(np.log10(low), np.log10(high), points)
 
 
 def _check_omega(omega: Any, models: Sequence[Model]) -> np.ndarray:
     if omega is None:
-        return _frequency_grid(models)
+        return frequency_grid(models)
     w = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
     if w.size < 2 or not np.all(np.isfinite(w)) or np.any(w <= 0):
         raise DataError("omega must hold at least two finite frequencies > 0 in rad/s.")

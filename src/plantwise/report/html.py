@@ -1,8 +1,12 @@
-"""A self-contained HTML report page: sections, text, tables and figures in one file.
+"""A self-contained HTML report page: sections, text, tables, figures and an opening plant map in one file.
 
-The page has inline CSS, figures as ``data:image/png;base64`` URIs and no
-reference to anything outside the file (no scripts, fonts or style sheets
-from a network), so it can be mailed, archived or opened offline as it is.
+The page has inline CSS, figures as ``data:image/png;base64`` URIs or inline
+SVG, and no reference to anything on a network (no scripts, fonts or style
+sheets from outside), so it can be mailed, archived or opened offline as it
+is. Interactive tables and the plant map bring one small inline script
+(:mod:`plantwise.report.scripts`); without JavaScript the page stays readable.
+Links to other pages (:class:`Link`) are relative, e.g. per-unit pages in a
+folder beside the report.
 """
 
 from __future__ import annotations
@@ -15,14 +19,20 @@ import os
 import re
 import sys
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from plantwise import __version__
 from plantwise._files import atomic_write
 from plantwise.errors import DataError
+from plantwise.report import scripts
+from plantwise.report.plant_map import plant_map
 
-__all__ = ["Report"]
+if TYPE_CHECKING:
+    from plantwise.plant import Plant
+
+__all__ = ["Report", "Link"]
 
 _DPI = 110
 
@@ -39,6 +49,8 @@ section { margin: 2rem 0; }
 h2 { border-bottom: 2px solid #2b4c7e; padding-bottom: 0.2rem; }
 figure { margin: 1rem 0; background: white; border: 1px solid #e1e6ec; padding: 0.6rem; }
 figure img { max-width: 100%; height: auto; display: block; margin: 0 auto; }
+figure.chart svg { max-width: 100%; height: auto; display: block; margin: 0 auto; }
+.links { font-size: 0.9rem; }
 figcaption { font-size: 0.9rem; color: #3b4a5c; margin-top: 0.4rem; }
 table { border-collapse: collapse; margin: 1rem 0; font-size: 0.9rem; background: white; }
 caption { text-align: left; font-weight: 600; padding-bottom: 0.3rem; }
@@ -48,6 +60,38 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 pre { background: #f1f3f6; border: 1px solid #e1e6ec; padding: 0.7rem; overflow-x: auto; font-size: 0.85rem; }
 footer { color: #7a8796; font-size: 0.8rem; padding-bottom: 2rem; }
 """
+
+
+_SCHEME = re.compile(r"^([a-z][a-z0-9+.-]*:|//)", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class Link:
+    """A table cell or a line of text that links to another file of the report (a relative URL).
+
+    Parameters
+    ----------
+    text : str
+        What the reader sees (escaped).
+    href : str
+        A relative URL such as ``units/h1_boiler1.html`` or ``#s2-plant``.
+
+    Raises
+    ------
+    DataError
+        ``href`` has a scheme or starts with ``//``: the report would depend on something outside it.
+    """
+
+    text: str
+    href: str
+
+    def __post_init__(self) -> None:
+        if _SCHEME.match(str(self.href)):
+            raise DataError(f"link {self.href!r} leaves the report; give a relative URL (e.g. units/name.html).")
+
+    def html(self) -> str:
+        """The ``<a>`` element."""
+        return f'<a href="{html.escape(str(self.href))}">{html.escape(str(self.text))}</a>'
 
 
 def _paragraphs(text: str) -> str:
@@ -62,6 +106,8 @@ def _slug(title: str) -> str:
 def _cell(value: Any, float_format: str) -> str:
     if value is None:
         return "<td></td>"
+    if isinstance(value, Link):
+        return f"<td>{value.html()}</td>"
     if isinstance(value, numbers.Integral) and not isinstance(value, bool):
         return f'<td class="num">{int(value)}</td>'
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
@@ -103,6 +149,7 @@ class Report:
         self._preamble: list[str] = []
         self._sections: list[tuple[str, str, list[str]]] = []
         self._images: list[tuple[str, bytes]] = []
+        self._scripted = False
 
     def _body(self) -> list[str]:
         return self._sections[-1][2] if self._sections else self._preamble
@@ -148,8 +195,9 @@ class Report:
         columns: Sequence[str] | None = None,
         caption: str | None = None,
         float_format: str = "{:.4g}",
+        interactive: bool = False,
     ) -> None:
-        """Append a table with one row per mapping.
+        """Append a table with one row per mapping; ``interactive`` makes it sortable and filterable.
 
         Parameters
         ----------
@@ -161,7 +209,12 @@ class Report:
             Table caption.
         float_format : str
             ``str.format`` pattern for real numbers; integers print in full,
-            anything else as escaped ``str(value)``.
+            a :class:`Link` as a link, anything else as escaped ``str(value)``.
+        interactive : bool
+            Sort by clicking a column header (again: descending; numbers as
+            numbers, empty cells last) and filter rows with a text box (every
+            word must occur in the row). Long tables scroll inside a frame with
+            the header kept in view. Without JavaScript the table is as usual.
 
         Raises
         ------
@@ -181,7 +234,58 @@ class Report:
             "<tr>" + "".join(_cell(row.get(c), float_format) for c in cols) + "</tr>" for row in rows
         )
         cap = "" if caption is None else f"<caption>{html.escape(str(caption))}</caption>"
-        self._body().append(f"<table>{cap}<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody></table>")
+        table = f"<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody></table>"
+        if interactive:
+            self._scripted = True
+            self._body().append(f'<div class="pw-scroll"><table data-pw-table>{cap}{table}</div>')
+        else:
+            self._body().append(f"<table>{cap}{table}")
+
+    def links(self, links: Sequence[Link]) -> None:
+        """Append a line of links to other files of the report (e.g. back to the main page).
+
+        Parameters
+        ----------
+        links : sequence of Link
+        """
+        items = list(links)
+        if not all(isinstance(link, Link) for link in items):
+            raise DataError("links needs a sequence of plantwise.report.Link.")
+        self._body().append('<p class="links">' + " \u00b7 ".join(link.html() for link in items) + "</p>")
+
+    def chart(self, svg: str, caption: str | None = None) -> None:
+        """Append an inline SVG chart made by :mod:`plantwise.report.svgchart` (small, crisp, no PNG).
+
+        Parameters
+        ----------
+        svg : str
+            The ``<svg>`` element, as :func:`plantwise.report.svgchart.line_chart` returns it.
+        caption : str, optional
+            Caption under the chart.
+
+        Raises
+        ------
+        DataError
+            ``svg`` is not an ``<svg>`` element.
+        """
+        if not str(svg).lstrip().startswith("<svg"):
+            raise DataError("chart needs an <svg> element (plantwise.report.svgchart.line_chart).")
+        cap = "" if caption is None else f"<figcaption>{html.escape(str(caption))}</figcaption>"
+        self._body().append(f'<figure class="chart">{svg}{cap}</figure>')
+
+    def plant_map(
+        self,
+        plant: Plant,
+        groups: Mapping[str, Sequence[str]] | None = None,
+        separator: str | None = "_",
+        unit_href: Mapping[str, str] | None = None,
+    ) -> None:
+        """Append the plant as an opening diagram: groups are boxes that open when clicked.
+
+        Parameters are those of :func:`plantwise.report.plant_map.plant_map`.
+        """
+        self._scripted = True
+        self._body().append(plant_map(plant, groups=groups, separator=separator, unit_href=unit_href))
 
     def figure(self, fig: Any, caption: str | None = None, alt: str | None = None) -> None:
         """Append a matplotlib figure as an embedded PNG, then close it.
@@ -219,7 +323,8 @@ class Report:
         Returns
         -------
         str
-            One page with styles and images inline (PNG data URIs).
+            One page with styles, images (PNG data URIs, SVG) and, for
+            interactive tables and the plant map, its script inline.
         """
         toc = "\n".join(f'<li><a href="#{a}">{html.escape(t)}</a></li>' for a, t, _ in self._sections)
         sections = "\n".join(
@@ -231,10 +336,13 @@ class Report:
         return (
             "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-            f"<title>{html.escape(self.title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
+            f"<title>{html.escape(self.title)}</title>\n<style>{_CSS}{scripts.CSS if self._scripted else ''}</style>\n"
+            "</head>\n<body>\n"
             f"<header>\n<h1>{html.escape(self.title)}</h1>\n{subtitle}\n</header>\n{nav}\n"
             "<main>\n" + "\n".join(self._preamble) + f"\n{sections}\n</main>\n"
-            f"<footer>Written by plantwise {__version__}.</footer>\n</body>\n</html>\n"
+            f"<footer>Written by plantwise {__version__}.</footer>\n"
+            + (f"<script>{scripts.SCRIPT}</script>\n" if self._scripted else "")
+            + "</body>\n</html>\n"
         )
 
     def write_figures(self, folder: str | os.PathLike[str]) -> list[Path]:

@@ -1,9 +1,23 @@
-"""The HTML report of a plant-wide run (one self-contained page, :class:`plantwise.report.Report`)."""
+"""The HTML report of a plant-wide run: one self-contained main page and a small page per unit beside it.
+
+The main page (``report.html``) holds what concerns the plant: headline
+figures, the opening plant map (:func:`plantwise.report.plant_map.plant_map`),
+one sortable, filterable row per unit, and figures of a bounded number of
+units, groups and configurations. Everything of one unit (parameters with
+their standard deviations, fits per output, frequency responses of each
+experiment's estimate and of the merged model, order evidence, connections,
+settings) is on its own page ``units/<unit>.html``, opened from the table or
+the map. So the main page grows by a table row and a few diagram boxes per
+unit: :data:`MAX_REPORT_BYTES` bounds it at 1,000 units.
+"""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import platform
+import re
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -12,15 +26,25 @@ import numpy as np
 
 from plantwise.identify import ESTIMATORS
 from plantwise.models.polynomial import PolynomialModel
-from plantwise.report import Report, figures
+from plantwise.report import Link, Report, figures
+from plantwise.report.diagram import signal_edges
+from plantwise.report.plant_map import unit_paths
+from plantwise.report.svgchart import line_chart
 
 if TYPE_CHECKING:
     from plantwise.workflows.run import RunResult
 
-__all__ = ["write_report", "MAX_UNIT_FIGURES"]
+__all__ = ["write_report", "MAX_UNIT_FIGURES", "MAX_KINDS", "MAX_REPORT_BYTES", "UNITS_DIR"]
 
-# Bode/step figures per unit kind: a plant of 50 units gets a readable report, the tables list every unit.
+# Bode/step figures per unit kind, for at most MAX_KINDS kinds; reduction figures for at most
+# MAX_UNIT_FIGURES groups and configurations. The tables list every unit, group and configuration.
 MAX_UNIT_FIGURES = 6
+MAX_KINDS = 6
+MAX_REPORT_BYTES = 5_000_000
+"""The main page of a 1,000-unit run stays below this many bytes (tests/report/test_large_report.py)."""
+UNITS_DIR = "units"
+"""Folder beside the main page with one page per unit."""
+_BODE_POINTS = 120
 _PACKAGES = ("plantwise", "numpy", "scipy", "matplotlib", "pandas", "cvxpy", "dask")
 
 
@@ -37,46 +61,90 @@ def _parameter_rows(name: str, model: PolynomialModel) -> list[dict[str, Any]]:
             for p, v, s in zip(model.parameter_names, model.parameters, std)]
 
 
-def _summary(report: Report, run: RunResult) -> None:
+@dataclass(frozen=True)
+class UnitPages:
+    """Where each unit sits in the plant's hierarchy and where its page is.
+
+    Attributes
+    ----------
+    paths : dict of str to tuple of str
+        Unit -> the boxes of the plant map holding it (:func:`plantwise.report.plant_map.unit_paths`).
+    href : dict of str to str
+        Unit -> its page, relative to the main page (``units/<file>.html``).
+    separator : str or None
+        The name separator the boxes come from.
+    """
+
+    paths: dict[str, tuple[str, ...]]
+    href: dict[str, str]
+    separator: str | None
+
+
+def _file_names(names: list[str]) -> dict[str, str]:
+    """A file name per unit: the name where it is safe, else made safe and told apart by a hash.
+
+    Names that differ only in case get the hash too, for case-insensitive file systems.
+    """
+    folded: dict[str, int] = {}
+    for name in names:
+        folded[name.lower()] = folded.get(name.lower(), 0) + 1
+    out = {}
+    for name in names:
+        safe = re.sub(r"[^A-Za-z0-9_.-]", "-", name)[:80].lstrip(".") or "unit"
+        if safe != name or folded[name.lower()] > 1:
+            safe += "-" + hashlib.sha1(name.encode("utf-8")).hexdigest()[:8]
+        out[name] = f"{safe}.html"
+    return out
+
+
+def _alarms(run: RunResult) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for a in (run.monitoring.result.alarms if run.monitoring is not None else []):
+        counts[a.group] = counts.get(a.group, 0) + 1
+    return counts
+
+
+def _unit_row(u: Any) -> dict[str, Any]:
+    return {"method": u.settings.method, "experiments": len(u.individual), "states": u.n_states,
+            "simulation fit %": next(iter(u.fit.values()), np.nan),
+            "one-step fit %": next(iter(u.fit_one_step.values()), np.nan),
+            "merge p-value": None if u.consistency is None else u.consistency["p_value"],
+            "innovation std": None if u.noise is None else float(np.sqrt(u.noise[1][0, 0])),
+            "store version": u.store_version, "reused": u.reused}
+
+
+def _summary(report: Report, run: RunResult, pages: UnitPages) -> None:
     s = run.summary()
     report.section("Summary", f"Plant description {run.plant_file.name}; estimation experiments "
                               f"{', '.join(run.experiments)}.")
     report.table([{"figure": k, "value": v if not isinstance(v, list) else ", ".join(v)}
                   for k, v in s.items() if k != "report"], caption="Headline figures")
-    report.preformatted(run.table())
 
 
-def _structure(report: Report, run: RunResult) -> None:
-    report.section("Plant", "Submodels (boxes) and their connections (arrows); the groups of parallel units "
-                            "that are reduced are framed.")
-    report.figure(figures.plant_diagram(run.identified, groups=run.settings.reduction.groups or None),
-                  caption=f"{run.identified.name}: {len(run.plant.submodels)} submodels",
-                  alt="plant diagram")
+def _structure(report: Report, run: RunResult, pages: UnitPages) -> None:
+    report.section("Plant", "Houses and groups are boxes: click one to open it, and the trail above the diagram to "
+                            "go back up. Units link to their own pages; dashed boxes are neighbours outside the level "
+                            "shown; arrows are thicker the more signals they carry (hover for their names), orange "
+                            "ones run backwards (feedback).")
+    report.plant_map(run.identified, groups=run.settings.reduction.groups or None, separator=pages.separator,
+                     unit_href=pages.href)
 
 
-def _identification(report: Report, run: RunResult) -> None:
-    report.section("Identification", "Each unit is identified from the signals at its boundary in every "
-                                     "estimation experiment; ARX estimates of several experiments are merged "
-                                     "(seed Sec. 2.2), subspace and P4SID estimates use all experiments at once.")
-    rows = []
-    for name, u in run.units.items():
-        rows.append({"unit": name, "method": u.settings.method, "experiments": len(u.individual),
-                     "states": u.n_states, "simulation fit %": next(iter(u.fit.values()), np.nan),
-                     "one-step fit %": next(iter(u.fit_one_step.values()), np.nan),
-                     "merge p-value": None if u.consistency is None else u.consistency["p_value"],
-                     "innovation std": None if u.noise is None else float(np.sqrt(u.noise[1][0, 0])),
-                     "store version": u.store_version, "reused": u.reused})
-    report.table(rows, caption="Submodels: method, experiments, states, simulation and one-step-ahead fit on the "
-                               "validation data's boundary signals")
-    params = [r for name, u in run.units.items() if isinstance(u.model, PolynomialModel)
-              for r in _parameter_rows(name, u.model)]
-    if params:
-        report.table(params, caption="Parameters of the polynomial models with their standard deviations")
+def _identification(report: Report, run: RunResult, pages: UnitPages) -> None:
+    report.section("Units", "Each unit is identified from the signals at its boundary in every estimation experiment; "
+                            "ARX estimates of several experiments are merged (seed Sec. 2.2), subspace and P4SID "
+                            "estimates use all experiments at once. Click a column header to sort, type to filter; "
+                            "each unit's page has its parameters, frequency responses, order evidence and settings.")
+    alarms = _alarms(run)
+    report.table([{"unit": Link(name, pages.href[name]), "group": "/".join(pages.paths[name]), **_unit_row(u),
+                   "alarms": alarms.get(name, 0)} for name, u in run.units.items()],
+                 caption="Submodels: method, experiments, states, simulation and one-step-ahead fit on the "
+                         "validation data's boundary signals", interactive=True)
     kinds: dict[tuple[str, tuple[str, ...], tuple[str, ...]], list[str]] = {}
     for name, u in run.units.items():
         sub = run.plant[name]
         kinds.setdefault((u.settings.method, tuple(sub.inputs), tuple(sub.outputs)), []).append(name)
-    for (method, inputs, outputs), names in kinds.items():
+    for (method, inputs, outputs), names in list(kinds.items())[:MAX_KINDS]:
         shown = names[:MAX_UNIT_FIGURES]
         models = {n: run.units[n].model for n in shown}
         what = f"{method} units ({', '.join(inputs)} -> {', '.join(outputs)})"
@@ -85,11 +153,9 @@ def _identification(report: Report, run: RunResult) -> None:
                       alt=f"Bode plots of the {what}")
         report.figure(figures.step_responses(models), caption=f"Step responses of the {what}",
                       alt=f"step responses of the {what}")
-    for name, u in run.units.items():
-        if u.singular_values is not None:
-            report.figure(figures.singular_values(u.singular_values, order=u.n_states, title=name),
-                          caption=f"{name}: subspace singular values, order {u.n_states} chosen",
-                          alt=f"singular values of {name}")
+    if len(kinds) > MAX_KINDS:
+        report.paragraph(f"Figures for the first {MAX_KINDS} of {len(kinds)} kinds of unit; every unit's page has "
+                         "its own frequency responses.")
     # merges proper (ARX, with a consistency test) first, then pooled subspace/P4SID estimates
     merged = sorted((n for n, u in run.units.items() if len(u.individual) > 1),
                     key=lambda n: run.units[n].consistency is None)[:MAX_UNIT_FIGURES // 2]
@@ -102,7 +168,7 @@ def _identification(report: Report, run: RunResult) -> None:
                           caption=f"{name}: per-experiment estimates and the combined model", alt=f"merge of {name}")
 
 
-def _uncertainty(report: Report, run: RunResult) -> None:
+def _uncertainty(report: Report, run: RunResult, pages: UnitPages) -> None:
     unc = run.uncertainty
     if unc is None:
         return
@@ -118,7 +184,7 @@ def _uncertainty(report: Report, run: RunResult) -> None:
     report.table(rows[:40], caption="Largest plant-wide DC gains (Monte Carlo mean and standard deviation)")
 
 
-def _reduction(report: Report, run: RunResult) -> None:
+def _reduction(report: Report, run: RunResult, pages: UnitPages) -> None:
     if not run.reductions:
         return
     report.section("Reduction of the parallel units",
@@ -127,31 +193,32 @@ def _reduction(report: Report, run: RunResult) -> None:
     report.table([{"group": r.group, "units on": ", ".join(r.units_on), "group states": r.states_group,
                    "order": r.order, "states full": r.states_full, "states reduced": r.states_reduced,
                    "Hinf error": r.hinf_error, "relative": r.relative_error, "stable": r.stable}
-                  for r in run.reductions], caption="Every configuration of every group")
-    for group in run.settings.reduction.groups:
+                  for r in run.reductions], caption="Every configuration of every group", interactive=True)
+    for group in list(run.settings.reduction.groups)[:MAX_UNIT_FIGURES]:
         configs = [r for r in run.reductions if r.group == group]
         full = configs[0]
         report.figure(figures.reduced_vs_full(full.full, {f"{group} all on, order {full.order}": full.reduced}),
                       caption=f"{group}: full and reduced plant, all units on", alt=f"reduction of {group}")
     first = next(iter(run.settings.reduction.groups))
-    for r in [r for r in run.reductions if r.group == first][1:]:
+    for r in [r for r in run.reductions if r.group == first][1:MAX_UNIT_FIGURES + 1]:
         report.figure(figures.reduced_vs_full(r.full, {f"on: {', '.join(r.units_on)}": r.reduced}),
                       caption=f"{first}: configuration with {', '.join(r.units_on)} on",
                       alt=f"reduction of {first} with {', '.join(r.units_on)}")
 
 
-def _validation(report: Report, run: RunResult) -> None:
+def _validation(report: Report, run: RunResult, pages: UnitPages) -> None:
     v = run.validation
     if v is None:
         return
     report.section("Validation", f"The identified plant simulated from the external inputs of {v.name!r} "
                                  f"(held out); median fit {v.median_fit:.2f} %.")
-    report.table([{"output": k, "fit %": f} for k, f in v.fit.items()], caption="Fit per plant output (NRMSE)")
+    report.table([{"output": k, "fit %": f} for k, f in v.fit.items()], caption="Fit per plant output (NRMSE)",
+                 interactive=True)
     report.figure(figures.validation(v.time, v.measured, v.simulated, fits=v.fit), caption="Measured and simulated",
                   alt="validation")
 
 
-def _monitoring(report: Report, run: RunResult) -> None:
+def _monitoring(report: Report, run: RunResult, pages: UnitPages) -> None:
     m = run.monitoring
     if m is None:
         return
@@ -164,12 +231,10 @@ def _monitoring(report: Report, run: RunResult) -> None:
                   for d in m.result.diagnoses[:30]], caption="Diagnoses (first 30)")
 
 
-def _provenance(report: Report, run: RunResult) -> None:
+def _provenance(report: Report, run: RunResult, pages: UnitPages) -> None:
     report.section("Provenance", "Where every number on this page comes from.")
     report.table([{"experiment": n, "samples": d.n_samples, "fingerprint": d.fingerprint()[:16]}
                   for n, d in run.experiments.items()], caption="Estimation data")
-    report.table([{"unit": n, "method": u.settings.method, "settings": json.dumps(u.settings.options),
-                   "store version": u.store_version} for n, u in run.units.items()], caption="Settings per unit")
     used = sorted({u.settings.estimator for u in run.units.values()})
     report.table([{"estimator": name, "structure": ESTIMATORS[name].structure,
                    "options": ", ".join(f"{o.name}={o.default!r}" for o in ESTIMATORS[name].options.values()
@@ -182,16 +247,119 @@ def _provenance(report: Report, run: RunResult) -> None:
         report.paragraph(f"Models are stored in {run.store_url} (plantwise store ls --store ...).")
 
 
-def write_report(run: RunResult, path: str | Path, figures_dir: str | Path | None = None) -> Path:
-    """Write the run's report page to ``path`` (atomically) and return the path.
+def _connections(run: RunResult, pages: UnitPages) -> dict[str, list[dict[str, Any]]]:
+    """Per unit, one row per connected signal: its own signal, the other end, and a link when that is a unit."""
+    rows: dict[str, list[dict[str, Any]]] = {n: [] for n in run.units}
 
-    With ``figures_dir`` every figure of the page is also written there as a PNG file.
+    def other(node: str, signal: str) -> Any:
+        unit = node[5:] if node.startswith("unit:") else None
+        return Link(signal, Path(pages.href[unit]).name) if unit in pages.href else signal
+
+    for a, b, src, dst in signal_edges(run.identified):
+        if b[5:] in rows and b.startswith("unit:"):
+            rows[b[5:]].append({"signal": dst, "direction": "in from", "other end": other(a, src)})
+        if a[5:] in rows and a.startswith("unit:"):
+            rows[a[5:]].append({"signal": src, "direction": "out to", "other end": other(b, dst)})
+    return rows
+
+
+def _frequency_charts(page: Report, name: str, u: Any) -> None:
+    models = {f"{name} (plant model)": u.model}
+    if len(u.individual) > 1:
+        models.update({f"@ {e}": m for e, m in u.individual.items()})
+    w = figures.frequency_grid(list(models.values()), _BODE_POINTS)
+    responses = {label: (m, m.freqresp(w).response) for label, m in models.items()}
+    for j, inp in enumerate(u.model.input_names):
+        for i, out in enumerate(u.model.output_names):
+            series = {label: (w, np.abs(r[:, m.output_names.index(out), m.input_names.index(inp)]))
+                      for label, (m, r) in responses.items() if inp in m.input_names and out in m.output_names}
+            page.chart(line_chart(series, title=f"{inp} \u2192 {out}", xlabel="\u03c9 [rad/s]", ylabel="|G|",
+                                  xlog=True, ylog=True), caption=f"Magnitude of the frequency response {inp} -> {out}")
+
+
+def _unit_page(run: RunResult, name: str, pages: UnitPages, connections: list[dict[str, Any]], alarms: int,
+               back: str) -> Report:
+    """The page of one unit: the figures of its table row and everything behind them."""
+    u = run.units[name]
+    where = "/".join(pages.paths[name]) or "top level"
+    page = Report(f"{name}", subtitle=f"unit of {run.identified.name} ({where})")
+    page.links([Link("back to the run report", back)])
+    page.section("Identification")
+    page.table([{"figure": k, "value": v} for k, v in {**_unit_row(u), "estimator": u.settings.estimator,
+                                                       "alarms": alarms}.items()], caption="The unit at a glance")
+    page.table([{"output": y, "simulation fit %": u.fit.get(y), "one-step fit %": u.fit_one_step.get(y)}
+                for y in u.model.output_names], caption="Fit per output on the validation data's boundary signals")
+    if u.consistency is not None:
+        page.table([u.consistency], caption="Merging: chi-square test of the experiments' consistency")
+    page.section("Connections")
+    page.table(connections, caption="Signals at the unit's boundary and the other end of each", interactive=True)
+    page.section("Frequency response", "The plant model and, when several experiments were combined, "
+                                       "each experiment's own estimate.")
+    _frequency_charts(page, name, u)
+    if u.singular_values is not None:
+        sv = np.asarray(u.singular_values, dtype=float)
+        page.section("Order")
+        page.chart(line_chart({"singular values": (np.arange(1, sv.size + 1), sv)}, title=name, xlabel="index",
+                              ylabel="singular value", ylog=True, marker=u.n_states + 0.5),
+                   caption=f"Subspace singular values; order {u.n_states} chosen (dashed line)")
+    if isinstance(u.model, PolynomialModel):
+        page.section("Parameters")
+        page.table(_parameter_rows(name, u.model), caption="Estimates with their standard deviations",
+                   interactive=True)
+    page.section("Settings")
+    page.preformatted(json.dumps({"method": u.settings.method, **u.settings.options}, indent=2))
+    return page
+
+
+def _write_unit_pages(run: RunResult, folder: Path, pages: UnitPages, back: str) -> None:
+    """One page per unit into ``folder``; pages of units no longer in the run are removed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    connections = _connections(run, pages)
+    alarms = _alarms(run)
+    written = set()
+    for name in run.units:
+        path = folder / Path(pages.href[name]).name
+        _unit_page(run, name, pages, connections[name], alarms.get(name, 0), back).write(path)
+        written.add(path.name)
+    for stale in folder.glob("*.html"):
+        if stale.name not in written:
+            stale.unlink()
+
+
+def write_report(run: RunResult, path: str | Path, figures_dir: str | Path | None = None,
+                 separator: str | None = "_") -> Path:
+    """Write the run's report: the main page at ``path`` (atomically) and a page per unit beside it.
+
+    Parameters
+    ----------
+    run : RunResult
+        What the run produced.
+    path : str or Path
+        The main page; its folder must exist. The unit pages go into
+        :data:`UNITS_DIR` beside it (pages of units no longer in the run are removed).
+    figures_dir : str or Path, optional
+        Also write every figure of the main page there as a PNG file.
+    separator : str or None
+        Units in no reduction group are boxed in the plant map by the part of
+        their name before it (``h3_boiler2`` in ``h3``); None: only groups
+        (:func:`plantwise.report.plant_map.unit_paths`).
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
+    target = Path(path)
+    files = _file_names(list(run.units))
+    pages = UnitPages(unit_paths(list(run.plant.submodels), run.settings.reduction.groups or None, separator),
+                      {n: f"{UNITS_DIR}/{f}" for n, f in files.items()}, separator)
     report = Report(f"plantwise run: {run.identified.name}", subtitle=str(run.plant_file))
     for part in (_summary, _structure, _identification, _uncertainty, _reduction, _validation, _monitoring,
                  _provenance):
-        part(report, run)
-    written = report.write(path)
+        part(report, run, pages)
+    if target.parent.is_dir():
+        _write_unit_pages(run, target.parent / UNITS_DIR, pages, f"../{target.name}")
+    written = report.write(target)
     if figures_dir is not None:
         report.write_figures(figures_dir)
     return written
