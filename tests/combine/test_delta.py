@@ -11,15 +11,9 @@ from plantwise.models import ARMAX, ARX, OE, PolynomialModel, StateSpace
 from plantwise.plant import Plant
 from plantwise.workflows.boiler_house import boiler_house
 from plantwise.workflows.steam_network import network_spec, steam_network
+from support.small_plants import uncertain_arx as _arx
 
 OMEGA = np.array([0.02, 0.3, 1.1, 2.9])
-
-
-def _arx(a, b, nk=1, std=0.1, inputs=("u",)):
-    b = [b] if np.ndim(b[0]) == 0 else b
-    d = len(a) - 1 + sum(len(x) for x in b)
-    return ARX(a=a, b=b, nk=nk, Ts=1.0, covariance=np.eye(d) * std**2, noise_variance=1.0,
-               input_names=list(inputs), output_names=["y"])
 
 
 def _five(scale=1.0):

@@ -9,16 +9,10 @@ from plantwise.combine import convolve_pair, monte_carlo, propagate
 from plantwise.errors import AlgebraicLoopError, ModelError, NumericalError
 from plantwise.models import ARX, FIR, UncertainTransferFunction
 from plantwise.plant import Plant
+from support.small_plants import uncertain_arx as _arx
 
 Z_LIMIT = 4.0
 OMEGA = np.linspace(0.05, 3.0, 7)
-
-
-def _arx(a, b, nk=1, std=0.1, inputs=("u",)):
-    b = [b] if np.ndim(b[0]) == 0 else b
-    d = len(a) - 1 + sum(len(x) for x in b)
-    return ARX(a=a, b=b, nk=nk, Ts=1.0, covariance=np.eye(d) * std**2, noise_variance=1.0,
-               input_names=list(inputs), output_names=["y"])
 
 
 def _five(cross=0.015):
