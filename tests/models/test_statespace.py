@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -448,6 +449,14 @@ def test_stability_margin_is_distance_from_the_boundary():
         g.is_stable(margin=1.0)
 
 
+def _control_zeros(ct, g):
+    """python-control's zeros by its own SciPy QZ path: with slycot 0.7.1 installed (the test extra,
+    as the H-inf reference), python-control 0.10.2 calls AB08ND with an ldwork that slycot rejects
+    when there are more inputs than states (SlycotParameterError: ldwork), a peer incompatibility."""
+    with mock.patch.dict(sys.modules, {"slycot": None}):
+        return ct.zeros(g.to_control())
+
+
 def _well_conditioned_d(rng, m):
     U, _ = np.linalg.qr(rng.standard_normal((m, m)))
     V, _ = np.linalg.qr(rng.standard_normal((m, m)))
@@ -462,7 +471,7 @@ def test_zeros_of_square_models_match_control_and_the_inverse_system(ct, g, seed
     z = g.zeros()
     A_inverse = g.A - g.B @ np.linalg.solve(D, g.C)
     assert_same_roots(z, np.linalg.eigvals(A_inverse))
-    z_control = ct.zeros(g.to_control())
+    z_control = _control_zeros(ct, g)
     assert_same_roots(z, z_control[np.abs(z_control) < 1e8])
 
 
@@ -473,7 +482,7 @@ def test_zeros_without_feedthrough_match_controls_finite_zeros(ct, g):
     z = g.zeros()
     # python-control's slycot-free fallback keeps near-infinite pencil
     # eigenvalues (~1e16) as zeros; only its finite ones are comparable.
-    z_control = ct.zeros(g.to_control())
+    z_control = _control_zeros(ct, g)
     assert_same_roots(z, z_control[np.abs(z_control) < 1e8], rtol=1e-7)
     if g.n_inputs == 1:
         cb = (g.C @ g.B).item()
