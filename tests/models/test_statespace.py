@@ -450,9 +450,11 @@ def test_stability_margin_is_distance_from_the_boundary():
 
 
 def _control_zeros(ct, g):
-    """python-control's zeros by its own SciPy QZ path: with slycot 0.7.1 installed (the test extra,
-    as the H-inf reference), python-control 0.10.2 calls AB08ND with an ldwork that slycot rejects
-    when there are more inputs than states (SlycotParameterError: ldwork), a peer incompatibility."""
+    """python-control's zeros; through its own SciPy QZ path when there are more inputs than states:
+    with slycot 0.7.1 installed (the test extra, as the H-inf reference), python-control 0.10.2
+    calls AB08ND with an ldwork that slycot rejects then (SlycotParameterError: ldwork)."""
+    if g.n_inputs <= g.n_states:
+        return ct.zeros(g.to_control())
     with mock.patch.dict(sys.modules, {"slycot": None}):
         return ct.zeros(g.to_control())
 
