@@ -209,3 +209,13 @@ def test_bad_options_raise():
         hinf_norm([[0.5]], [[1.0]], [[1.0]], [[0.0]], discrete=True, Ts=-1.0)
     with pytest.raises(ModelError, match="n_points"):
         hinf_norm_grid(*system, discrete=False, n_points=1)
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_a_frequency_hint_changes_the_steps_not_the_norm(discrete):
+    rng = np.random.default_rng(7)
+    A, B, C, D = random_stable(rng, 30, 4, 3, discrete=discrete)
+    norm, peak = hinf_norm(A, B, C, D, discrete=discrete)
+    for hint in ([peak], [0.5 * peak + 0.01], [-1.0, np.inf, np.nan]):
+        hinted, _ = hinf_norm(A, B, C, D, discrete=discrete, frequencies=hint)
+        assert hinted == pytest.approx(norm, rel=1e-9)

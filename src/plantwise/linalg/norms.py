@@ -48,7 +48,8 @@ _FALLBACK_POINTS = 2000
 
 # ---------------------------------------------------------------------- public API
 def hinf_norm(
-    A: Any, B: Any, C: Any, D: Any, *, discrete: bool, Ts: float | None = None, tol: float = 1e-10
+    A: Any, B: Any, C: Any, D: Any, *, discrete: bool, Ts: float | None = None, tol: float = 1e-10,
+    frequencies: Any = (),
 ) -> tuple[float, float]:
     r"""H-infinity norm of ``G = C (sI - A)^{-1} B + D`` and its peak frequency, by level sets.
 
@@ -71,6 +72,10 @@ def hinf_norm(
     tol : float, default 1e-10
         Relative accuracy: the norm lies in ``[value, (1 + 2 tol) value]`` (up to the rounding
         discussed in the Notes).
+    frequencies : sequence of float, optional
+        Extra frequencies (rad/s) whose gains join the initial lower bound, e.g. the peak of a
+        similar model (another on/off configuration of the same plant): a bound near the norm
+        saves level-set steps. The result does not depend on them beyond ``tol``.
 
     Returns
     -------
@@ -174,6 +179,13 @@ def hinf_norm(
         return float("inf"), float("nan")
     gain = _Gain(A, B, C, D, discrete)
     lower, peak = _initial_bound(gain, discrete)
+    hints = np.asarray(frequencies, dtype=float).ravel() * Ts
+    hints = hints[np.isfinite(hints) & (hints >= 0) & ((hints <= np.pi) if discrete else True)]
+    if hints.size:
+        hinted = gain(hints)
+        k = int(np.argmax(hinted))
+        if hinted[k] > lower:
+            lower, peak = float(hinted[k]), float(hints[k])
     if lower > 0:
         try:
             lower, peak = _level_set(gain, A, B, C, D, discrete, float(tol), lower, peak)

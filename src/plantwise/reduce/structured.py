@@ -517,7 +517,8 @@ def reduce_configurations(plant: Any, group: Sequence[str], order: int, **option
     return out
 
 
-def hinf_norm(model: StateSpace, n_points: int = 2000, *, method: str = "levelset", tol: float = 1e-10) -> float:
+def hinf_norm(model: StateSpace, n_points: int = 2000, *, method: str = "levelset", tol: float = 1e-10,
+              frequencies: Sequence[float] = ()) -> float:
     """H-infinity norm of a model: exact by level sets, or a frequency-grid estimate.
 
     Parameters
@@ -532,6 +533,8 @@ def hinf_norm(model: StateSpace, n_points: int = 2000, *, method: str = "levelse
         estimate used before, a lower bound up to the grid's resolution.
     tol : float, default 1e-10
         Relative accuracy of the level-set method.
+    frequencies : sequence of float, optional
+        Frequencies (rad/s) to start the level-set method from, e.g. a similar model's peak.
 
     Returns
     -------
@@ -550,7 +553,7 @@ def hinf_norm(model: StateSpace, n_points: int = 2000, *, method: str = "levelse
     Ts = model.Ts if model.is_discrete else None
     if method == "grid":
         return hinf_norm_grid(A, B, C, D, discrete=model.is_discrete, Ts=Ts, n_points=n_points)[0]
-    return linalg_hinf_norm(A, B, C, D, discrete=model.is_discrete, Ts=Ts, tol=tol)[0]
+    return linalg_hinf_norm(A, B, C, D, discrete=model.is_discrete, Ts=Ts, tol=tol, frequencies=frequencies)[0]
 
 
 def h2_norm(model: StateSpace) -> float:

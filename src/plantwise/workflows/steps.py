@@ -39,7 +39,7 @@ from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
 from plantwise.models.polynomial import PolynomialModel, nrmse_fit
 from plantwise.plant import Plant
-from plantwise.linalg.norms import hinf_norm_sweep
+from plantwise.linalg.norms import hinf_norm as peak_and_norm, hinf_norm_sweep
 from plantwise.reduce import ConfigurationGramians, hinf_norm, structured_reduction, structured_reduction_from_blocks
 from plantwise.validation import check_rng
 from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
@@ -580,18 +580,19 @@ GRAMIAN_UPDATE_STATES = 300
 EXACT_NORM_STATES = 200
 
 
-def _norm(model: StateSpace, low_rank: bool = False) -> tuple[float, str]:
-    """H-inf norm, exact or swept; ``low_rank``: G has rank <= 8 (a group's error), one power step."""
+def _norm(model: StateSpace, low_rank: bool = False, hint: Sequence[float] = ()) -> tuple[float, str]:
+    """H-inf norm, exact or swept; ``low_rank``: G has rank <= 8 (a group's error), one power step;
+    ``hint``: frequencies to start the level sets from."""
     if model.n_states <= EXACT_NORM_STATES:
-        return hinf_norm(model), "levelset"
+        return hinf_norm(model, frequencies=hint), "levelset"
     return hinf_norm_sweep(model.A, model.B, model.C, model.D, discrete=model.is_discrete,
                            Ts=model.Ts if model.is_discrete else None, n_points=48, peaks=2,
                            block=8 if low_rank else 16, power_steps=1 if low_rank else 2)[0], "sweep"
 
 
 def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Sequence[str],
-                         settings: ReductionSettings, gramians: ConfigurationGramians | None = None
-                         ) -> ConfigurationReduction:
+                         settings: ReductionSettings, gramians: ConfigurationGramians | None = None,
+                         peak_hint: Sequence[float] = ()) -> ConfigurationReduction:
     """Structured reduction of ``group`` with only the units ``on`` switched on (the rest of the plant as it is).
 
     Parameters
@@ -609,6 +610,9 @@ def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Seq
     gramians : ConfigurationGramians, optional
         The all-on Gramians: the configuration's Gramian blocks by low-rank update (exact to
         the update's tolerance) instead of a dense solve of the configuration's global model.
+    peak_hint : sequence of float, optional
+        Frequencies (rad/s) near the full model's peak (the all-on plant's), where the exact
+        norm's level sets start: fewer steps, the same norm.
 
     Returns
     -------
@@ -633,7 +637,7 @@ def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Seq
                                                    name=group).model
     stable = reduced.is_stable()
     err, how = _norm(full - reduced, low_rank=True) if stable else (float("inf"), "unstable")
-    norm_full, _ = _norm(full)
+    norm_full, _ = _norm(full, hint=peak_hint)
     return ConfigurationReduction(group, tuple(on), n_group, r, full.n_states, reduced.n_states, err,
                                   norm_full, stable, full, reduced, how)
 
@@ -676,11 +680,16 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
         jobs += [(group, units, on) for size in sizes for on in itertools.combinations(units, size)]
     n_states = sum(plant[u].model.n_states for u in plant.active_submodels)
     gramians = ConfigurationGramians(plant) if jobs and n_states > GRAMIAN_UPDATE_STATES else None
+    hint: tuple[float, ...] = ()
+    if jobs and n_states <= EXACT_NORM_STATES:
+        full = plant.global_model(sparse=False)
+        hint = (peak_and_norm(full.A, full.B, full.C, full.D, discrete=full.is_discrete,
+                              Ts=full.Ts if full.is_discrete else None)[1],)
     with progress_bar(len(jobs), progress, unit="configurations") as bar:
         if client is None:
             out = []
             for group, units, on in jobs:
-                out.append(reduce_configuration(plant, group, units, on, settings, gramians))
+                out.append(reduce_configuration(plant, group, units, on, settings, gramians, hint))
                 bar.update(1)
             return out
         from dask.distributed import as_completed
@@ -688,7 +697,7 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
         shared = client.scatter(plant, broadcast=True)
         shared_gramians = client.scatter(gramians, broadcast=True) if gramians is not None else None
         futures = [client.submit(reduce_configuration, shared, group, units, on, settings, shared_gramians,
-                                 pure=False)
+                                 hint, pure=False)
                    for group, units, on in jobs]
         for _ in as_completed(futures):
             bar.update(1)
