@@ -1,9 +1,11 @@
 """Plant-wide DC-gain uncertainty at scale: first-order propagation against a sparse Monte Carlo.
 
 The plant: the demo steam network (:func:`plantwise.workflows.steam_network`) of 50 boiler houses
-(``--quick``: 5), 201 units (26), inputs the fuel of every boiler and the demand, an output per unit.
+(``--quick``: 5), 251 units (26), inputs the fuel of every boiler and the demand, an output per unit.
 Every unit is an ARX model identified (:func:`plantwise.identify.arx`, its true orders) from one
-simulated step test of the whole plant (2000 samples, the demo's equation noise, seed 0), so it
+the demo's step test of the whole plant (:func:`~plantwise.workflows.steam_network.demo_experiments`,
+2000 samples, the demo's equation noise, seed 0; each unit's boundary data by
+:func:`~plantwise.workflows.steps.boundary_datasets`), so it
 carries the covariance s^2 P an identification gives (correlated coefficients: the boilers'
 pressure coefficients, which sum to zero, are known far better as a sum than one by one).
 
@@ -46,43 +48,21 @@ from plantwise.combine import delta_method, monte_carlo_response
 from plantwise.identify import arx
 from plantwise.plant import Plant
 from plantwise.scripting import ScriptParser, print_headline
-from plantwise.workflows.steam_network import network_spec, simulate_network, steam_network
+from plantwise.workflows.steam_network import demo_experiments, network_spec, steam_network
+from plantwise.workflows.steps import boundary_datasets
 
 SEED = 0
 N_SAMPLES = 2000
 
 
-def step_inputs(n: int, columns: int, gen: np.random.Generator) -> np.ndarray:
-    """Fuel steps in [-1, 1] held 20-120 s; demand steps in [-20, 20] held 40-200 s (as the demo's step test)."""
-    def steps(level: float, low: int, high: int) -> np.ndarray:
-        out, t = np.empty(n), 0
-        while t < n:
-            k = int(gen.integers(low, high))
-            out[t: t + k] = gen.uniform(-level, level)
-            t += k
-        return out
-
-    return np.column_stack([steps(1.0, 20, 120) for _ in range(columns - 1)] + [steps(20.0, 40, 200)])
-
-
 def identified_plant(houses: int) -> Plant:
-    """The steam network with every unit replaced by its ARX estimate from one simulated step test."""
+    """The steam network with every unit replaced by its ARX estimate (true orders) from the demo's step test."""
     spec = network_spec(houses=houses, seed=SEED)
     plant = steam_network(spec)
-    gen = np.random.default_rng(SEED)
-    data = simulate_network(spec, step_inputs(N_SAMPLES, len(spec.boilers) + 1, gen), seed=SEED)
-    conn = plant.interconnection()
-    w = np.column_stack([data.u[:, data.input_names.index(s)] for s in conn.w])
-    y = np.column_stack([data.y[:, data.output_names.index(s)] for s in conn.y])
-    u = w @ conn.L_uw.T.toarray() + y @ conn.L_uy.T.toarray()
-    u_col = {s: k for k, s in enumerate(conn.u)}
-    y_col = {s: k for k, s in enumerate(conn.y)}
-    for name in plant.active_submodels:
-        unit = plant[name]
-        true = unit.polynomial
-        cols = [u_col[unit.signal(i)] for i in unit.inputs]
-        estimate = arx((y[:, y_col[unit.signal(unit.outputs[0])]], u[:, cols]), (true.na, list(true.nb), list(true.nk)))
-        plant.replace_submodel(name, estimate.model.with_names(unit.inputs, unit.outputs))
+    step_test = demo_experiments(spec, SEED, N_SAMPLES)["step_test"]
+    for name, local in boundary_datasets(plant, step_test).items():
+        true = plant[name].polynomial
+        plant.replace_submodel(name, arx(local, (true.na, list(true.nb), list(true.nk))).model)
     return plant
 
 

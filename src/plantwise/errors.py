@@ -109,7 +109,4 @@ def located(exc: PlantwiseError, where: str) -> PlantwiseError:
     message = str(exc)
     if message.startswith(f"{where}:"):
         return exc
-    try:
-        return type(exc)(f"{where}: {message}")
-    except TypeError:  # a subclass with another constructor: keep the kind, add the place
-        return PlantwiseError(f"{where}: {message}")
+    return type(exc)(f"{where}: {message}")

@@ -11,26 +11,9 @@ from plantwise.models import ARMAX, ARX, OE, PolynomialModel, StateSpace
 from plantwise.plant import Plant
 from plantwise.workflows.boiler_house import boiler_house
 from plantwise.workflows.steam_network import network_spec, steam_network
-from support.small_plants import uncertain_arx as _arx
+from support.small_plants import five_unit_loop as _five
 
 OMEGA = np.array([0.02, 0.3, 1.1, 2.9])
-
-
-def _five(scale=1.0):
-    """M1 -> (M2 || M3) -> M4 with M5 feeding M4's output back negatively; z = M4.y."""
-    p = Plant(Ts=1.0)
-    p.add_input("w")
-    for name, (a, b, std) in {"M1": ([1, -1.2, 0.5], [1.0, 0.3], 0.1), "M2": ([1, -0.5], [0.5], 0.15),
-                              "M3": ([1, -0.3], [0.8], 0.15), "M4": ([1, -1.0, 0.4], [0.6, 0.2], 0.1),
-                              "M5": ([1, -0.6, 0.2], [0.2, 0.1], 0.1)}.items():
-        p.add_submodel(name, _arx(a, b, std=std * scale))
-    p.connect("M1.u", "w")
-    p.connect("M2.u", "M1.y")
-    p.connect("M3.u", "M1.y")
-    p.connect("M4.u", "M2.y + M3.y - M5.y")
-    p.connect("M5.u", "M4.y")
-    p.add_output("z", "M4.y")
-    return p
 
 
 def _mixed():

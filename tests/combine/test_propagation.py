@@ -9,6 +9,7 @@ from plantwise.combine import convolve_pair, monte_carlo, propagate
 from plantwise.errors import AlgebraicLoopError, ModelError, NumericalError
 from plantwise.models import ARX, FIR, UncertainTransferFunction
 from plantwise.plant import Plant
+from support.small_plants import five_unit_loop
 from support.small_plants import uncertain_arx as _arx
 
 Z_LIMIT = 4.0
@@ -16,21 +17,8 @@ OMEGA = np.linspace(0.05, 3.0, 7)
 
 
 def _five(cross=0.015):
-    """M1 -> (M2 || M3) -> M4 with M5 feeding M4's output back negatively; z = M4.y."""
-    p = Plant(Ts=1.0)
-    p.add_input("w")
-    p.add_submodel("M1", _arx([1, -1.2, 0.5], [1.0, 0.3]))
-    p.add_submodel("M2", _arx([1, -0.5], [0.5], std=0.15))
-    p.add_submodel("M3", _arx([1, -0.3], [0.8], std=0.15))
-    p.add_submodel("M4", _arx([1, -1.0, 0.4], [0.6, 0.2]))
-    p.add_submodel("M5", _arx([1, -0.6, 0.2], [0.2, 0.1]))
-    p.connect("M1.u", "w")
-    p.connect("M2.u", "M1.y")
-    p.connect("M3.u", "M1.y")
-    p.connect("M4.u", "M2.y + M3.y - M5.y")
-    p.connect("M5.u", "M4.y")
-    p.add_output("z", "M4.y")
-    return p, {("M2", "M3"): np.array([[cross, 0.5 * cross], [0.5 * cross, cross]])}
+    """The five-unit loop with a cross-covariance ``cross`` between M2 and M3."""
+    return five_unit_loop(), {("M2", "M3"): np.array([[cross, 0.5 * cross], [0.5 * cross, cross]])}
 
 
 def _mimo():

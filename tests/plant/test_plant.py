@@ -125,6 +125,7 @@ def test_all_seven_boiler_configurations_match_cosimulation(Ts):
         assert model.n_states == 1 + 2 * len(on)
         variant = plant.copy()
         variant.switch_off(*[b for b in ("boiler1", "boiler2", "boiler3") if b not in on])
+        assert variant.n_states == variant.global_model().n_states == model.n_states
         if Ts is None:
             cs = CoSimulation(variant)
             sizes = np.cumsum([u.model.n_states for u in cs.units])[:-1]

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from plantwise.errors import ModelError, PlantwiseWarning
 from plantwise.linalg.lyapunov import _DENSE_MAX_STATES, lyapunov_factor, solve_lyapunov
@@ -301,8 +302,7 @@ def hinf_norm_sweep(
     (thousands of states). Each gain costs one sparse LU of ``zI - A`` and ``2 (power_steps + 1)``
     block solves (Halko, Martinsson & Tropp, SIAM Rev. 53(2), 2011, for the range finder).
     """
-    import scipy.sparse.linalg as spla
-    from scipy.optimize import minimize_scalar
+    from scipy.optimize import minimize_scalar  # imported here: see _polish
 
     A = sp.csc_array(A) if sp.issparse(A) else sp.csc_array(np.asarray(A, dtype=float))
     B, C, D = (_dense(M) if sp.issparse(M) else np.asarray(M, dtype=float) for M in (B, C, D))

@@ -188,6 +188,11 @@ class Plant:
     def active_submodels(self) -> tuple[str, ...]:
         return tuple(n for n, u in self._units.items() if u.active)
 
+    @property
+    def n_states(self) -> int:
+        """States of the global model (those of the active submodels), without assembling it."""
+        return sum(self._units[n].model.n_states for n in self.active_submodels)
+
     def sources(self, active_only: bool = False) -> tuple[str, ...]:
         """Names a connection can read: external inputs and submodel outputs.
 

@@ -13,8 +13,9 @@ states that stay, ``X = P[k, k]``, the configuration's Gramian is ``X + dP`` whe
 (discrete time; ``A_c dP + dP A_c^T + R = 0`` with ``R = A_c X + X A_c^T + B_c B_c^T`` in
 continuous time), and R vanishes outside the rows and columns S of the states whose rows of
 A or B changed or that were fed by a unit switched off: ``R = U W^T + W U^T`` with
-``U = I[:, S]``, ``W = R[:, S] - U R[S, S] / 2``, so
-``R = Y_+ Y_+^T - Y_- Y_-^T`` with ``Y_\pm = (U \pm W) / \sqrt 2`` and
+``U = I[:, S]``, ``W = R[:, S] - U R[S, S] / 2``. The eigenvectors of ``[U W] J [U W]^T``
+(``J = [[0, I], [I, 0]]``, through a QR of ``[U W]``) split it as
+``R = Y_+ Y_+^T - Y_- Y_-^T`` without cancellation, and
 ``dP = Z_+ Z_+^T - Z_- Z_-^T``, two Lyapunov equations with |S| columns on the right, solved
 by low-rank ADI on the sparse A_c (:func:`plantwise.linalg.lyapunov.lyapunov_factor`). The
 cost per configuration is a few sparse solves with |S| right-hand sides instead of a dense
@@ -95,6 +96,8 @@ class ConfigurationGramians:
         self._index = {name: k for k, name in enumerate(self.state_names)}
         self._BBt = (self._B @ self._B.T).tocsr()
         self._CtC = (self._C.T @ self._C).tocsr()
+        self._scale = {name: float(np.max(np.abs(M.data), initial=1.0))
+                       for name, M in (("A", self._A), ("BBt", self._BBt), ("CtC", self._CtC))}
         self._tol = tol
         self._method = method
 
@@ -132,16 +135,16 @@ class ConfigurationGramians:
         block = np.array([position[s] for s in states], dtype=int)
         removed = np.setdiff1d(np.arange(len(self.state_names)), keep)
         A_c, B_c, C_c = (_sparse(M) for M in (model.A, model.B, model.C))
-        A_k = self._A[keep][:, keep]
-        scale_a = float(np.max(np.abs(self._A.data), initial=1.0))
-        touched = np.union1d(_changed_rows(A_c, A_k, scale_a), self._A[keep][:, removed].tocoo().row)
+        rows = self._A[keep]
+        A_k = rows[:, keep]
+        touched = np.union1d(_changed_rows(A_c, A_k, self._scale["A"]), rows[:, removed].tocoo().row)
         BBt_c = (B_c @ B_c.T).tocsr()
-        support_p = np.union1d(touched, _changed_rows(BBt_c, self._BBt[keep][:, keep], 1.0))
+        support_p = np.union1d(touched, _changed_rows(BBt_c, self._BBt[keep][:, keep], self._scale["BBt"]))
         P = self._block(A_c, self.P[np.ix_(keep, keep)], BBt_c, support_p, block)
         At_c, At_k = A_c.T.tocsr(), A_k.T.tocsr()
-        touched_t = np.union1d(_changed_rows(At_c, At_k, scale_a), self._A[removed][:, keep].tocoo().col)
+        touched_t = np.union1d(_changed_rows(At_c, At_k, self._scale["A"]), self._A[removed][:, keep].tocoo().col)
         CtC_c = (C_c.T @ C_c).tocsr()
-        support_q = np.union1d(touched_t, _changed_rows(CtC_c, self._CtC[keep][:, keep], 1.0))
+        support_q = np.union1d(touched_t, _changed_rows(CtC_c, self._CtC[keep][:, keep], self._scale["CtC"]))
         Q = self._block(At_c, self.Q[np.ix_(keep, keep)], CtC_c, support_q, block)
         return P, Q
 

@@ -46,7 +46,6 @@ from plantwise.workflows.steps import (
     UnitResult,
     Validation,
     assemble,
-    boundary_data,
     boundary_datasets,
     detect_faults,
     identify_unit,
@@ -131,7 +130,7 @@ class RunResult:
     @property
     def states_full(self) -> int:
         """States of the identified plant-wide model."""
-        return int(self.identified.global_model(sparse=False).n_states)
+        return self.identified.n_states
 
     def summary(self) -> dict[str, Any]:
         """Headline figures (JSON-safe); the last line ``make demo`` prints.
@@ -534,8 +533,7 @@ def run_workflow(
     uncertainty = (plant_uncertainty(identified, settings.draws, method=settings.uncertainty_method)
                    if settings.draws > 1 else None)
     timings["assemble"] = time.perf_counter() - t
-    n_states = sum(identified[u].model.n_states for u in identified.active_submodels)
-    say(f"assembled the plant-wide model: {n_states} states" + _uncertainty_text(uncertainty))
+    say(f"assembled the plant-wide model: {identified.n_states} states" + _uncertainty_text(uncertainty))
 
     t = time.perf_counter()
     reductions = (reduce_groups(identified, settings.reduction, client, progress)
@@ -611,11 +609,14 @@ def _identify(todo: Mapping[str, tuple[Any, list[IOData], str]], client: Any, ba
     jobs = [(name, s, local) for name, (s, local, _) in todo.items()]
     batches = iter([jobs[k:k + UNITS_PER_TASK] for k in range(0, len(jobs), UNITS_PER_TASK)])
     limit = TASKS_IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info().get("workers", {})))
-    running = as_completed()
-    submitted = []
-    for batch in itertools.islice(batches, limit):
+    running, submitted = as_completed(), []
+
+    def submit(batch: Sequence[tuple[str, Any, list[IOData]]]) -> None:
         submitted.append(client.submit(_identify_batch, batch, pure=False))
         running.add(submitted[-1])
+
+    for batch in itertools.islice(batches, limit):
+        submit(batch)
     try:
         for future in running:
             for name, result in future.result():
@@ -623,7 +624,6 @@ def _identify(todo: Mapping[str, tuple[Any, list[IOData], str]], client: Any, ba
                 bar.update(1)
             following = next(batches, None)
             if following is not None:
-                submitted.append(client.submit(_identify_batch, following, pure=False))
-                running.add(submitted[-1])
+                submit(following)
     finally:
         client.cancel(submitted)

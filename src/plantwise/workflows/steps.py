@@ -490,8 +490,7 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
     if method not in ("auto", "monte_carlo", "delta"):
         raise ModelError(f"method must be 'auto', 'monte_carlo' or 'delta'; got {method!r}.")
     if method == "auto":
-        n_states = sum(plant[u].model.n_states for u in plant.active_submodels)
-        method = "monte_carlo" if n_states <= MONTE_CARLO_STATES else "delta"
+        method = "monte_carlo" if plant.n_states <= MONTE_CARLO_STATES else "delta"
     if method == "delta":
         return _delta_uncertainty(plant, n_omega)
     gen = check_rng(rng)
@@ -678,7 +677,7 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
     for group, units in settings.groups.items():
         sizes = range(len(units), 0, -1) if settings.configurations == "all" else [len(units)]
         jobs += [(group, units, on) for size in sizes for on in itertools.combinations(units, size)]
-    n_states = sum(plant[u].model.n_states for u in plant.active_submodels)
+    n_states = plant.n_states
     gramians = ConfigurationGramians(plant) if jobs and n_states > GRAMIAN_UPDATE_STATES else None
     hint: tuple[float, ...] = ()
     if jobs and n_states <= EXACT_NORM_STATES:
