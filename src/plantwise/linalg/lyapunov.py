@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import itertools
 import numbers
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,7 +39,7 @@ from plantwise.errors import ConvergenceError, ModelError, NumericalError, Stabi
 from plantwise.linalg.stability import pole_text, require_stable, stable_poles
 from plantwise.validation import as_matrix, check_finite, check_order
 
-__all__ = ["LyapunovFactor", "solve_lyapunov", "gramians", "lyapunov_factor"]
+__all__ = ["LyapunovFactor", "solve_lyapunov", "gramians", "lyapunov_factor", "lyapunov_factors", "adi_shifts"]
 
 _EPS = np.finfo(float).eps
 # method="auto" solves densely up to this many states (O(n^3) is then seconds).
@@ -354,6 +354,102 @@ def lyapunov_factor(
     return _adi_factor(sp.csc_array(A), B, discrete, float(tol), max_iter, user_shifts)
 
 
+def adi_shifts(A: Any, *, discrete: bool, count: int = _N_SHIFTS) -> np.ndarray:
+    """ADI shifts of a sparse strictly stable A by Penzl's heuristic (see :func:`lyapunov_factor`).
+
+    The same shifts serve ``A^T`` (same eigenvalues) and matrices close to A, e.g. a plant's
+    global model in other on/off configurations: pass them as ``shifts=``.
+
+    Parameters
+    ----------
+    A : array_like or scipy.sparse matrix, shape (n, n)
+    discrete : bool
+        For discrete time, shifts of the Cayley-transformed equation.
+    count : int, default 20
+
+    Returns
+    -------
+    ndarray of complex
+        Shifts with negative real parts, closed under conjugation.
+
+    Raises
+    ------
+    ModelError
+        A is not a finite square matrix.
+    StabilityError
+        An eigenvalue of A found by the Arnoldi steps is on or outside the stability boundary.
+    """
+    A, _ = _check_system(A, np.zeros((np.shape(A)[0], 0)))
+    pencils = _Pencils(sp.csc_array(A), bool(discrete))
+    form = pencils.form(np.zeros((pencils.n, 0)))
+    return _penzl_shifts(_stable_ritz_values(form, pencils.n, pencils.discrete), check_order(count, "count", 1))
+
+
+def lyapunov_factors(
+    A: Any,
+    B: Sequence[Any],
+    C: Sequence[Any] = (),
+    *,
+    discrete: bool,
+    tol: float = 1e-10,
+    max_iter: int = 500,
+    shifts: Any = None,
+) -> tuple[list[LyapunovFactor], list[LyapunovFactor]]:
+    r"""LR-ADI factors for several right-hand sides of A and of A^T, with one set of sparse LUs.
+
+    Factor ``Z_i`` of the solution of the Lyapunov equation of ``(A, B_i)`` for each B_i, and
+    ``Y_j`` of that of ``(A^T, C_j^T)`` for each C_j (``C_j`` with n columns, as an output
+    matrix). The sparse LUs of the shifted matrices are computed once and used for all: the
+    equations of A^T solve with the transposed factors. For the update of many Gramians of
+    one A (:class:`plantwise.reduce.gramian_update.ConfigurationGramians`) this divides the
+    factorizations by the number of right-hand sides.
+
+    Parameters
+    ----------
+    A : array_like or scipy.sparse matrix, shape (n, n)
+        Strictly stable.
+    B : sequence of array_like, each shape (n, m_i)
+    C : sequence of array_like, each shape (p_j, n)
+    discrete : bool
+    tol, max_iter : see :func:`lyapunov_factor`
+    shifts : array_like of complex, optional
+        Default :func:`adi_shifts` ``(A)``.
+
+    Returns
+    -------
+    factors_B, factors_C : list of LyapunovFactor
+        ``Z Z^T`` approximates the solution for ``B_i``, and for ``C_j`` the observability-type
+        solution ``A^T Q A - Q + C_j^T C_j = 0`` (continuous: ``A^T Q + Q A + C_j^T C_j = 0``).
+
+    Raises
+    ------
+    ModelError, StabilityError, ConvergenceError, NumericalError
+        As :func:`lyapunov_factor` with ``method="adi"``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.diag([0.5, -0.2, 0.9])
+    >>> (fb,), (fc,) = lyapunov_factors(A, [np.ones((3, 1))], [np.ones((1, 3))], discrete=True)
+    >>> bool(np.allclose(fb.Z @ fb.Z.T, solve_lyapunov(A, np.ones((3, 1)), discrete=True)))
+    True
+    """
+    A, _ = _check_system(A, np.zeros((np.shape(A)[0], 0)))
+    if not (isinstance(tol, numbers.Real) and 0 < tol < 1):
+        raise ModelError(f"tol must be a number in (0, 1); got {tol!r}.")
+    max_iter = check_order(max_iter, "max_iter", 1)
+    n = A.shape[0]
+    rhs_B = [_check_system(A, b)[1] for b in B]
+    rhs_C = [as_matrix(c.toarray() if sp.issparse(c) else c, "C", (None, n)).T.copy() for c in C]
+    pencils = _Pencils(sp.csc_array(A), bool(discrete))
+    if shifts is None:
+        shifts = _penzl_shifts(_stable_ritz_values(pencils.form(np.zeros((n, 0))), n, pencils.discrete), _N_SHIFTS)
+    else:
+        shifts = _check_shifts(shifts)
+    return ([_adi_with(pencils, b, False, float(tol), max_iter, shifts) for b in rhs_B],
+            [_adi_with(pencils, c, True, float(tol), max_iter, shifts) for c in rhs_C])
+
+
 # ---------------------------------------------------------------------- validation
 def _check_system(A: Any, B: Any) -> tuple[Any, np.ndarray]:
     """Return A (finite float ndarray or CSR array, square) and B (ndarray, n rows)."""
@@ -482,65 +578,72 @@ def _splu(M: sp.csc_array, singular: str) -> Any:
         raise StabilityError(singular) from None
 
 
-def _shifted_solver(
-    pencil: Callable[[complex | float], sp.csc_array],
-    after: Callable[[np.ndarray], np.ndarray],
-    pole: Callable[[complex], str],
-) -> Callable[[complex, np.ndarray], np.ndarray]:
-    """Return (p, W) -> after(pencil(p)^{-1} W), one cached sparse LU per shift.
+class _Pencils:
+    """Sparse LUs for ADI on A and on A^T: one set, the transposed solves reuse them.
 
-    ``pole(p)`` names the pole of A that makes ``pencil(p)`` singular.
+    Continuous time needs ``A`` and ``A + p I``; discrete time (the Cayley transform)
+    ``A + I``, ``A - I`` and ``(1 + p) A + (p - 1) I``. Each LU is computed once, on first use.
     """
-    factors: dict[complex, Any] = {}
 
-    def solve(p: complex, W: np.ndarray) -> np.ndarray:
-        if p not in factors:
-            factors[p] = _splu(pencil(p if p.imag else p.real), _unstable_message(pole(p)))
-        V = after(factors[p].solve(W.astype(complex) if p.imag else W))
-        if not np.all(np.isfinite(V)):
-            raise NumericalError(
-                f"the ADI solve with shift {_format_pole(p)} returned NaN or inf: the shifted "
-                "matrix is numerically singular; pass other shifts."
+    def __init__(self, A: sp.csc_array, discrete: bool) -> None:
+        self.A, self.discrete = A, discrete
+        self.n = A.shape[0]
+        I = sp.eye_array(self.n, format="csc")
+        self._I = I
+        if discrete:
+            self.A_plus, self.A_minus = sp.csc_array(A + I), sp.csc_array(A - I)
+            self.lu_plus = _splu(self.A_plus, _unstable_message("z = -1 (A + I is singular)"))
+            self.lu_minus = _splu(self.A_minus, _unstable_message("z = 1 (A - I is singular)"))
+        else:
+            self.lu_A = _splu(A, _unstable_message("s = 0 (A is singular)"))
+        self._shifted: dict[complex, Any] = {}
+
+    def shifted_lu(self, p: complex) -> Any:
+        """LU of the pencil whose solve gives ``(A_c + p I)^{-1}`` (A_c = A, or its Cayley transform)."""
+        if p not in self._shifted:
+            q = p if p.imag else p.real
+            if self.discrete:
+                # A_c + p I = ((1 + p) A + (p - 1) I)(A + I)^{-1} is singular exactly when A has
+                # the pole z = (1 - p) / (1 + p), the Cayley preimage of s = -p.
+                pencil, pole = sp.csc_array((1 + q) * self.A + (q - 1) * self._I), pole_text((1 - p) / (1 + p), True)
+            else:
+                pencil, pole = sp.csc_array(self.A + q * self._I), pole_text(-p, False)
+            self._shifted[p] = _splu(pencil, _unstable_message(pole))
+        return self._shifted[p]
+
+    def form(self, B: np.ndarray, transpose: bool = False) -> _ContinuousForm:
+        """The ADI form of ``(A, B)``, or of ``(A^T, B)`` with ``transpose``."""
+        t = "T" if transpose else "N"
+
+        def op(M: sp.csc_array) -> sp.csc_array:
+            return M.T if transpose else M
+
+        def shifted(p: complex, W: np.ndarray, after: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+            V = after(self.shifted_lu(p).solve(W.astype(complex) if p.imag else W, trans=t))
+            if not np.all(np.isfinite(V)):
+                raise NumericalError(
+                    f"the ADI solve with shift {_format_pole(p)} returned NaN or inf: the shifted "
+                    "matrix is numerically singular; pass other shifts."
+                )
+            return V
+
+        if not self.discrete:
+            A = op(self.A)
+            return _ContinuousForm(
+                matvec=lambda x: A @ x,
+                inverse=lambda x: self.lu_A.solve(x, trans=t),
+                shifted_solve=lambda p, W: shifted(p, W, lambda V: V),
+                rhs=B,
+                residual_factor=lambda W: W,
             )
-        return V
-
-    return solve
-
-
-def _continuous_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
-    n = A.shape[0]
-    I = sp.eye_array(n, format="csc")
-    lu_A = _splu(A, _unstable_message("s = 0 (A is singular)"))
-    return _ContinuousForm(
-        matvec=lambda x: A @ x,
-        inverse=lu_A.solve,
-        shifted_solve=_shifted_solver(
-            lambda p: sp.csc_array(A + p * I), lambda V: V, lambda p: pole_text(-p, False)
-        ),
-        rhs=B,
-        residual_factor=lambda W: W,
-    )
-
-
-def _cayley_form(A: sp.csc_array, B: np.ndarray) -> _ContinuousForm:
-    n = A.shape[0]
-    I = sp.eye_array(n, format="csc")
-    A_plus, A_minus = sp.csc_array(A + I), sp.csc_array(A - I)
-    lu_plus = _splu(A_plus, _unstable_message("z = -1 (A + I is singular)"))
-    lu_minus = _splu(A_minus, _unstable_message("z = 1 (A - I is singular)"))
-    # A_c + p I = ((1 + p) A + (p - 1) I)(A + I)^{-1} is singular exactly when A has
-    # the pole z = (1 - p) / (1 + p), the Cayley preimage of s = -p.
-    return _ContinuousForm(
-        matvec=lambda x: A_minus @ lu_plus.solve(x),
-        inverse=lambda x: A_plus @ lu_minus.solve(x),
-        shifted_solve=_shifted_solver(
-            lambda p: sp.csc_array((1 + p) * A + (p - 1) * I),
-            lambda V: A_plus @ V,
-            lambda p: pole_text((1 - p) / (1 + p), True),
-        ),
-        rhs=np.sqrt(2.0) * lu_plus.solve(B),
-        residual_factor=lambda W: (A_plus @ W) / np.sqrt(2.0),
-    )
+        A_plus, A_minus = op(self.A_plus), op(self.A_minus)
+        return _ContinuousForm(
+            matvec=lambda x: A_minus @ self.lu_plus.solve(x, trans=t),
+            inverse=lambda x: A_plus @ self.lu_minus.solve(x, trans=t),
+            shifted_solve=lambda p, W: shifted(p, W, lambda V: A_plus @ V),
+            rhs=np.sqrt(2.0) * self.lu_plus.solve(B, trans=t),
+            residual_factor=lambda W: (A_plus @ W) / np.sqrt(2.0),
+        )
 
 
 # ---------------------------------------------------------------------- ADI: shifts
@@ -675,11 +778,16 @@ def _compress(Z: np.ndarray, tol: float) -> np.ndarray:
 def _adi_factor(
     A: sp.csc_array, B: np.ndarray, discrete: bool, tol: float, max_iter: int, shifts: np.ndarray | None
 ) -> LyapunovFactor:
-    n = A.shape[0]
-    form = _cayley_form(A, B) if discrete else _continuous_form(A, B)
-    ritz = _stable_ritz_values(form, n, discrete)
+    return _adi_with(_Pencils(A, discrete), B, False, tol, max_iter, shifts)
+
+
+def _adi_with(pencils: _Pencils, B: np.ndarray, transpose: bool, tol: float, max_iter: int,
+              shifts: np.ndarray | None) -> LyapunovFactor:
+    """LR-ADI for ``(A, B)`` (or ``(A^T, B)``) with the LUs of ``pencils``."""
+    n = pencils.n
+    form = pencils.form(B, transpose)
     if shifts is None:
-        shifts = _penzl_shifts(ritz, _N_SHIFTS)
+        shifts = _penzl_shifts(_stable_ritz_values(form, n, pencils.discrete), _N_SHIFTS)
     reference = _gram_norm(B)
     if reference == 0.0:
         return LyapunovFactor(np.zeros((n, 0)), 0.0, 0, "adi", shifts)

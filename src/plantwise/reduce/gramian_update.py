@@ -33,7 +33,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from plantwise.errors import StructureError
-from plantwise.linalg.lyapunov import gramians, lyapunov_factor
+from plantwise.linalg.lyapunov import adi_shifts, gramians, lyapunov_factor, lyapunov_factors
 from plantwise.models import StateSpace
 
 __all__ = ["ConfigurationGramians"]
@@ -100,6 +100,8 @@ class ConfigurationGramians:
                        for name, M in (("A", self._A), ("BBt", self._BBt), ("CtC", self._CtC))}
         self._tol = tol
         self._method = method
+        # The configurations' A differ from the all-on A in a few rows: its ADI shifts serve them all.
+        self._shifts = adi_shifts(self._A, discrete=self._discrete) if method == "adi" else None
 
     def blocks(self, model: StateSpace, states: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         """Diagonal blocks on ``states`` of the Gramians of a configuration's global model.
@@ -121,8 +123,9 @@ class ConfigurationGramians:
         StructureError
             ``model`` has a state the all-on plant does not have, or ``states`` names a state
             ``model`` does not have.
-        StabilityError
-            The configuration's global model is not strictly stable.
+        StabilityError, ConvergenceError
+            The configuration's global model is not strictly stable (a shifted matrix is
+            singular, or the update's ADI does not converge).
         """
         unknown = [s for s in model.state_names if s not in self._index]
         if unknown:
@@ -140,19 +143,33 @@ class ConfigurationGramians:
         touched = np.union1d(_changed_rows(A_c, A_k, self._scale["A"]), rows[:, removed].tocoo().row)
         BBt_c = (B_c @ B_c.T).tocsr()
         support_p = np.union1d(touched, _changed_rows(BBt_c, self._BBt[keep][:, keep], self._scale["BBt"]))
-        P = self._block(A_c, self.P[np.ix_(keep, keep)], BBt_c, support_p, block)
+        parts_p = self._update_rhs(A_c, self.P[np.ix_(keep, keep)], BBt_c, support_p)
         At_c, At_k = A_c.T.tocsr(), A_k.T.tocsr()
         touched_t = np.union1d(_changed_rows(At_c, At_k, self._scale["A"]), self._A[removed][:, keep].tocoo().col)
         CtC_c = (C_c.T @ C_c).tocsr()
         support_q = np.union1d(touched_t, _changed_rows(CtC_c, self._CtC[keep][:, keep], self._scale["CtC"]))
-        Q = self._block(At_c, self.Q[np.ix_(keep, keep)], CtC_c, support_q, block)
+        parts_q = self._update_rhs(At_c, self.Q[np.ix_(keep, keep)], CtC_c, support_q)
+        P = self.P[np.ix_(keep[block], keep[block])].copy()
+        Q = self.Q[np.ix_(keep[block], keep[block])].copy()
+        if self._method == "adi":
+            zp, zq = lyapunov_factors(A_c, [Y for _, Y in parts_p], [Y.T for _, Y in parts_q],
+                                      discrete=self._discrete, tol=self._tol, shifts=self._shifts)
+        else:
+            zp = [lyapunov_factor(A_c, Y, discrete=self._discrete, method=self._method, tol=self._tol)
+                  for _, Y in parts_p]
+            zq = [lyapunov_factor(At_c, Y, discrete=self._discrete, method=self._method, tol=self._tol)
+                  for _, Y in parts_q]
+        for X, parts, factors in ((P, parts_p, zp), (Q, parts_q, zq)):
+            for (sign, _), f in zip(parts, factors):
+                Z = f.Z[block]
+                X += sign * (Z @ Z.T)
         return P, Q
 
-    def _block(self, A: sp.csr_array, X: np.ndarray, BBt: sp.csr_array, support: np.ndarray,
-               block: np.ndarray) -> np.ndarray:
-        """``(X + dP)[block, block]`` for the Lyapunov equation of ``(A, BBt)`` (see the module notes)."""
+    def _update_rhs(self, A: sp.csr_array, X: np.ndarray, BBt: sp.csr_array, support: np.ndarray
+                    ) -> list[tuple[float, np.ndarray]]:
+        """``R = Y+ Y+^T - Y- Y-^T`` of the update's Lyapunov equation for ``(A, BBt)`` (see the module notes)."""
         if support.size == 0:
-            return X[np.ix_(block, block)]
+            return []
         n = A.shape[0]
         # R[:, S] without forming R
         if self._discrete:
@@ -169,12 +186,9 @@ class ConfigurationGramians:
         J = np.block([[np.zeros((k, k)), np.eye(k)], [np.eye(k), np.zeros((k, k))]])
         lam, V = np.linalg.eigh(T @ J @ T.T)
         big = np.abs(lam) > 1e-14 * max(np.abs(lam).max(initial=0.0), np.finfo(float).tiny)
-        update = np.zeros((block.size, block.size))
+        parts = []
         for sign in (1.0, -1.0):
             part = big & (sign * lam > 0)
-            if not part.any():
-                continue
-            Y = basis @ (V[:, part] * np.sqrt(sign * lam[part]))
-            Z = lyapunov_factor(A, Y, discrete=self._discrete, method=self._method, tol=self._tol).Z[block]
-            update += sign * (Z @ Z.T)
-        return X[np.ix_(block, block)] + update
+            if part.any():
+                parts.append((sign, basis @ (V[:, part] * np.sqrt(sign * lam[part]))))
+        return parts
