@@ -190,6 +190,31 @@ def test_switching_a_unit_off_removes_its_states_and_its_outputs_from_sums():
     assert plant.global_model().n_states == 7
 
 
+@pytest.mark.parametrize("off", [("boiler2",), ("boiler1", "boiler3"), ()])
+def test_a_configuration_assembled_from_the_all_on_interconnection_equals_a_fresh_assembly(off):
+    plant = boiler_house(Ts=1.0)
+    conn = plant.interconnection()
+    if off:
+        plant.switch_off(*off)
+    fresh, restricted = plant.global_model(sparse=True), plant.global_model(sparse=True, interconnection=conn)
+    assert restricted.state_names == fresh.state_names and restricted.input_names == fresh.input_names
+    for a, b in ((fresh.A, restricted.A), (fresh.B, restricted.B), (fresh.C, restricted.C), (fresh.D, restricted.D)):
+        np.testing.assert_array_equal(_dense(a), _dense(b))
+
+
+def test_an_interconnection_without_the_active_units_is_refused():
+    plant = boiler_house(Ts=1.0)
+    plant.switch_off("boiler2")
+    conn = plant.interconnection()
+    plant.switch_on("boiler2")
+    with pytest.raises(StructureError, match="lacks signals of active units"):
+        plant.global_model(interconnection=conn)
+
+
+def _dense(M):
+    return M.toarray() if hasattr(M, "toarray") else np.asarray(M)
+
+
 def test_replacing_a_unit_with_a_reidentified_model_changes_only_that_unit():
     plant = boiler_house(Ts=1.0)
     before = plant.global_model()

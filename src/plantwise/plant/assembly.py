@@ -72,6 +72,29 @@ class Interconnection:
         """Names of the columns of L: external inputs w, then submodel outputs y."""
         return self.w + self.y
 
+    def restricted(self, u: Sequence[str], y: Sequence[str]) -> Interconnection:
+        """The interconnection of a subset of the submodels' inputs and outputs (others switched off).
+
+        Switching units off removes their inputs (rows) and their outputs (columns, so they drop
+        out of every sum); computed from this one, it saves resolving the connections again for
+        each on/off configuration.
+
+        Parameters
+        ----------
+        u, y : sequence of str
+            Names of ``self.u`` and ``self.y`` to keep, in their order here.
+
+        Returns
+        -------
+        Interconnection
+        """
+        keep_u, keep_y = set(u), set(y)
+        rows = [k for k, n in enumerate(self.u) if n in keep_u]
+        cols = [k for k, n in enumerate(self.y) if n in keep_y]
+        return Interconnection(self.L_zw, sp.csr_array(self.L_zy[:, cols]), sp.csr_array(self.L_uw[rows]),
+                               sp.csr_array(self.L_uy[rows][:, cols]), self.w, self.z,
+                               tuple(self.u[k] for k in rows), tuple(self.y[k] for k in cols))
+
 
 def block_diagonal(blocks: Sequence[np.ndarray | sp.sparray], shape: tuple[int, int]) -> sp.csr_array:
     """Sparse block-diagonal matrix of dense or sparse blocks.

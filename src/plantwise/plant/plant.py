@@ -694,7 +694,8 @@ class Plant:
         L_uw, L_uy = matrices(u_names, self._connections)
         return Interconnection(L_zw, L_zy, L_uw, L_uy, w, z, u_names, y_names)
 
-    def global_model(self, unconnected: str = "error", sparse: bool | None = None) -> StateSpace:
+    def global_model(self, unconnected: str = "error", sparse: bool | None = None,
+                     interconnection: Interconnection | None = None) -> StateSpace:
         """The plant-wide StateSpace from external inputs w to external outputs z.
 
         Parameters
@@ -703,6 +704,10 @@ class Plant:
             See :meth:`interconnection`.
         sparse : bool, optional
             Return sparse A, B, C; by default sparse above 400 states.
+        interconnection : Interconnection, optional
+            The interconnection of this plant with more units on (e.g. all): restricted to
+            the active units instead of resolving the connections again — for the many
+            on/off configurations of one plant.
 
         Returns
         -------
@@ -728,11 +733,73 @@ class Plant:
             raise StructureError(
                 f"submodels {missing} have no model yet; identify them (replace_submodel) or switch them off."
             )
-        conn = self.interconnection(unconnected)
         blocks = [Block(u.model, [u.signal(i) for i in u.inputs], [u.signal(o) for o in u.outputs],
                         [f"{u.name}.{s}" for s in u.model.state_names], u.name)
                   for u in self._units.values() if u.active]
+        if interconnection is None:
+            conn = self.interconnection(unconnected)
+        else:
+            conn = interconnection.restricted([s for b in blocks for s in b.inputs], [s for b in blocks for s in b.outputs])
+            if len(conn.u) != sum(len(b.inputs) for b in blocks) or len(conn.y) != sum(len(b.outputs) for b in blocks):
+                raise StructureError("the interconnection given lacks signals of active units; pass the "
+                                     "interconnection of this plant with at least these units on.")
         return assemble(blocks, conn, self._Ts, self.name, sparse)
+
+    def port_model(self, units: Sequence[str], sparse: bool | None = None) -> StateSpace:
+        """The global model with the ports of ``units`` opened: an input added to each of their
+        outputs and each of their inputs measured.
+
+        With ``d`` added to the units' outputs wherever they are used and ``v`` the units'
+        inputs, the model maps ``[w; d]`` to ``[z; v]``. Replacing the units' transfer
+        function Delta by Delta + delta closes ``d = delta v`` around it (a linear fractional
+        transformation): every on/off configuration or reduction of ``units`` follows from this
+        one model and a small ``delta`` (seed Sec. 2.7, :mod:`plantwise.reduce.ports`).
+
+        Parameters
+        ----------
+        units : sequence of str
+            Active units.
+        sparse : bool, optional
+            As :meth:`global_model`.
+
+        Returns
+        -------
+        StateSpace
+            Inputs ``w`` then ``unit.output`` for each unit's outputs; outputs ``z`` then
+            ``unit.input`` for each unit's inputs; the states of :meth:`global_model`.
+
+        Raises
+        ------
+        StructureError
+            A unit that does not exist or is off, a repeated unit, or what
+            :meth:`global_model` raises.
+        """
+        inactive = [u for u in units if u not in self._units or not self._units[u].active]
+        if inactive or len(set(units)) != len(units):
+            raise StructureError(f"port_model needs distinct active units; got {list(units)!r}"
+                                 + (f" ({inactive[:5]} are not active units)" if inactive else "") + ".")
+        missing = [u.name for u in self._units.values() if u.active and u.model is None]
+        if missing:
+            raise StructureError(
+                f"submodels {missing} have no model yet; identify them (replace_submodel) or switch them off."
+            )
+        conn = self.interconnection()
+        y_index = {n: k for k, n in enumerate(conn.y)}
+        u_index = {n: k for k, n in enumerate(conn.u)}
+        outs = [self._units[u].signal(o) for u in units for o in self._units[u].outputs]
+        ins = [self._units[u].signal(i) for u in units for i in self._units[u].inputs]
+        J = [y_index[s] for s in outs]
+        rows = [u_index[s] for s in ins]
+        wide = Interconnection(
+            sp.csr_array(sp.block_array([[conn.L_zw, conn.L_zy[:, J]], [conn.L_uw[rows], conn.L_uy[rows][:, J]]])),
+            sp.csr_array(sp.vstack([conn.L_zy, conn.L_uy[rows]])),
+            sp.csr_array(sp.hstack([conn.L_uw, conn.L_uy[:, J]])),
+            conn.L_uy, conn.w + tuple(outs), conn.z + tuple(ins), conn.u, conn.y,
+        )
+        blocks = [Block(u.model, [u.signal(i) for i in u.inputs], [u.signal(o) for o in u.outputs],
+                        [f"{u.name}.{s}" for s in u.model.state_names], u.name)
+                  for u in self._units.values() if u.active]
+        return assemble(blocks, wide, self._Ts, self.name, sparse)
 
     def configurations(
         self, group: Sequence[str], include_empty: bool = False, **options: Any

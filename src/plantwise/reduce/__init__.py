@@ -18,17 +18,22 @@ from plantwise.reduce.structured import (
     global_reduction,
     h2_norm,
     hinf_norm,
+    insert_group,
     naive_reduction,
     reduce_configurations,
+    reduced_group,
     stable_gramians,
     structured_gramians,
     structured_reduction,
     structured_reduction_from_blocks,
 )
 from plantwise.reduce.gramian_update import ConfigurationGramians
+from plantwise.reduce.ports import ConfigurationNorms, PortResponses, group_model
 
 __all__ = [
-    "structured_reduction", "structured_reduction_from_blocks", "ConfigurationGramians", "naive_reduction", "global_reduction", "reduce_configurations", "StructuredReduction",
+    "structured_reduction", "structured_reduction_from_blocks", "reduced_group", "insert_group",
+    "ConfigurationGramians", "PortResponses", "ConfigurationNorms", "group_model",
+    "naive_reduction", "global_reduction", "reduce_configurations", "StructuredReduction",
     "stable_gramians", "structured_gramians", "hinf_norm", "h2_norm",
     "gramians", "hankel_singular_values", "balanced_truncation", "ReductionResult", "error_bound",
     "stable_part",

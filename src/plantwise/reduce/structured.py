@@ -55,6 +55,8 @@ __all__ = [
     "StructuredReduction",
     "structured_reduction",
     "structured_reduction_from_blocks",
+    "reduced_group",
+    "insert_group",
     "naive_reduction",
     "global_reduction",
     "reduce_configurations",
@@ -139,6 +141,27 @@ def _state_offsets(plant: Any) -> dict[str, int]:
 
 def _group_states(plant: Any, units: Sequence[str], offsets: Mapping[str, int]) -> np.ndarray:
     return np.concatenate([offsets[u] + np.arange(plant[u].model.n_states) for u in units]).astype(int)
+
+
+def insert_group(plant: Any, units: Sequence[str], model: StateSpace, name: str = "group") -> StateSpace:
+    """The global model with ``units`` replaced by one block ``model`` (seed Sec. 2.7, step 4).
+
+    Parameters
+    ----------
+    plant : Plant
+    units : sequence of str
+        Active units.
+    model : StateSpace
+        Their replacement (e.g. from :func:`reduced_group`): inputs and outputs named
+        ``unit.signal`` of those units.
+    name : str
+        The block's name; its states are ``name.x1``, ...
+
+    Returns
+    -------
+    StateSpace
+    """
+    return _assemble(plant, {name: (tuple(units), model)})
 
 
 def _assemble(plant: Any, replaced: Mapping[str, tuple[tuple[str, ...], StateSpace]]) -> StateSpace:
@@ -373,15 +396,50 @@ def structured_reduction_from_blocks(
     ModelError
         An unknown method, an order outside 0..(the group's states), blocks of the wrong size.
     """
+    model, s = reduced_group(plant, group, blocks, order, method=method, name=name)
+    return StructuredReduction(_assemble(plant, {name: (tuple(group), model)}), {name: model}, {name: s},
+                               error_bound(s, model.n_states))
+
+
+def reduced_group(
+    plant: Any, group: Sequence[str], blocks: tuple[np.ndarray, np.ndarray], order: int, *,
+    method: str = "truncate", name: str = "group",
+) -> tuple[StateSpace, np.ndarray]:
+    """The reduced group alone: steps 3 of :func:`structured_reduction_from_blocks`, without re-assembling the plant.
+
+    For plants whose global model is too large to assemble once per configuration; the error
+    of the reduction then comes from :class:`plantwise.reduce.ports.PortResponses`.
+
+    Parameters
+    ----------
+    plant, group, blocks, order, method, name
+        As :func:`structured_reduction_from_blocks`.
+
+    Returns
+    -------
+    model : StateSpace
+        The reduced group, inputs and outputs named ``unit.signal``.
+    hsv : ndarray
+        The group's singular values with respect to the plant.
+
+    Raises
+    ------
+    StructureError, ModelError
+        As :func:`structured_reduction_from_blocks`.
+    """
     if method not in ("truncate", "spa"):
         raise ModelError(f"method must be 'truncate' or 'spa'; got {method!r}.")
     named, order_map = _groups(plant, {name: list(group)}, order)
-    n_group = sum(plant[u].model.n_states for u in named[name])
+    units = named[name]
+    n_group = sum(plant[u].model.n_states for u in units)
     P, Q = (np.asarray(M, dtype=float) for M in blocks)
     if P.shape != (n_group, n_group) or Q.shape != (n_group, n_group):
         raise ModelError(f"the Gramian blocks must be {n_group} x {n_group} (the group's states); "
                          f"got {P.shape} and {Q.shape}.")
-    return _reduce_with_factors(plant, named, {name: (psd_factor(P), psd_factor(Q))}, order_map, method, None)
+    G = _group_model(plant, units, name)
+    s, T, W = balance_factors(psd_factor(P), psd_factor(Q))
+    r = min(order_map[name], s.size)
+    return (project(G, T[:, :r], W[:, :r]) if method == "truncate" else residualize(project(G, T, W), r)), s
 
 
 def _reduce_with_factors(plant: Any, named: Mapping[str, tuple[str, ...]],

@@ -25,11 +25,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from plantwise.identify import ESTIMATORS
+from plantwise.models import StateSpace
 from plantwise.models.polynomial import PolynomialModel
 from plantwise.report import Link, Report, figures
 from plantwise.report.diagram import signal_edges
 from plantwise.report.plant_map import unit_paths
 from plantwise.report.svgchart import line_chart
+from plantwise.workflows.steps import ConfigurationReduction, configuration_models
 
 if TYPE_CHECKING:
     from plantwise.workflows.run import RunResult
@@ -194,14 +196,20 @@ def _reduction(report: Report, run: RunResult, pages: UnitPages) -> None:
                    "order": r.order, "states full": r.states_full, "states reduced": r.states_reduced,
                    "Hinf error": r.hinf_error, "relative": r.relative_error, "stable": r.stable}
                   for r in run.reductions], caption="Every configuration of every group", interactive=True)
-    for group in list(run.settings.reduction.groups)[:MAX_UNIT_FIGURES]:
+    settings = run.settings.reduction
+
+    def models(r: ConfigurationReduction) -> tuple[StateSpace, StateSpace]:
+        return configuration_models(run.identified, r, settings.groups[r.group], settings.outputs)
+
+    for group in list(settings.groups)[:MAX_UNIT_FIGURES]:
         configs = [r for r in run.reductions if r.group == group]
-        full = configs[0]
-        report.figure(figures.reduced_vs_full(full.full, {f"{group} all on, order {full.order}": full.reduced}),
+        full, reduced = models(configs[0])
+        report.figure(figures.reduced_vs_full(full, {f"{group} all on, order {configs[0].order}": reduced}),
                       caption=f"{group}: full and reduced plant, all units on", alt=f"reduction of {group}")
-    first = next(iter(run.settings.reduction.groups))
+    first = next(iter(settings.groups))
     for r in [r for r in run.reductions if r.group == first][1:MAX_UNIT_FIGURES + 1]:
-        report.figure(figures.reduced_vs_full(r.full, {f"on: {', '.join(r.units_on)}": r.reduced}),
+        full, reduced = models(r)
+        report.figure(figures.reduced_vs_full(full, {f"on: {', '.join(r.units_on)}": reduced}),
                       caption=f"{first}: configuration with {', '.join(r.units_on)} on",
                       alt=f"reduction of {first} with {', '.join(r.units_on)}")
 

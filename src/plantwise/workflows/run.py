@@ -365,7 +365,12 @@ def store_unit(store: ModelStore, result: UnitResult, key: str) -> None:
 
 
 def store_reduction(store: ModelStore, reduction: ConfigurationReduction) -> int:
-    """Store a reduced plant-wide model as ``group[unit+unit] order r``; returns its version.
+    """Store a configuration's reduction as ``group[unit+unit] order r``; returns its version.
+
+    The reduced plant-wide model when the reduction carries it; at plant scale (its models
+    not assembled, :data:`plantwise.workflows.steps.PORT_NORM_STATES`) the reduced group,
+    which with the plant gives the plant-wide model
+    (:func:`plantwise.workflows.steps.configuration_models`).
 
     Parameters
     ----------
@@ -385,9 +390,10 @@ def store_reduction(store: ModelStore, reduction: ConfigurationReduction) -> int
         The store refuses the write.
     """
     name = f"{reduction.group}[{'+'.join(reduction.units_on)}] order {reduction.order}"
-    return store.put(name, reduction.reduced, note=f"structured reduction of {reduction.group}, units on "
-                                                   f"{', '.join(reduction.units_on)}; H-inf error "
-                                                   f"{reduction.hinf_error:.4g}")
+    model, what = ((reduction.reduced, "plant-wide model") if reduction.reduced is not None
+                   else (reduction.group_model, "reduced group"))
+    return store.put(name, model, note=f"structured reduction of {reduction.group} ({what}), units on "
+                                       f"{', '.join(reduction.units_on)}; H-inf error {reduction.hinf_error:.4g}")
 
 
 # ----------------------------------------------------------------------------- the job

@@ -39,8 +39,18 @@ from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
 from plantwise.models.polynomial import PolynomialModel, nrmse_fit
 from plantwise.plant import Plant
+from plantwise.plant.assembly import Interconnection
 from plantwise.linalg.norms import hinf_norm as peak_and_norm, hinf_norm_sweep
-from plantwise.reduce import ConfigurationGramians, hinf_norm, structured_reduction, structured_reduction_from_blocks
+from plantwise.reduce import (
+    ConfigurationGramians,
+    PortResponses,
+    group_model,
+    hinf_norm,
+    insert_group,
+    reduced_group,
+    structured_reduction,
+    structured_reduction_from_blocks,
+)
 from plantwise.validation import check_rng
 from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
 
@@ -546,10 +556,15 @@ class ConfigurationReduction:
         H-infinity norm of the error and of the full model.
     stable : bool
         Whether the reduced model is stable (else ``hinf_error`` is inf).
-    full, reduced : StateSpace
+    full, reduced : StateSpace or None
+        The configuration's plant-wide models; None above :data:`PORT_NORM_STATES` states,
+        where :func:`configuration_models` rebuilds them on demand.
     hinf_method : str
         How the norms were computed: ``"levelset"`` (exact), ``"sweep"`` (refined sparse sweep,
-        a lower bound) or ``"unstable"``.
+        a lower bound), ``"ports"`` (from the plant's port responses, refined sweeps:
+        :class:`plantwise.reduce.ports.PortResponses`) or ``"unstable"``.
+    group_model : StateSpace or None
+        The reduced group (inputs and outputs ``unit.signal`` of the units on).
     """
 
     group: str
@@ -561,9 +576,10 @@ class ConfigurationReduction:
     hinf_error: float
     hinf_full: float
     stable: bool
-    full: StateSpace
-    reduced: StateSpace
+    full: StateSpace | None
+    reduced: StateSpace | None
     hinf_method: str = "levelset"
+    group_model: StateSpace | None = None
 
     @property
     def relative_error(self) -> float:
@@ -573,6 +589,10 @@ class ConfigurationReduction:
 # Above this many states of the plant-wide model, each configuration's Gramian blocks come from
 # low-rank updates of the all-on Gramians (ConfigurationGramians) instead of a dense solve.
 GRAMIAN_UPDATE_STATES = 300
+# Above this many states of the plant-wide model (discrete time), the configurations' norms and
+# stability come from the all-on plant's port responses (reduce.ports), the plant-wide models of
+# each configuration are not assembled, and the Gramian blocks are updated from the all-on ones.
+PORT_NORM_STATES = 400
 # Above this many states of the error system, its H-infinity norm is the refined sparse sweep
 # (linalg.norms.hinf_norm_sweep, a lower bound) instead of the exact level-set method, O(n^3).
 # (0.3 s at 160 states on this 2-core machine, 13 s at 400).
@@ -591,7 +611,8 @@ def _norm(model: StateSpace, low_rank: bool = False, hint: Sequence[float] = ())
 
 def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Sequence[str],
                          settings: ReductionSettings, gramians: ConfigurationGramians | None = None,
-                         peak_hint: Sequence[float] = ()) -> ConfigurationReduction:
+                         peak_hint: Sequence[float] = (), ports: PortResponses | None = None,
+                         interconnection: Interconnection | None = None) -> ConfigurationReduction:
     """Structured reduction of ``group`` with only the units ``on`` switched on (the rest of the plant as it is).
 
     Parameters
@@ -612,12 +633,18 @@ def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Seq
     peak_hint : sequence of float, optional
         Frequencies (rad/s) near the full model's peak (the all-on plant's), where the exact
         norm's level sets start: fewer steps, the same norm.
+    ports : PortResponses, optional
+        The all-on plant's port responses (with ``gramians``): the norms and the stability of
+        the configuration from them, without its plant-wide models.
+    interconnection : Interconnection, optional
+        The all-on plant's interconnection, restricted to the units on (with ``gramians``).
 
     Returns
     -------
     ConfigurationReduction
-        With ``hinf_method``: ``"levelset"`` (exact) up to :data:`EXACT_NORM_STATES` states of
-        the error system, ``"sweep"`` (a refined lower bound) above.
+        With ``hinf_method``: ``"ports"`` with ``ports``; else ``"levelset"`` (exact) up to
+        :data:`EXACT_NORM_STATES` states of the error system, ``"sweep"`` (a refined lower
+        bound) above.
     """
     variant = plant.copy()
     off = [u for u in units if u not in on]
@@ -627,18 +654,65 @@ def reduce_configuration(plant: Plant, group: str, units: Sequence[str], on: Seq
     r = min(settings.order, n_group)
     if gramians is None:
         full = variant.global_model(sparse=False)
-        reduced = structured_reduction(variant, list(on), r, method=settings.method).model
+        result = structured_reduction(variant, list(on), r, method=settings.method)
+        reduced, small = result.model, result.groups["group"]
     else:
-        full = variant.global_model(sparse=True)
+        full = variant.global_model(sparse=True, interconnection=interconnection)
         states = [f"{u}.{s}" for u in on for s in variant[u].model.state_names]
         blocks = gramians.blocks(full, states)
-        reduced = structured_reduction_from_blocks(variant, list(on), blocks, r, method=settings.method,
-                                                   name=group).model
+        if ports is not None:
+            small = reduced_group(variant, list(on), blocks, r, method=settings.method, name=group)[0]
+            norms = ports.configuration(group, group_model(variant, list(on)), small)
+            return ConfigurationReduction(group, tuple(on), n_group, r, full.n_states,
+                                          full.n_states - n_group + small.n_states, norms.hinf_error,
+                                          norms.hinf_full, norms.stable, None, None,
+                                          "ports" if norms.stable else "unstable", small)
+        result = structured_reduction_from_blocks(variant, list(on), blocks, r, method=settings.method, name=group)
+        reduced, small = result.model, result.groups[group]
     stable = reduced.is_stable()
     err, how = _norm(full - reduced, low_rank=True) if stable else (float("inf"), "unstable")
     norm_full, _ = _norm(full, hint=peak_hint)
     return ConfigurationReduction(group, tuple(on), n_group, r, full.n_states, reduced.n_states, err,
-                                  norm_full, stable, full, reduced, how)
+                                  norm_full, stable, full, reduced, how, small)
+
+
+def configuration_models(plant: Plant, reduction: ConfigurationReduction, units: Sequence[str],
+                         outputs: Sequence[str] | None = None) -> tuple[StateSpace, StateSpace]:
+    """The full and the reduced plant-wide model of one configuration.
+
+    Parameters
+    ----------
+    plant : Plant
+        The identified plant (all units on).
+    reduction : ConfigurationReduction
+        One result of :func:`reduce_groups`.
+    units : sequence of str
+        The group's units (``ReductionSettings.groups[reduction.group]``).
+    outputs : sequence of str, optional
+        The plant outputs the reduction was made for (``ReductionSettings.outputs``).
+
+    Returns
+    -------
+    full, reduced : StateSpace
+        ``reduction.full`` and ``reduction.reduced`` when it carries them; else assembled
+        from the plant with the group's units off or replaced by ``reduction.group_model``
+        (seed Sec. 2.7, step 4).
+    """
+    if reduction.full is not None and reduction.reduced is not None:
+        return reduction.full, reduction.reduced
+    variant = _reduction_plant(plant, outputs)
+    off = [u for u in units if u not in reduction.units_on]
+    if off:
+        variant.switch_off(*off)
+    return variant.global_model(), insert_group(variant, reduction.units_on, reduction.group_model, reduction.group)
+
+
+def _reduction_plant(plant: Plant, outputs: Sequence[str] | None) -> Plant:
+    plant = plant.copy()
+    if outputs is not None:
+        for name in [o for o in plant.outputs if o not in outputs]:
+            plant.remove_output(name)
+    return plant
 
 
 def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None, progress: bool = False
@@ -669,16 +743,16 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
     -------
     list of ConfigurationReduction
     """
-    if settings.outputs is not None:
-        plant = plant.copy()
-        for name in [o for o in plant.outputs if o not in settings.outputs]:
-            plant.remove_output(name)
+    plant = _reduction_plant(plant, settings.outputs)
     jobs = []
     for group, units in settings.groups.items():
         sizes = range(len(units), 0, -1) if settings.configurations == "all" else [len(units)]
         jobs += [(group, units, on) for size in sizes for on in itertools.combinations(units, size)]
     n_states = plant.n_states
     gramians = ConfigurationGramians(plant) if jobs and n_states > GRAMIAN_UPDATE_STATES else None
+    ports = (PortResponses(plant, settings.groups)
+             if jobs and n_states > PORT_NORM_STATES and plant.Ts is not None else None)
+    conn = plant.interconnection() if gramians is not None else None
     hint: tuple[float, ...] = ()
     if jobs and n_states <= EXACT_NORM_STATES:
         full = plant.global_model(sparse=False)
@@ -688,15 +762,17 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
         if client is None:
             out = []
             for group, units, on in jobs:
-                out.append(reduce_configuration(plant, group, units, on, settings, gramians, hint))
+                out.append(reduce_configuration(plant, group, units, on, settings, gramians, hint, ports, conn))
                 bar.update(1)
             return out
         from dask.distributed import as_completed
 
         shared = client.scatter(plant, broadcast=True)
         shared_gramians = client.scatter(gramians, broadcast=True) if gramians is not None else None
+        shared_ports = client.scatter(ports, broadcast=True) if ports is not None else None
+        shared_conn = client.scatter(conn, broadcast=True) if conn is not None else None
         futures = [client.submit(reduce_configuration, shared, group, units, on, settings, shared_gramians,
-                                 hint, pure=False)
+                                 hint, shared_ports, shared_conn, pure=False)
                    for group, units, on in jobs]
         for _ in as_completed(futures):
             bar.update(1)
