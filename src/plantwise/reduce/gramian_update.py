@@ -143,12 +143,12 @@ class ConfigurationGramians:
         touched = np.union1d(_changed_rows(A_c, A_k, self._scale["A"]), rows[:, removed].tocoo().row)
         BBt_c = (B_c @ B_c.T).tocsr()
         support_p = np.union1d(touched, _changed_rows(BBt_c, self._BBt[keep][:, keep], self._scale["BBt"]))
-        parts_p = self._update_rhs(A_c, self.P[np.ix_(keep, keep)], BBt_c, support_p)
+        parts_p = self._update_rhs(A_c, self.P, keep, BBt_c, support_p)
         At_c, At_k = A_c.T.tocsr(), A_k.T.tocsr()
         touched_t = np.union1d(_changed_rows(At_c, At_k, self._scale["A"]), self._A[removed][:, keep].tocoo().col)
         CtC_c = (C_c.T @ C_c).tocsr()
         support_q = np.union1d(touched_t, _changed_rows(CtC_c, self._CtC[keep][:, keep], self._scale["CtC"]))
-        parts_q = self._update_rhs(At_c, self.Q[np.ix_(keep, keep)], CtC_c, support_q)
+        parts_q = self._update_rhs(At_c, self.Q, keep, CtC_c, support_q)
         P = self.P[np.ix_(keep[block], keep[block])].copy()
         Q = self.Q[np.ix_(keep[block], keep[block])].copy()
         if self._method == "adi":
@@ -165,17 +165,26 @@ class ConfigurationGramians:
                 X += sign * (Z @ Z.T)
         return P, Q
 
-    def _update_rhs(self, A: sp.csr_array, X: np.ndarray, BBt: sp.csr_array, support: np.ndarray
-                    ) -> list[tuple[float, np.ndarray]]:
-        """``R = Y+ Y+^T - Y- Y-^T`` of the update's Lyapunov equation for ``(A, BBt)`` (see the module notes)."""
+    def _update_rhs(self, A: sp.csr_array, X_all: np.ndarray, keep: np.ndarray, BBt: sp.csr_array,
+                    support: np.ndarray) -> list[tuple[float, np.ndarray]]:
+        """``R = Y+ Y+^T - Y- Y-^T`` of the update's Lyapunov equation for ``(A, BBt)`` with
+        ``X = X_all[keep, keep]`` (see the module notes)."""
         if support.size == 0:
             return []
         n = A.shape[0]
-        # R[:, S] without forming R
+
+        def columns(J: np.ndarray) -> np.ndarray:  # X[:, J] without copying X
+            return X_all[np.ix_(keep, keep[J])]
+
+        # R[:, S] without forming R; X A_S^T = X[:, N] A_S^T[N] with N the columns A[S] touches
+        A_St = sp.csc_array(A[support].T)
+        touched = np.flatnonzero(np.diff(sp.csr_array(A_St).indptr))
+        XA = columns(touched) @ A_St[touched].toarray()
+        X_S = columns(support)
         if self._discrete:
-            RS = A @ (X @ A[support].T.toarray()) - X[:, support] + BBt[:, support].toarray()
+            RS = A @ XA - X_S + BBt[:, support].toarray()
         else:
-            RS = A @ X[:, support] + X @ A[support].T.toarray() + BBt[:, support].toarray()
+            RS = A @ X_S + XA + BBt[:, support].toarray()
         U = np.zeros((n, support.size))
         U[support, np.arange(support.size)] = 1.0
         W = RS - 0.5 * (U @ RS[support])

@@ -121,7 +121,7 @@ class PortResponses:
         Group name to its units.
     n_points : int, default 128
         Frequencies of the grid: 0, pi and log-spaced from 1e-4 to pi rad/sample.
-    subspace : int, default 8
+    subspace : int, default 4
         Leading right singular vectors of the all-on plant at its peak that start the subspace
         iterations of the full models' largest singular values.
 
@@ -155,7 +155,7 @@ class PortResponses:
     """
 
     def __init__(self, plant: Any, groups: Mapping[str, Sequence[str]], *, n_points: int = 128,
-                 subspace: int = 8) -> None:
+                 subspace: int = 4) -> None:
         if plant.Ts is None:
             raise ModelError("the port responses are for discrete-time plants; this plant is continuous.")
         if not isinstance(n_points, (int, np.integer)) or n_points < 8:
@@ -186,11 +186,10 @@ class PortResponses:
         around = self.peak * 4.0 ** np.linspace(-1.0, 1.0, _AROUND_PEAK) if 0 < self.peak < np.pi else []
         self.full_theta = np.unique(np.clip(np.concatenate([[0.0, np.pi], around]), 0.0, np.pi))
         self._allon = []
-        for th in self.full_theta:
-            lu = self._lu(th)
-            G = self._Cz @ lu.solve(self._Bw.toarray().astype(complex)) + self._Dzw
-            V = np.linalg.svd(G, full_matrices=False)[2][:subspace].conj().T
-            self._allon.append((lu, G, V))
+        for k, th in enumerate(self.full_theta):
+            G = self._Cz @ self._full_lu(k).solve(self._Bw.toarray().astype(complex)) + self._Dzw
+            _, sv, Vh = np.linalg.svd(G, full_matrices=False)
+            self._allon.append((G, np.ascontiguousarray(G.conj().T), Vh[:subspace].conj().T, float(sv[0])))
         col = {n: k - self.n_w for k, n in enumerate(model.input_names)}
         row = {n: k - self.n_z for k, n in enumerate(model.output_names)}
         specs = {}
@@ -214,6 +213,16 @@ class PortResponses:
     # -------------------------------------------------------------- responses
     def _lu(self, theta: float) -> Any:
         return spla.splu(sp.csc_array(np.exp(1j * theta) * self._eye - self._A))
+
+    def _full_lu(self, k: int) -> Any:
+        """The LU at ``full_theta[k]``, kept (but not pickled: SuperLU objects are not)."""
+        cache = self.__dict__.setdefault("_full_lus", {})
+        if k not in cache:
+            cache[k] = self._lu(self.full_theta[k])
+        return cache[k]
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_full_lus"}
 
     def _port_blocks(self, lu: Any, d: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``P_zd``, ``P_vw`` and ``P_vd`` of one group at the frequency of ``lu``."""
@@ -293,13 +302,20 @@ class PortResponses:
         iteration from the all-on plant's leading directions and the change's row space."""
         best = 0.0
         d0, df = self._response(g.delta0, self.full_theta), self._response(full_p, self.full_theta)
-        for k, (lu, G0, V) in enumerate(self._allon):
-            Pzd, Pvw, Pvd = self._port_blocks(lu, g.d, g.v)
-            G = G0 + Pzd @ (_lft_gain((df - d0)[k : k + 1], Pvd[None])[0] @ Pvw)
+        # largest all-on gain first; a frequency whose bound sigma_1(G0) + ||Pzd|| ||T Pvw|| cannot
+        # beat the best found is skipped
+        for k in sorted(range(len(self._allon)), key=lambda k: -self._allon[k][3]):
+            G0, G0h, V, s0 = self._allon[k]
+            Pzd, Pvw, Pvd = self._port_blocks(self._full_lu(k), g.d, g.v)
+            TPvw = _lft_gain((df - d0)[k : k + 1], Pvd[None])[0] @ Pvw  # G = G0 + Pzd TPvw
+            if s0 + np.linalg.norm(Pzd, 2) * np.linalg.norm(TPvw, 2) <= best:
+                continue
+            TPvw_h, Pzd_h = TPvw.conj().T, Pzd.conj().T
             S = np.linalg.qr(np.hstack([V, Pvw.conj().T]))[0]
             for _ in range(2):
-                S = np.linalg.qr(G.conj().T @ (G @ S))[0]
-            best = max(best, float(np.linalg.svd(G @ S, compute_uv=False)[0]))
+                GS = G0 @ S + Pzd @ (TPvw @ S)
+                S = np.linalg.qr(G0h @ GS + TPvw_h @ (Pzd_h @ GS))[0]
+            best = max(best, float(np.linalg.svd(G0 @ S + Pzd @ (TPvw @ S), compute_uv=False)[0]))
         return best
 
     def _unstable_poles(self, g: _Group, red_p: StateSpace, delta: np.ndarray, n_unstable: int) -> int:
