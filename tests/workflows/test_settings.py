@@ -113,6 +113,16 @@ BAD = {
     "boolean reduction order": (GOOD + "\n[reduction]\norder = true\n", r"reduction.order.*True"),
     "unknown reduction method": (GOOD + '\n[reduction]\nmethod = "hankel"\n', r"reduction.method.*hankel"),
     "unknown configurations": (GOOD + '\n[reduction]\nconfigurations = "some"\n', r"reduction.configurations"),
+    "zero all_up_to": (GOOD + "\n[reduction]\nall_up_to = 0\n", r"reduction.all_up_to.*0"),
+    "named configuration of an unknown group": (
+        GOOD + '\n[reduction.groups]\nh1 = "h1_boiler*"\n[reduction.named_configurations]\nh7 = [["h1_boiler1"]]\n',
+        r"named_configurations\] h7: not a group"),
+    "named configuration matching no unit": (
+        GOOD + '\n[reduction.groups]\nh1 = "h1_boiler*"\n[reduction.named_configurations]\nh1 = [["h2_boiler1"]]\n',
+        r"named_configurations\] h1: \['h2_boiler1'\] matches no unit"),
+    "empty named configuration": (
+        GOOD + '\n[reduction.groups]\nh1 = "h1_boiler*"\n[reduction.named_configurations]\nh1 = [[]]\n',
+        r"named_configurations\] h1: give a list of non-empty lists"),
     "zero false-alarm rate": (GOOD + "\n[detection]\nfalse_alarm_rate = 0\n", r"detection.false_alarm_rate"),
     "false-alarm rate above one": (GOOD + "\n[detection]\nfalse_alarm_rate = 1.5\n", r"detection.false_alarm_rate"),
     "text false-alarm rate": (GOOD + '\n[detection]\nfalse_alarm_rate = "low"\n', r"detection.false_alarm_rate"),
@@ -129,6 +139,27 @@ BAD = {
     "text future window": (GOOD.replace('order = 1\n', 'order = 1\nfuture = "ten"\n'), r"future must be a positive"),
     "subspace horizon for p4sid": (GOOD.replace('order = 1\n', 'order = 1\nhorizon = 10\n'), r"unknown keys \['horizon'\]"),
 }
+
+
+def test_groups_above_the_limit_reduce_all_on_and_the_named_configurations_only(describe):
+    settings = describe(GOOD + '''
+[reduction]
+all_up_to = 2
+[reduction.groups]
+h1 = "h1_boiler*"
+h2 = ["h2_boiler1", "h2_boiler2"]
+[reduction.named_configurations]
+h1 = [["h1_boiler3", "h1_boiler1"], ["h1_boiler2"], ["h1_boiler*"]]
+''').reduction
+    assert settings.configurations_of("h1") == [("h1_boiler1", "h1_boiler2", "h1_boiler3"),
+                                                ("h1_boiler1", "h1_boiler3"), ("h1_boiler2",)]
+    assert settings.configurations_of("h2") == [("h2_boiler1", "h2_boiler2"), ("h2_boiler1",), ("h2_boiler2",)]
+
+
+def test_every_subset_of_a_small_group_is_a_configuration(describe):
+    settings = describe(GOOD + '\n[reduction.groups]\nh1 = "h1_boiler*"\n').reduction
+    configs = settings.configurations_of("h1")
+    assert len(configs) == len(set(configs)) == 2**3 - 1 and configs[0] == settings.groups["h1"]
 
 
 @pytest.mark.parametrize("case", list(BAD))

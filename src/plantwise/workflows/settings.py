@@ -35,8 +35,11 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
     order = 2                        # states kept per group
     method = "truncate"              # or "spa"
     configurations = "all"           # every on/off configuration of each group, or "nominal"
+    all_up_to = 8                    # larger groups: all on and the configurations named below
     [reduction.groups]
     h1 = "h1_boiler*"                # group name -> pattern or list of unit names
+    [reduction.named_configurations]
+    h1 = [["h1_boiler1", "h1_boiler2"], ["h1_boiler3"]]   # the units on in each
 
     [detection]
     false_alarm_rate = 1e-3
@@ -68,6 +71,7 @@ from __future__ import annotations
 import fnmatch
 import hashlib
 import importlib
+import itertools
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -211,7 +215,13 @@ class ReductionSettings:
     method : {"truncate", "spa"}
         Balanced truncation or singular perturbation.
     configurations : {"all", "nominal"}
-        Every on/off configuration of each group, or all units on only.
+        Every on/off configuration of each group (2^k - 1 for k units), or all units on only.
+    all_up_to : int
+        Groups of more units than this reduce, with ``"all"``, only all units on and their
+        ``named`` configurations (the number of subsets doubles with every unit).
+    named : dict of str to tuple of tuple of str
+        Group name to configurations (the units on in each), reduced in addition to all on
+        when the group has more than ``all_up_to`` units.
     """
 
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
@@ -219,6 +229,34 @@ class ReductionSettings:
     order: int = 2
     method: str = "truncate"
     configurations: str = "all"
+    all_up_to: int = 8
+    named: dict[str, tuple[tuple[str, ...], ...]] = field(default_factory=dict)
+
+    def configurations_of(self, group: str) -> list[tuple[str, ...]]:
+        """The configurations (units on) reduced for ``group``, all units on first.
+
+        Parameters
+        ----------
+        group : str
+            A name of :attr:`groups`.
+
+        Returns
+        -------
+        list of tuple of str
+            Every non-empty subset, largest first, for ``configurations = "all"`` and at most
+            :attr:`all_up_to` units; else all on followed by the group's named configurations.
+        """
+        units = self.groups[group]
+        if self.configurations == "nominal":
+            return [units]
+        if len(units) <= self.all_up_to:
+            return [on for size in range(len(units), 0, -1) for on in itertools.combinations(units, size)]
+        out = [units]
+        for on in self.named.get(group, ()):
+            on = tuple(u for u in units if u in on)
+            if on not in out:
+                out.append(on)
+        return out
 
 
 @dataclass(frozen=True)
@@ -418,6 +456,29 @@ def _groups(spec: Any, units: list[str], path: Path) -> dict[str, tuple[str, ...
     return groups
 
 
+def _named_configurations(spec: Any, groups: Mapping[str, tuple[str, ...]], path: Path
+                          ) -> dict[str, tuple[tuple[str, ...], ...]]:
+    where = "[reduction.named_configurations]"
+    if not isinstance(spec, Mapping):
+        raise _fail(path, f"{where} must be a table: group name -> list of configurations (lists of units on).")
+    out = {}
+    for name, configs in spec.items():
+        if name not in groups:
+            raise _fail(path, f"{where} {name}: not a group of [reduction.groups] ({list(groups)[:8]}).")
+        if not isinstance(configs, list) or not all(isinstance(c, list) and c for c in configs):
+            raise _fail(path, f"{where} {name}: give a list of non-empty lists of unit names or patterns; got {configs!r}.")
+        named = []
+        for c in configs:
+            if not all(isinstance(p, str) for p in c):
+                raise _fail(path, f"{where} {name}: {c!r} is not a list of unit names or patterns.")
+            on = tuple(u for u in groups[name] if any(fnmatch.fnmatchcase(u, p) for p in c))
+            if not on:
+                raise _fail(path, f"{where} {name}: {c!r} matches no unit of the group {list(groups[name])[:8]}.")
+            named.append(on)
+        out[str(name)] = tuple(named)
+    return out
+
+
 def _outputs(red: Mapping[str, Any], plant: Plant, path: Path) -> tuple[str, ...] | None:
     if "outputs" not in red:
         return None
@@ -457,7 +518,8 @@ def read_settings(path: str | Path, plant: Plant) -> WorkflowSettings:
                for k, v in _table(doc, "identification", path).items()}
     identification = _resolve(entries, units, plant, path)
     red = _table(doc, "reduction", path)
-    extra = sorted(set(red) - {"groups", "outputs", "order", "method", "configurations"})
+    extra = sorted(set(red) - {"groups", "outputs", "order", "method", "configurations", "all_up_to",
+                               "named_configurations"})
     if extra:
         raise _fail(path, f"unknown keys {extra} in [reduction].")
     order = red.get("order", 2)
@@ -467,8 +529,13 @@ def read_settings(path: str | Path, plant: Plant) -> WorkflowSettings:
         raise _fail(path, f"reduction.method must be 'truncate' or 'spa'; got {red.get('method')!r}.")
     if red.get("configurations", "all") not in ("all", "nominal"):
         raise _fail(path, f"reduction.configurations must be 'all' or 'nominal'; got {red.get('configurations')!r}.")
-    reduction = ReductionSettings(_groups(red.get("groups", {}), units, path), _outputs(red, plant, path), order,
-                                  red.get("method", "truncate"), red.get("configurations", "all"))
+    all_up_to = red.get("all_up_to", 8)
+    if isinstance(all_up_to, bool) or not isinstance(all_up_to, int) or all_up_to < 1:
+        raise _fail(path, f"reduction.all_up_to must be a positive integer; got {all_up_to!r}.")
+    groups = _groups(red.get("groups", {}), units, path)
+    reduction = ReductionSettings(groups, _outputs(red, plant, path), order, red.get("method", "truncate"),
+                                  red.get("configurations", "all"), all_up_to,
+                                  _named_configurations(red.get("named_configurations", {}), groups, path))
     det = _table(doc, "detection", path)
     extra = sorted(set(det) - {"false_alarm_rate", "sensor_std", "calibration"})
     if extra:

@@ -16,7 +16,6 @@
 
 from __future__ import annotations
 
-import itertools
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -719,8 +718,10 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
                   ) -> list[ConfigurationReduction]:
     """Reduce each group of parallel units with respect to the plant, in every configuration.
 
-    For each group and each on/off subset of its units (all subsets with at least one
-    unit on, or only all-on for ``configurations = "nominal"``) the units that are on
+    For each group and each of its configurations
+    (:meth:`~plantwise.workflows.settings.ReductionSettings.configurations_of`: every subset with at
+    least one unit on, only all on for ``configurations = "nominal"``, or all on and the named
+    configurations for groups of more than ``all_up_to`` units) the units that are on
     are balanced with the diagonal blocks of the plant-wide Gramians and truncated to
     ``order`` states (seed Sec. 2.7, :func:`plantwise.reduce.structured_reduction`);
     every other unit keeps its physical states. With ``settings.outputs`` the plant is
@@ -746,8 +747,7 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
     plant = _reduction_plant(plant, settings.outputs)
     jobs = []
     for group, units in settings.groups.items():
-        sizes = range(len(units), 0, -1) if settings.configurations == "all" else [len(units)]
-        jobs += [(group, units, on) for size in sizes for on in itertools.combinations(units, size)]
+        jobs += [(group, units, on) for on in settings.configurations_of(group)]
     n_states = plant.n_states
     gramians = ConfigurationGramians(plant) if jobs and n_states > GRAMIAN_UPDATE_STATES else None
     ports = (PortResponses(plant, settings.groups)
