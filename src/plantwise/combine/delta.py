@@ -77,8 +77,8 @@ class PlantResponseUncertainty:
         T(e^{i omega Ts}) (or T(i omega)): nominal, or the sample mean.
     response_std : ndarray (n_omega, outputs, inputs)
         Standard deviation of |T|.
-    response_covariance : ndarray (n_omega, outputs, inputs, 2, 2)
-        Covariance of (Re T, Im T).
+    response_covariance : ndarray (n_omega, outputs, inputs, 2, 2) or None
+        Covariance of (Re T, Im T) (None from ``delta_method(covariance=False)``).
     uncertain_units : tuple of str
         Active polynomial units with a parameter covariance: those propagated (or drawn).
     fixed_units : tuple of str
@@ -95,7 +95,7 @@ class PlantResponseUncertainty:
     omega: np.ndarray
     response: np.ndarray
     response_std: np.ndarray
-    response_covariance: np.ndarray
+    response_covariance: np.ndarray | None
     uncertain_units: tuple[str, ...]
     fixed_units: tuple[str, ...]
     method: str
@@ -370,12 +370,13 @@ def _nominal_rows(form: _SparseForm, x: np.ndarray) -> list[np.ndarray]:
     return [_row_values(u.model, u.model.parameters[None, :], x)[0] for u in form.units]
 
 
-def _finish(form: _SparseForm, omega: np.ndarray, response: np.ndarray, cov: np.ndarray, std_mag: np.ndarray,
-            method: str, draws: int) -> PlantResponseUncertainty:
+def _finish(form: _SparseForm, omega: np.ndarray, response: np.ndarray, dc_variance: np.ndarray,
+            cov: np.ndarray | None, std_mag: np.ndarray, method: str, draws: int) -> PlantResponseUncertainty:
     """Split the DC point (first) from the frequency grid."""
     return PlantResponseUncertainty(
-        form.inputs, form.outputs, response[0].real.copy(), np.sqrt(np.maximum(cov[0, ..., 0, 0], 0.0)),
-        omega, response[1:], std_mag[1:], cov[1:], tuple(u.name for u in form.uncertain), form.fixed, method, draws)
+        form.inputs, form.outputs, response[0].real.copy(), np.sqrt(np.maximum(dc_variance, 0.0)),
+        omega, response[1:], std_mag[1:], None if cov is None else cov[1:], tuple(u.name for u in form.uncertain),
+        form.fixed, method, draws)
 
 
 # ----------------------------------------------------------------------------- public functions
@@ -422,7 +423,8 @@ def plant_response(plant: Any, omega: Any = None, outputs: Sequence[str] | None 
 
 
 def delta_method(plant: Any, omega: Any = None, outputs: Sequence[str] | None = None,
-                 inputs: Sequence[str] | None = None, progress: bool = False) -> PlantResponseUncertainty:
+                 inputs: Sequence[str] | None = None, progress: bool = False,
+                 covariance: bool = True) -> PlantResponseUncertainty:
     """First-order (delta-method) uncertainty of the plant-wide DC gains and frequency responses.
 
     Parameters
@@ -438,6 +440,10 @@ def delta_method(plant: Any, omega: Any = None, outputs: Sequence[str] | None = 
         External outputs and inputs of the channels (default all).
     progress : bool, default False
         Show a progress bar over the frequencies (tqdm).
+    covariance : bool, default True
+        Keep the (Re, Im) covariance of every channel at every frequency; without, only the
+        standard deviations of |T| (``response_covariance`` None): a quarter of the memory, for
+        plants of many channels.
 
     Returns
     -------
@@ -488,7 +494,9 @@ def delta_method(plant: Any, omega: Any = None, outputs: Sequence[str] | None = 
     rows = _nominal_rows(form, x)
     n_z, n_w = len(form.outputs), len(form.inputs)
     response = np.empty((w.size, n_z, n_w), dtype=complex)
-    cov = np.zeros((w.size, n_z, n_w, 2, 2))
+    cov = np.zeros((w.size if covariance else 1, n_z, n_w, 2, 2))
+    std = np.zeros((w.size, n_z, n_w))
+    dc_variance = np.zeros((n_z, n_w))
     uncertain = form.uncertain
     if uncertain:
         d_max = max(u.model.n_params for u in uncertain)
@@ -515,6 +523,7 @@ def delta_method(plant: Any, omega: Any = None, outputs: Sequence[str] | None = 
             dtype = lu.U.dtype
             V = lu.solve(form.R.astype(dtype))
             response[f] = form.response(V)
+            cov_f = cov[f if covariance else 0]
             if uncertain:
                 if adjoint:
                     c = -lu.solve(weights.astype(dtype), trans="T")[unit_rows]  # (U, n_z)
@@ -529,11 +538,14 @@ def delta_method(plant: Any, omega: Any = None, outputs: Sequence[str] | None = 
                 e = np.einsum("ukd,ude,uke->uk", hi, sigma, hi)
                 cr, ci = c.real, c.imag
                 K = np.vstack([cr * cr, cr * ci, ci * ci]).T  # (n_z, 3U)
-                cov[f, ..., 0, 0] = K @ np.vstack([a, -2 * b, e])
-                cov[f, ..., 1, 1] = K @ np.vstack([e, 2 * b, a])
-                cov[f, ..., 0, 1] = cov[f, ..., 1, 0] = K @ np.vstack([b, a - e, -b])
+                cov_f[..., 0, 0] = K @ np.vstack([a, -2 * b, e])
+                cov_f[..., 1, 1] = K @ np.vstack([e, 2 * b, a])
+                cov_f[..., 0, 1] = cov_f[..., 1, 0] = K @ np.vstack([b, a - e, -b])
+            std[f] = _magnitude_std(response[f], cov_f)
+            if f == 0:
+                dc_variance = cov_f[..., 0, 0].copy()
             bar.update(1)
-    return _finish(form, w[1:], response, cov, _magnitude_std(response, cov), "delta", 0)
+    return _finish(form, w[1:], response, dc_variance, cov if covariance else None, std, "delta", 0)
 
 
 def _magnitude_std(response: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -673,4 +685,4 @@ def monte_carlo_response(plant: Any, draws: int, omega: Any = None, outputs: Seq
     cov[..., 0, 0], cov[..., 1, 1] = var[..., 0], var[..., 1]
     cov[..., 0, 1] = cov[..., 1, 0] = total.C / (total.n - 1)
     response = total.mean[..., 0] + 1j * total.mean[..., 1]
-    return _finish(form, w[1:], response, cov, np.sqrt(var[..., 2]), "monte carlo", total.n)
+    return _finish(form, w[1:], response, cov[0, ..., 0, 0], cov, np.sqrt(var[..., 2]), "monte carlo", total.n)

@@ -174,16 +174,22 @@ def _uncertainty(report: Report, run: RunResult, pages: UnitPages) -> None:
     unc = run.uncertainty
     if unc is None:
         return
-    report.section("Plant-wide model and its uncertainty",
-                   f"The units with a parameter covariance ({len(unc.uncertain_units)}) are drawn {unc.draws} times "
-                   f"and the plant reassembled; {100 * unc.stable_fraction:.1f} % of the draws are stable.")
-    rows = []
-    for i, z in enumerate(unc.outputs):
-        for j, w in enumerate(unc.inputs):
-            if unc.dcgain_std[i, j] > 0 or abs(unc.dcgain_mean[i, j]) > 1e-12:
-                rows.append({"input": w, "output": z, "DC gain": unc.dcgain_mean[i, j], "std": unc.dcgain_std[i, j]})
-    rows.sort(key=lambda r: -abs(r["DC gain"]))
-    report.table(rows[:40], caption="Largest plant-wide DC gains (Monte Carlo mean and standard deviation)")
+    if unc.method == "delta":
+        how = (f"The parameter covariances of the {len(unc.uncertain_units)} uncertain units are propagated to "
+               "first order (delta method: one sparse solve of the plant's signal equations per frequency).")
+        what = "nominal gain and first-order standard deviation"
+    else:
+        how = (f"The units with a parameter covariance ({len(unc.uncertain_units)}) are drawn {unc.draws} times "
+               f"and the plant reassembled; {100 * unc.stable_fraction:.1f} % of the draws are stable.")
+        what = "Monte Carlo mean and standard deviation"
+    report.section("Plant-wide model and its uncertainty", how)
+    gain, std = np.asarray(unc.dcgain_mean), np.asarray(unc.dcgain_std)
+    shown = np.flatnonzero(((std > 0) | (np.abs(gain) > 1e-12)).ravel())
+    # the 40 largest |gain|, ties in channel order (a stable sort)
+    top = shown[np.argsort(-np.abs(gain.ravel()[shown]), kind="stable")[:40]]
+    rows = [{"input": unc.inputs[j], "output": unc.outputs[i], "DC gain": gain[i, j], "std": std[i, j]}
+            for i, j in zip(*np.unravel_index(top, gain.shape))]
+    report.table(rows, caption=f"Largest plant-wide DC gains ({what})")
 
 
 def _reduction(report: Report, run: RunResult, pages: UnitPages) -> None:

@@ -532,7 +532,7 @@ def plant_uncertainty(plant: Plant, draws: int = 200, rng: np.random.Generator |
 def _delta_uncertainty(plant: Plant, n_omega: int) -> PlantUncertainty:
     Ts = plant.Ts or 1.0
     omega = np.logspace(-3, np.log10(np.pi / Ts), n_omega)
-    result = delta_method(plant, omega=omega)
+    result = delta_method(plant, omega=omega, covariance=False)
     return PlantUncertainty(result.inputs, result.outputs, result.dcgain, result.dcgain_std, omega,
                             result.response[None], 1.0, 0, result.uncertain_units, "delta", result.response_std)
 
