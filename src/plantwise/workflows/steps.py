@@ -587,11 +587,12 @@ class ConfigurationReduction:
 
 # Above this many states of the plant-wide model, each configuration's Gramian blocks come from
 # low-rank updates of the all-on Gramians (ConfigurationGramians) instead of a dense solve.
-GRAMIAN_UPDATE_STATES = 300
-# Above this many states of the plant-wide model (discrete time), the configurations' norms and
-# stability come from the all-on plant's port responses (reduce.ports), the plant-wide models of
-# each configuration are not assembled, and the Gramian blocks are updated from the all-on ones.
-PORT_NORM_STATES = 400
+GRAMIAN_UPDATE_STATES = 120
+# Above this many states of the plant-wide model (discrete time, with the Gramian update), the
+# configurations' norms and stability come from the all-on plant's port responses (reduce.ports)
+# and their plant-wide models are not assembled (20 houses: 0.02 s per configuration instead of
+# about 1 s for the exact norms of the assembled models).
+PORT_NORM_STATES = 120
 # Above this many states of the error system, its H-infinity norm is the refined sparse sweep
 # (linalg.norms.hinf_norm_sweep, a lower bound) instead of the exact level-set method, O(n^3).
 # (0.3 s at 160 states on this 2-core machine, 13 s at 400).
@@ -751,7 +752,7 @@ def reduce_groups(plant: Plant, settings: ReductionSettings, client: Any = None,
     n_states = plant.n_states
     gramians = ConfigurationGramians(plant) if jobs and n_states > GRAMIAN_UPDATE_STATES else None
     ports = (PortResponses(plant, settings.groups)
-             if jobs and n_states > PORT_NORM_STATES and plant.Ts is not None else None)
+             if gramians is not None and n_states > PORT_NORM_STATES and plant.Ts is not None else None)
     conn = plant.interconnection() if gramians is not None else None
     hint: tuple[float, ...] = ()
     if jobs and n_states <= EXACT_NORM_STATES:
