@@ -22,7 +22,7 @@ from plantwise.detect import (
     plant_innovations,
     unit_residuals,
 )
-from plantwise.errors import DataError
+from plantwise.errors import DataError, InsufficientDataError
 from plantwise.models import StateSpace
 from plantwise.plant import Plant
 from plantwise.store import ModelStore
@@ -359,6 +359,26 @@ def test_a_change_test_on_blocks_leaves_the_state_and_statistics_of_its_steps(te
     np.testing.assert_array_equal(which, cols)
     np.testing.assert_allclose(np.hstack(stats).T, ref_stat, atol=1e-8, rtol=1e-9)
     assert rows.size > 20
+
+
+def test_calibration_needs_samples_for_the_largest_group_only_and_whitens_each_group():
+    det = _detector(calibrate=False)
+    gen = det.generator
+    largest = int(np.bincount(gen.group_index).max())
+    assert largest < gen.n_residuals  # so the requirement below is the per-group one
+    n = det.warmup + 10 * largest + 10
+    with pytest.raises(InsufficientDataError, match=f"at least {10 * largest + 10} samples"):
+        det.calibrate(_record(np.random.default_rng(3), n=n - 1))
+    record = _record(np.random.default_rng(3), n=n)
+    det.calibrate(record)
+    # the calibration record's own whitened residuals: zero mean and, per group, the identity
+    # sample covariance (np.cov of each block, the dense estimate the old code formed)
+    z = det.run(record, statistics=False).residuals[det.warmup:]
+    np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=1e-9)
+    for g in range(len(gen.groups)):
+        cols = np.flatnonzero(gen.group_index == g)
+        np.testing.assert_allclose(np.cov(z[:, cols], rowvar=False).reshape(cols.size, cols.size), np.eye(cols.size),
+                                   atol=1e-9)
 
 
 def test_missing_channel_in_a_sample_is_refused():

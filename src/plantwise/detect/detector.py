@@ -13,7 +13,7 @@ rounding, and diagnoses.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -215,7 +215,8 @@ class Detector:
         n_stats = sum(len(cols) if t.per_channel else len(gs) for t, (gs, cols) in zip(self.tests, self._plan))
         self.alpha_per_statistic = self.false_alarm_rate / n_stats
         self._mean = np.zeros(generator.n_residuals)
-        self._white = self._whitener(generator.covariance)
+        cov = generator.covariance
+        self._white = self._whitener(lambda cols: cov[np.ix_(cols, cols)])
         self._model_white = self._white
         self._filter = BlockFilter(generator)
         self._isolator = Isolator(generator)
@@ -233,11 +234,12 @@ class Detector:
         cols = np.concatenate([np.flatnonzero(gen.group_index == g) for g in groups])
         return groups, cols
 
-    def _whitener(self, cov: np.ndarray) -> sp.csr_array:
+    def _whitener(self, block_of: Callable[[np.ndarray], np.ndarray]) -> sp.csr_array:
+        """Block-diagonal inverse Cholesky factors of the groups' covariances ``block_of(columns)``."""
         blocks = []
         for g in range(len(self.generator.groups)):
             cols = np.flatnonzero(self.generator.group_index == g)
-            block = cov[np.ix_(cols, cols)]
+            block = block_of(cols)
             try:
                 L = np.linalg.cholesky((block + block.T) / 2)
             except np.linalg.LinAlgError:
@@ -269,7 +271,8 @@ class Detector:
         DataError
             Missing channels, non-finite values, or another sample time.
         InsufficientDataError
-            Fewer than ``10 n_residuals + 10`` samples after ``skip``.
+            Fewer than ``10 m + 10`` samples after ``skip``, m the residuals of the largest group
+            (the whitening is per group: only the groups' covariance blocks are estimated).
         NumericalError
             The estimated covariance of a group is singular.
         """
@@ -277,14 +280,15 @@ class Detector:
         skip = self.warmup if skip is None else int(skip)
         r, _ = self.generator.run(s)
         r = r[skip:]
-        if r.shape[0] < 10 * self.generator.n_residuals + 10:
+        largest = int(np.bincount(self.generator.group_index).max(initial=0))
+        if r.shape[0] < 10 * largest + 10:
             raise InsufficientDataError(
-                f"calibration needs at least {10 * self.generator.n_residuals + 10} samples after start-up; "
-                f"got {r.shape[0]}."
+                f"calibration needs at least {10 * largest + 10} samples after start-up (10 per residual of the "
+                f"largest group, {largest}, and 10); got {r.shape[0]}."
             )
         self._mean = r.mean(axis=0)
-        cov = np.cov(r, rowvar=False).reshape(r.shape[1], r.shape[1])
-        self._white = self._whitener(cov)
+        centered = r - self._mean
+        self._white = self._whitener(lambda cols: centered[:, cols].T @ centered[:, cols] / (centered.shape[0] - 1))
         self.reset()
         return self
 
