@@ -728,14 +728,7 @@ class Plant:
         Cost is proportional to the non-zeros of the submodels and of L, plus
         one sparse LU of the rows coupled by direct feedthrough.
         """
-        missing = [u.name for u in self._units.values() if u.active and u.model is None]
-        if missing:
-            raise StructureError(
-                f"submodels {missing} have no model yet; identify them (replace_submodel) or switch them off."
-            )
-        blocks = [Block(u.model, [u.signal(i) for i in u.inputs], [u.signal(o) for o in u.outputs],
-                        [f"{u.name}.{s}" for s in u.model.state_names], u.name)
-                  for u in self._units.values() if u.active]
+        blocks = self._blocks()
         if interconnection is None:
             conn = self.interconnection(unconnected)
         else:
@@ -744,6 +737,17 @@ class Plant:
                 raise StructureError("the interconnection given lacks signals of active units; pass the "
                                      "interconnection of this plant with at least these units on.")
         return assemble(blocks, conn, self._Ts, self.name, sparse)
+
+    def _blocks(self) -> list[Block]:
+        """The active units as blocks of the global model; StructureError if one has no model."""
+        missing = [u.name for u in self._units.values() if u.active and u.model is None]
+        if missing:
+            raise StructureError(
+                f"submodels {missing} have no model yet; identify them (replace_submodel) or switch them off."
+            )
+        return [Block(u.model, [u.signal(i) for i in u.inputs], [u.signal(o) for o in u.outputs],
+                      [f"{u.name}.{s}" for s in u.model.state_names], u.name)
+                for u in self._units.values() if u.active]
 
     def port_model(self, units: Sequence[str], sparse: bool | None = None) -> StateSpace:
         """The global model with the ports of ``units`` opened: an input added to each of their
@@ -778,11 +782,7 @@ class Plant:
         if inactive or len(set(units)) != len(units):
             raise StructureError(f"port_model needs distinct active units; got {list(units)!r}"
                                  + (f" ({inactive[:5]} are not active units)" if inactive else "") + ".")
-        missing = [u.name for u in self._units.values() if u.active and u.model is None]
-        if missing:
-            raise StructureError(
-                f"submodels {missing} have no model yet; identify them (replace_submodel) or switch them off."
-            )
+        blocks = self._blocks()
         conn = self.interconnection()
         y_index = {n: k for k, n in enumerate(conn.y)}
         u_index = {n: k for k, n in enumerate(conn.u)}
@@ -796,9 +796,6 @@ class Plant:
             sp.csr_array(sp.hstack([conn.L_uw, conn.L_uy[:, J]])),
             conn.L_uy, conn.w + tuple(outs), conn.z + tuple(ins), conn.u, conn.y,
         )
-        blocks = [Block(u.model, [u.signal(i) for i in u.inputs], [u.signal(o) for o in u.outputs],
-                        [f"{u.name}.{s}" for s in u.model.state_names], u.name)
-                  for u in self._units.values() if u.active]
         return assemble(blocks, wide, self._Ts, self.name, sparse)
 
     def configurations(

@@ -436,10 +436,8 @@ def reduced_group(
     if P.shape != (n_group, n_group) or Q.shape != (n_group, n_group):
         raise ModelError(f"the Gramian blocks must be {n_group} x {n_group} (the group's states); "
                          f"got {P.shape} and {Q.shape}.")
-    G = _group_model(plant, units, name)
-    s, T, W = balance_factors(psd_factor(P), psd_factor(Q))
-    r = min(order_map[name], s.size)
-    return (project(G, T[:, :r], W[:, :r]) if method == "truncate" else residualize(project(G, T, W), r)), s
+    return _balanced_reduction(_group_model(plant, units, name), (psd_factor(P), psd_factor(Q)), order_map[name],
+                               method, None)
 
 
 def _reduce_with_factors(plant: Any, named: Mapping[str, tuple[str, ...]],
@@ -449,17 +447,24 @@ def _reduce_with_factors(plant: Any, named: Mapping[str, tuple[str, ...]],
     """Balance each group with its Gramian factors, truncate or residualize, re-assemble the plant."""
     replaced, hsvs, bound = {}, {}, 0.0
     for g, units in named.items():
-        G = _group_model(plant, units, g)
-        s, T, W = balance_factors(*factors[g])
-        if modes is not None:
-            T, W, r = _with_modes(T, W, *modes[g], order_map[g])
-        else:
-            r = min(order_map[g], s.size)
-        reduced = project(G, T[:, :r], W[:, :r]) if method == "truncate" else residualize(project(G, T, W), r)
+        reduced, s = _balanced_reduction(_group_model(plant, units, g), factors[g], order_map[g], method,
+                                         None if modes is None else modes[g])
         replaced[g] = (units, reduced)
         hsvs[g] = s
-        bound += error_bound(s, r)
+        bound += error_bound(s, reduced.n_states)
     return StructuredReduction(_assemble(plant, replaced), {g: m for g, (_, m) in replaced.items()}, hsvs, bound)
+
+
+def _balanced_reduction(G: StateSpace, factors: tuple[np.ndarray, np.ndarray], order: int, method: str,
+                        modes: tuple[np.ndarray, np.ndarray] | None) -> tuple[StateSpace, np.ndarray]:
+    """Balance ``G`` with the Gramian factors and truncate or residualize it to ``order`` states
+    (the marginal ``modes`` kept exactly when given); returns it with the singular values."""
+    s, T, W = balance_factors(*factors)
+    if modes is not None:
+        T, W, r = _with_modes(T, W, *modes, order)
+    else:
+        r = min(order, s.size)
+    return (project(G, T[:, :r], W[:, :r]) if method == "truncate" else residualize(project(G, T, W), r)), s
 
 
 def _with_modes(T: np.ndarray, W: np.ndarray, V_g: np.ndarray, W_g: np.ndarray, order: int
