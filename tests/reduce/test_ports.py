@@ -5,6 +5,7 @@ from __future__ import annotations
 import fnmatch
 import importlib
 import itertools
+import pickle
 
 import numpy as np
 import pytest
@@ -147,3 +148,13 @@ def test_bad_arguments_are_refused(plant, ports):
     continuous.add_output("z", "lag.b")
     with pytest.raises(ModelError, match="discrete-time"):
         PortResponses(continuous, {"g": ("lag",)})
+
+
+def test_port_responses_travel_to_workers_by_pickle_with_the_same_results(plant, ports):
+    # Dask ships them to its workers; SuperLU factors do not pickle and are rebuilt there
+    on = GROUPS["h2"][:2]
+    variant = _variant(plant, "h2", on)
+    reduced = structured_reduction(variant, list(on), 2).groups["group"]
+    here = ports.configuration("h2", group_model(variant, list(on)), reduced)
+    there = pickle.loads(pickle.dumps(ports)).configuration("h2", group_model(variant, list(on)), reduced)
+    assert there == here
