@@ -69,3 +69,27 @@ def test_main_page_of_a_1000_unit_run_stays_under_the_documented_limit(make_run)
     assert len(run.units) == 1001
     assert path.stat().st_size < MAX_REPORT_BYTES
     assert len(list((path.parent / UNITS_DIR).glob("*.html"))) == 1001
+
+
+def test_reductions_without_plant_wide_models_are_drawn_from_the_plant(make_run, cheap_figures, monkeypatch):
+    # above PORT_NORM_STATES a configuration carries only its reduced group: the report assembles
+    # the full and reduced plant-wide models of the two configurations it draws
+    import dataclasses
+
+    from plantwise.workflows import steps
+
+    run = make_run(3)
+    monkeypatch.setattr(steps, "GRAMIAN_UPDATE_STATES", 0)
+    monkeypatch.setattr(steps, "PORT_NORM_STATES", 0)
+    settings = dataclasses.replace(run.settings.reduction, groups={"h1": run.settings.reduction.groups["h1"]})
+    reductions = steps.reduce_groups(run.identified, settings)
+    assert all(r.full is None and r.group_model is not None for r in reductions)
+    run = dataclasses.replace(run, reductions=reductions,
+                              settings=dataclasses.replace(run.settings, reduction=settings))
+    drawn = []
+    original = steps.configuration_models
+    monkeypatch.setattr("plantwise.workflows.report.configuration_models",
+                        lambda *a, **k: drawn.append(a[1].units_on) or original(*a, **k))
+    write_report(run, run.output_dir / "report.html")
+    assert drawn == [reductions[0].units_on, reductions[1].units_on]
+    assert sum("reduction of h1" in alt for alt in cheap_figures) == 2
