@@ -732,7 +732,8 @@ class Plant:
         if interconnection is None:
             conn = self.interconnection(unconnected)
         else:
-            conn = interconnection.restricted([s for b in blocks for s in b.inputs], [s for b in blocks for s in b.outputs])
+            conn = interconnection.restricted([s for b in blocks for s in b.inputs],
+                                              [s for b in blocks for s in b.outputs])
             if len(conn.u) != sum(len(b.inputs) for b in blocks) or len(conn.y) != sum(len(b.outputs) for b in blocks):
                 raise StructureError("the interconnection given lacks signals of active units; pass the "
                                      "interconnection of this plant with at least these units on.")

@@ -352,7 +352,8 @@ class PortResponses:
                     for k in range(self.theta.size - 1))
         winding = total / np.pi  # the circle is twice the upper half (real systems)
         if abs(winding - round(winding)) > 0.25:
-            raise NumericalError(f"the winding number of det(I - P_vd delta) came out as {winding:.3f}, not an integer.")
+            raise NumericalError(f"the winding number of det(I - P_vd delta) came out as {winding:.3f}, "
+                                 "not an integer.")
         return n_unstable - int(round(winding))
 
 

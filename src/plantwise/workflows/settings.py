@@ -466,7 +466,8 @@ def _named_configurations(spec: Any, groups: Mapping[str, tuple[str, ...]], path
         if name not in groups:
             raise _fail(path, f"{where} {name}: not a group of [reduction.groups] ({list(groups)[:8]}).")
         if not isinstance(configs, list) or not all(isinstance(c, list) and c for c in configs):
-            raise _fail(path, f"{where} {name}: give a list of non-empty lists of unit names or patterns; got {configs!r}.")
+            raise _fail(path, f"{where} {name}: give a list of non-empty lists of unit names or patterns; "
+                              f"got {configs!r}.")
         named = []
         for c in configs:
             if not all(isinstance(p, str) for p in c):
