@@ -835,7 +835,7 @@ def validate(plant: Plant, data: IOData, units: Mapping[str, UnitResult] | None 
     -------
     Validation
     """
-    model = plant.global_model(sparse=False)
+    model = plant.global_model()  # sparse above 400 states: the CSR simulation kernel
     signals = _signals(data)
     w = np.column_stack([signals[s] for s in model.input_names])
     z = model.simulate(w)
