@@ -151,6 +151,8 @@ class ConfigurationGramians:
         parts_q = self._update_rhs(At_c, self.Q, keep, CtC_c, support_q)
         P = self.P[np.ix_(keep[block], keep[block])].copy()
         Q = self.Q[np.ix_(keep[block], keep[block])].copy()
+        if not (parts_p or parts_q):
+            return P, Q
         if self._method == "adi":
             zp, zq = lyapunov_factors(A_c, [Y for _, Y in parts_p], [Y.T for _, Y in parts_q],
                                       discrete=self._discrete, tol=self._tol, shifts=self._shifts)

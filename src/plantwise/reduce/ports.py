@@ -105,6 +105,8 @@ class _Group:
     d: np.ndarray  # their columns of the port model's B
     v: np.ndarray  # their rows of the port model's C
     delta0: StateSpace  # the group, all on, from its v ports to its d ports
+    delta0_grid: np.ndarray  # its response on the grid, (n_grid, outputs, inputs)
+    delta0_full: np.ndarray  # and at the full models' frequencies
     R1: np.ndarray  # (n_grid, ., outputs): P_zd = Q1 R1
     R2: np.ndarray  # (n_grid, ., inputs): P_vw^H = Q2 R2
     Pvd: np.ndarray  # (n_grid, inputs, outputs)
@@ -186,8 +188,9 @@ class PortResponses:
         around = self.peak * 4.0 ** np.linspace(-1.0, 1.0, _AROUND_PEAK) if 0 < self.peak < np.pi else []
         self.full_theta = np.unique(np.clip(np.concatenate([[0.0, np.pi], around]), 0.0, np.pi))
         self._allon = []
+        Bw = self._Bw.toarray().astype(complex)
         for k, th in enumerate(self.full_theta):
-            G = self._Cz @ self._full_lu(k).solve(self._Bw.toarray().astype(complex)) + self._Dzw
+            G = self._Cz @ self._full_lu(k).solve(Bw) + self._Dzw
             _, sv, Vh = np.linalg.svd(G, full_matrices=False)
             self._allon.append((G, np.ascontiguousarray(G.conj().T), Vh[:subspace].conj().T, float(sv[0])))
         col = {n: k - self.n_w for k, n in enumerate(model.input_names)}
@@ -207,6 +210,7 @@ class PortResponses:
                     store.append(value)
         self._groups = {
             name: _Group(delta0.output_names, delta0.input_names, d, v, delta0,
+                         self._response(delta0, self.theta), self._response(delta0, self.full_theta),
                          *(np.array(values) for values in grid[name]))
             for name, (delta0, d, v) in specs.items()}
 
@@ -265,12 +269,12 @@ class PortResponses:
         g = self._groups[group]
         full_p, red_p = _embed(full, g), _embed(reduced, g)
         n_unstable = _poles_outside(red_p)
-        delta_red = self._response(red_p, self.theta) - self._response(g.delta0, self.theta)
+        delta_red = self._response(red_p, self.theta) - g.delta0_grid
         unstable = self._unstable_poles(g, red_p, delta_red, n_unstable)
         hinf_full = self._full_norm(g, full_p)
         if unstable:
             return ConfigurationNorms(float("inf"), hinf_full, float("nan"), unstable)
-        delta_full = self._response(full_p, self.theta) - self._response(g.delta0, self.theta)
+        delta_full = self._response(full_p, self.theta) - g.delta0_grid
         M = _lft_gain(delta_full, g.Pvd) - _lft_gain(delta_red, g.Pvd)
         grid = np.linalg.svd(g.R1 @ M @ np.swapaxes(g.R2.conj(), 1, 2), compute_uv=False)[:, 0]
         if grid.max() <= _EXACT * hinf_full:  # an exact reduction: only rounding to refine
@@ -301,7 +305,7 @@ class PortResponses:
         """The full configuration's largest singular value at :attr:`full_theta`, by subspace
         iteration from the all-on plant's leading directions and the change's row space."""
         best = 0.0
-        d0, df = self._response(g.delta0, self.full_theta), self._response(full_p, self.full_theta)
+        d0, df = g.delta0_full, self._response(full_p, self.full_theta)
         # largest all-on gain first; a frequency whose bound sigma_1(G0) + ||Pzd|| ||T Pvw|| cannot
         # beat the best found is skipped
         for k in sorted(range(len(self._allon)), key=lambda k: -self._allon[k][3]):

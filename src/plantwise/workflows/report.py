@@ -206,19 +206,19 @@ def _reduction(report: Report, run: RunResult, pages: UnitPages) -> None:
     # A sigma plot costs an SVD of the plant-wide response per frequency (0.17 s at 400 x 600
     # channels): plants reduced through their port responses get two figures on a coarser grid.
     large = run.reductions[0].full is None
-    count = 2 if large else MAX_UNIT_FIGURES
+    groups_drawn, others_drawn = (1, 1) if large else (MAX_UNIT_FIGURES, MAX_UNIT_FIGURES)
     omega = np.logspace(-3, np.log10(np.pi / (run.identified.Ts or 1.0)), 30) if large else None
 
     def models(r: ConfigurationReduction) -> tuple[StateSpace, StateSpace]:
         return configuration_models(run.identified, r, settings.groups[r.group], settings.outputs)
 
-    for group in list(settings.groups)[: 1 if large else count]:
+    for group in list(settings.groups)[:groups_drawn]:
         configs = [r for r in run.reductions if r.group == group]
         full, reduced = models(configs[0])
         report.figure(figures.reduced_vs_full(full, {f"{group} all on, order {configs[0].order}": reduced}, omega),
                       caption=f"{group}: full and reduced plant, all units on", alt=f"reduction of {group}")
     first = next(iter(settings.groups))
-    for r in [r for r in run.reductions if r.group == first][1 : count if large else count + 1]:
+    for r in [r for r in run.reductions if r.group == first][1 : 1 + others_drawn]:
         full, reduced = models(r)
         report.figure(figures.reduced_vs_full(full, {f"on: {', '.join(r.units_on)}": reduced}, omega),
                       caption=f"{first}: configuration with {', '.join(r.units_on)} on",
