@@ -11,7 +11,7 @@ unit, false-alarm rate 1e-3 per sample in total, isolation after every alarm epi
 
 Measured, side by side on the same record: the per-sample loop (``Detector.update``
 for every sample, the streaming path) and the block run (``Detector.run``: residual
-bank time-parallel, tests vectorized over samples, without and with every test
+bank and tests in compiled loops per unit and statistic, without and with every test
 statistic kept), in samples per second; whether both give the same alarms (sample,
 test, residual); the largest residual difference of the block filter from the
 per-sample recursion; set-up time (1000 Riccati equations, whitening, thresholds);
@@ -25,7 +25,10 @@ with ``--quick``) and a bar chart under ``<output>/detect/``.
 Last line printed: one JSON object with ``units``, ``samples``, ``setup_s``, ``run_s``,
 ``samples_per_second`` (block run), ``residual_samples_per_second``, ``alarms_per_1e4``,
 ``per_sample_samples_per_second``, ``statistics_samples_per_second``, ``detect_speedup``
-(block / per-sample samples per second), ``same_alarms`` and ``residual_max_difference``.
+(block / per-sample samples per second, side by side), ``speedup_vs_issue_20_baseline``
+(block samples per second over the 806.8 of the per-sample loop when issue 20 was filed),
+``same_alarms`` and ``residual_max_difference``. Both block runs follow a short warm-up
+run that compiles (or loads from the cache) the compiled loops.
 
 Usage::
 
@@ -52,6 +55,9 @@ from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figur
 
 NOISE = 0.01
 RATE = 1e-3
+# Samples per second of the per-sample loop at 1,000 units and 10^5 samples when issue 20 was
+# filed (benchmarks/results/detect.json at commit 153224a).
+ISSUE_20_BASELINE = 806.8
 
 
 def chain_plant(units: int) -> Plant:
@@ -104,6 +110,7 @@ def main() -> None:
         x, r_step[k] = generator.step(x, signals[k])
     residual_diff = float(np.max(np.abs(r_block - r_step)))
 
+    detector.run(signals[:500], statistics=True)  # compiles (or loads) the loops of both runs
     start = time.perf_counter()
     result = detector.run(signals, statistics=False)
     run = time.perf_counter() - start
@@ -133,6 +140,7 @@ def main() -> None:
         "per_sample_samples_per_second": round(samples / per_sample, 1),
         "statistics_samples_per_second": round(samples / run_stats, 1),
         "detect_speedup": round(per_sample / run, 1),
+        "speedup_vs_issue_20_baseline": round(samples / run / ISSUE_20_BASELINE, 1),
         "same_alarms": bool(same),
         "residual_max_difference": residual_diff,
     }

@@ -10,6 +10,7 @@ from scipy import stats
 
 from plantwise.data import IOData
 from plantwise.detect import (
+    BlockFilter,
     ChiSquareTest,
     CusumTest,
     Detector,
@@ -106,6 +107,26 @@ def test_plant_innovations_are_white_with_the_predicted_covariance():
     assert np.all(np.abs(ratio - 1) < 0.06), ratio
     lag1 = [np.corrcoef(r[1:, j], r[:-1, j])[0, 1] for j in range(r.shape[1])]
     assert np.all(np.abs(lag1) < 0.05), lag1
+
+
+@pytest.mark.parametrize("small", [0, 3, 64])
+def test_block_filter_gives_the_step_recursion_with_units_compiled_and_large_filters_time_parallel(small):
+    # small=0: every filter time-parallel; 3: the units (at most 3 states) compiled, the
+    # plant-wide Kalman filter time-parallel; 64: every filter compiled.
+    plant = boiler_house(Ts=TS)
+    units = unit_residuals(plant, SENSORS)
+    gen = units.stack(plant_innovations(plant, SENSORS))
+    bank = BlockFilter(gen, lag=8, block=300, small=small)
+    assert (bank._large_states.size == gen.n_states) == (small == 0)
+    assert (bank._large_states.size == 0) == (small == 64)
+    s = _record(np.random.default_rng(4), n=1000)
+    x0 = np.random.default_rng(5).standard_normal(gen.n_states)
+    r, x_end = bank.run(s, x0)
+    x, reference = x0.copy(), np.empty_like(r)
+    for k in range(s.shape[0]):
+        x, reference[k] = gen.step(x, s[k])
+    np.testing.assert_allclose(r, reference, atol=1e-10, rtol=1e-10)
+    np.testing.assert_allclose(x_end, x, atol=1e-10, rtol=1e-10)
 
 
 def test_a_fault_inside_a_unit_reaches_only_that_units_residual():

@@ -25,6 +25,7 @@ Application*. Prentice Hall. Sec. 2.2 (CUSUM), 2.4 (GLR), 5.2 (ARL approximation
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -538,7 +539,7 @@ class GLRVarianceTest(ChangeTest):
         return glr_threshold("variance", int(self.window), int(dim), float(alpha))
 
     def state(self, dims: np.ndarray, channel_group: np.ndarray) -> _State:
-        return _GLRState(self, dims, channel_group, "variance")
+        return _GLRVarianceState(self, dims, channel_group)
 
 
 # ------------------------------------------------------------------ running state
@@ -608,25 +609,14 @@ class _ChiSquareState(_State):
         return stat, alarm
 
     def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
+        from plantwise.detect import _kernels  # numba loads on first use (import time)
+
+        e = np.ascontiguousarray(self._group_rows(z * z))
+        stats = np.empty_like(e) if statistics else np.empty((0, 0))
         W = int(self.spec.window)
-        e = self._group_rows(z * z)
-        T = e.shape[1]
-        # Partial sums restart after every window end; the first window carries q and count.
-        ends = np.arange(W - self.count - 1, T, W)
-        acc = np.cumsum(e, axis=1)
-        acc += self.q[:, None]
-        bases = np.zeros((e.shape[0], ends.size + 1))
-        bases[:, 1:] = acc[:, ends]
-        seg = np.searchsorted(ends, np.arange(T))
-        stats = acc - bases[:, seg]
-        closed = stats[:, ends] > self.h[:, None]
-        which, where = np.nonzero(closed)
-        sample = ends[where]
-        order = np.lexsort((which, sample))
-        last = ends[-1] if ends.size else -1
-        self.count = (self.count + T) % W if last < 0 else T - 1 - last
-        self.q = stats[:, -1].copy() if self.count else np.zeros(e.shape[0])
-        return sample[order], which[order], stats[which, sample][order], stats if statistics else None
+        events = _events(_kernels.chi_square, [self.q], e, W, self.count, self.q, self.h, stats, statistics)
+        self.count = (self.count + e.shape[1]) % W
+        return events + (stats if statistics else None,)
 
 
 class _CusumState(_State):
@@ -647,65 +637,13 @@ class _CusumState(_State):
         return stat, alarm
 
     def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
-        # g_t = max(0, g_{t-1} + x_t) is g_t = S_t - min(-g_0, min_{k<=t} S_k) with S the running
-        # sum of x (Page 1954); after an alarm the channel restarts at 0 from the next sample.
-        nu = self.spec.shift
-        drift = nu * nu / 2
-        a = nu * z
-        n, T = z.shape
-        x = np.empty((2 * z.shape[0], z.shape[1]))
-        np.subtract(a, drift, out=x[:z.shape[0]])
-        np.subtract(-drift, a, out=x[z.shape[0]:])
-        g0 = np.concatenate([self.up, self.down])
-        h = self.h
-        stats = np.empty((n, T)) if statistics else None
-        samples, whichs, values = [], [], []
-        rows, start, g_start = np.arange(n), np.zeros(n, dtype=int), g0
-        up, down = self.up.copy(), self.down.copy()
-        while rows.size:
-            t0 = int(start.min())
-            seg = x[:, t0:] if rows.size == n else x[np.concatenate([rows, rows + n]), t0:]
-            # Columns before a row's own start are masked out by a zero increment and a -inf floor.
-            offset = start - t0
-            if offset.any():
-                mask = np.arange(seg.shape[1])[None, :] < np.concatenate([offset, offset])[:, None]
-                seg = np.where(mask, 0.0, seg)
-                S = np.cumsum(seg, axis=1)
-                floor = np.minimum.accumulate(np.where(mask, np.inf, S), axis=1)
-                g = S - np.minimum(floor, -g_start[:, None])
-                g[mask] = 0.0
-            else:
-                S = np.cumsum(seg, axis=1)
-                g = np.minimum.accumulate(S, axis=1)
-                np.minimum(g, -g_start[:, None], out=g)
-                np.subtract(S, g, out=g)
-            stat = np.maximum(g[:rows.size], g[rows.size:])
-            over = stat > h[rows][:, None]
-            fired = over.any(axis=1)
-            first = np.where(fired, over.argmax(axis=1), seg.shape[1] - 1)
-            cols = np.arange(seg.shape[1])[None, :]
-            if stats is not None:
-                keep = (cols >= offset[:, None]) & (cols <= first[:, None])
-                r, c = np.nonzero(keep)
-                stats[rows[r], t0 + c] = stat[r, c]
-            end = ~fired
-            up[rows[end]] = g[:rows.size][end, -1]
-            down[rows[end]] = g[rows.size:][end, -1]
-            k = t0 + first[fired]
-            values.append(stat[fired, first[fired]])
-            samples.append(k)
-            whichs.append(rows[fired])
-            nxt = k + 1
-            cont = nxt < T
-            done = rows[fired][~cont]
-            up[done] = 0.0
-            down[done] = 0.0
-            rows, start = rows[fired][cont], nxt[cont]
-            g_start = np.zeros(2 * rows.size)
-        sample, which = np.concatenate(samples).astype(int), np.concatenate(whichs).astype(int)
-        order = np.lexsort((which, sample))
-        self.up, self.down = up, down
-        return sample[order], which[order], np.concatenate(values)[order], stats
+        from plantwise.detect import _kernels  # numba loads on first use (import time)
+
+        z = np.ascontiguousarray(z, dtype=float)
+        stats = np.empty_like(z) if statistics else np.empty((0, 0))
+        events = _events(_kernels.cusum, [self.up, self.down], z, float(self.spec.shift), self.h, self.up,
+                         self.down, stats, statistics)
+        return events + (stats if statistics else None,)
 
 
 class _GLRState(_State):
@@ -718,11 +656,6 @@ class _GLRState(_State):
         self.count = np.zeros(len(self.dims), dtype=int)
         self.pos = -1
         self.n = np.arange(1, W + 1, dtype=float)[:, None]
-        self._bounds: tuple | None = None
-
-    def set_thresholds(self, alpha: float) -> None:
-        super().set_thresholds(alpha)
-        self._bounds = None
 
     def step(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         W = self.buffer.shape[0]
@@ -755,21 +688,15 @@ class _GLRState(_State):
         return self.buffer[(self.pos - np.arange(W)[::-1]) % W]
 
     def _values(self, q: np.ndarray, k: np.ndarray, groups: np.ndarray) -> np.ndarray:
-        """GLR terms for windows n = 1..W ending at extended sample ``k`` of ``groups``, shape (len(k), W)."""
+        """GLR mean terms for windows n = 1..W ending at extended sample ``k`` of ``groups``, shape (len(k), W)."""
         W = self.buffer.shape[0]
         n = np.arange(1, W + 1)
-        if self.kind == "mean":
-            cols = [np.arange(self.starts[g], self.starts[g] + self.dims[g]) for g in groups]
-            out = np.empty((len(k), W))
-            for i, (kk, cc) in enumerate(zip(k, cols)):
-                S = q[kk + 1][cc][None, :] - q[kk + 1 - n][:, cc]
-                out[i] = np.sum(S * S, axis=1) / (2 * n)
-            return out
-        m = self.dims[groups][:, None]
-        v = (q[k + 1][np.arange(len(k)), groups][:, None] - q[(k[:, None] + 1 - n[None, :]), groups[:, None]]) / (n * m)
-        g = n * m / 2 * (v - 1 - np.log(np.maximum(v, 1e-300)))
-        g[:, 0] = 0.0
-        return g
+        out = np.empty((len(k), W))
+        for i, (kk, g) in enumerate(zip(k, groups)):
+            cc = np.arange(self.starts[g], self.starts[g] + self.dims[g])
+            S = q[kk + 1][cc][None, :] - q[kk + 1 - n][:, cc]
+            out[i] = np.sum(S * S, axis=1) / (2 * n)
+        return out
 
     def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
         # The statistic without resets (every window of up to W samples) bounds the reset one from
@@ -778,14 +705,10 @@ class _GLRState(_State):
         # since the last alarm.
         W = self.buffer.shape[0]
         T = z.shape[1]
-        e = (z if self.kind == "mean" else self._group_rows(z * z)).T
-        ext = np.vstack([self._history(), e])
+        ext = np.vstack([self._history(), z.T])
         q = np.vstack([np.zeros((1, ext.shape[1])), np.cumsum(ext, axis=0)])
         G = len(self.dims)
-        if self.kind == "variance" and not statistics:
-            kk, gg = self._screen(q, T)
-        else:
-            kk, gg = self._exceeding(q, T)
+        kk, gg = self._exceeding(q, T)
         # Index (block-relative) of the last reset: the window may reach back to the sample after it.
         last_alarm = -np.minimum(self.count, W) - 1
         order = np.lexsort((gg, kk))
@@ -835,51 +758,82 @@ class _GLRState(_State):
         return sample, which, np.array(stat_at, dtype=float), stats
 
     def _path(self, q: np.ndarray, T: int) -> np.ndarray:
-        """The statistic without resets (every window of up to W samples), shape (T, n_groups)."""
+        """The GLR mean statistic without resets (every window of up to W samples), shape (T, n_groups)."""
         W = self.buffer.shape[0]
         path = np.zeros((T, len(self.dims)))
-        for n in range(1 if self.kind == "mean" else 2, W + 1):
+        for n in range(1, W + 1):
             S = q[W + 1:] - q[W + 1 - n:q.shape[0] - n]
-            if self.kind == "mean":
-                g = self._group_sum(S * S) / (2 * n)
-            else:
-                mn = n * self.dims[None, :]
-                v = S / mn
-                g = mn / 2 * (v - 1 - np.log(np.maximum(v, 1e-300)))
-            np.maximum(path, g, out=path)
+            np.maximum(path, self._group_sum(S * S) / (2 * n), out=path)
         return path
 
     def _exceeding(self, q: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray]:
         """(sample, group) where the statistic without resets exceeds the threshold."""
         return np.nonzero(self._path(q, T) > self.h[None, :])
 
-    def _screen(self, q: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray]:
-        """(sample, group) where a window's variance GLR may exceed the threshold, without logarithms.
+class _GLRVarianceState(_GLRState):
+    """The variance GLR; its blocks run in a compiled loop that skips, without logarithms, every
+    sample whose window sums of squares stay inside the bounds of the threshold."""
 
-        ``(n m / 2)(v - 1 - ln v) > h`` holds exactly when the window's sum of squares
-        Q_n lies outside ``[lo_n, hi_n]``; Q_n and both bounds grow with n, so over
-        window lengths a <= n <= b it can only hold if ``Q_a < lo_b`` or ``Q_b > hi_a``.
-        The bounds are widened by 1e-9 so rounding cannot hide an exceedance.
-        """
+    def __init__(self, spec: ChangeTest, dims: np.ndarray, channel_group: np.ndarray) -> None:
+        super().__init__(spec, dims, channel_group, "variance")
+        self._bounds: tuple | None = None
+
+    def set_thresholds(self, alpha: float) -> None:
+        super().set_thresholds(alpha)
+        self._bounds = None
+
+    def block(self, z: np.ndarray, statistics: bool = False) -> tuple[np.ndarray, ...]:
+        from plantwise.detect import _kernels  # numba loads on first use (import time)
+
         W = self.buffer.shape[0]
         if self._bounds is None:
             self._bounds = self._variance_bounds(W)
-        ends, lo, hi = self._bounds
-        Q = {n: q[W + 1:] - q[W + 1 - n:q.shape[0] - n] for n in ends}
-        flag = np.zeros((T, len(self.dims)), dtype=bool)
-        for a, b in zip(ends[:-1], ends[1:]):
-            flag |= Q[a] < lo[b]
-            flag |= Q[b] > hi[a]
-        return np.nonzero(flag)
+        ext = np.ascontiguousarray(np.hstack([self._history().T, self._group_rows(z * z)]))
+        stats = np.empty((ext.shape[0], ext.shape[1] - W)) if statistics else np.empty((0, 0))
+        count = np.ascontiguousarray(self.count, dtype=np.int64)
+        events = _events(_kernels.glr_variance, [count], ext, W, count, self.dims.astype(float), self.h,
+                         *self._bounds, stats, statistics)
+        self.count = count
+        self.buffer = ext[:, -W:].T.copy()
+        self.pos = W - 1
+        return events + (stats if statistics else None,)
 
-    def _variance_bounds(self, W: int) -> tuple[list[int], dict[int, np.ndarray], dict[int, np.ndarray]]:
-        ends = sorted({n for n in (2, 3, 5, 8, 13, 21, 34, 55, 89) if n < W} | {W})
-        lo, hi = {}, {}
+    def _variance_bounds(self, W: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Window lengths ``ends`` and, per length and group, the bounds ``lo``, ``hi`` of the sum of squares.
+
+        ``(n m / 2)(v - 1 - ln v) > h`` holds exactly when the window's sum of squares
+        Q_n lies outside ``[lo_n, hi_n]``; Q_n and both bounds grow with n, so over
+        window lengths a <= n <= b it can only hold if ``Q_a < lo_b`` or ``Q_b > hi_a``
+        (the compiled screen uses ``Q_W > hi_2`` for the upper side of all lengths).
+        The bounds are widened by 1e-9 so rounding cannot hide an exceedance.
+        """
+        ends = np.array(sorted({n for n in (2, 3, 5, 8, 13, 21, 34, 55, 89) if n < W} | {W}), dtype=np.int64)
         pairs, which = np.unique(np.column_stack([self.dims, self.h]), axis=0, return_inverse=True)
-        for n in ends:
-            roots = np.array([_variance_roots(n * m, h) for m, h in pairs])
-            lo[n], hi[n] = roots[which.reshape(-1), 0], roots[which.reshape(-1), 1]
-        return ends, lo, hi
+        roots = np.array([[_variance_roots(n * m, h) for m, h in pairs] for n in ends])
+        which = which.reshape(-1)
+        return ends, np.ascontiguousarray(roots[:, which, 0]), np.ascontiguousarray(roots[:, which, 1])
+
+
+
+
+def _events(kernel: Callable[..., int], state: list[np.ndarray], *args: object) -> tuple[np.ndarray, ...]:
+    """Run a compiled test ``kernel(*args, sample, which, value)``; its events sorted by sample, then statistic.
+
+    ``state`` lists the arrays the kernel updates in place: they are restored for
+    a second run when the event buffers were too small.
+    """
+    capacity = 256
+    saved = [a.copy() for a in state]
+    while True:
+        sample, which, value = np.empty(capacity, dtype=np.int64), np.empty(capacity, dtype=np.int64), np.empty(capacity)
+        size = kernel(*args, sample, which, value)
+        if size <= capacity:
+            break
+        for a, s in zip(state, saved):
+            a[...] = s
+        capacity = size
+    order = np.lexsort((which[:size], sample[:size]))
+    return sample[order].astype(int), which[order].astype(int), value[order]
 
 
 def _variance_roots(c: float, h: float) -> tuple[float, float]:

@@ -6,9 +6,9 @@ data by :meth:`Detector.calibrate`), feeds them to change tests whose thresholds
 share a requested false-alarm rate, and after the first alarm of an episode scores
 fault candidates over a diagnosis window (:mod:`plantwise.detect.isolation`).
 ``update(sample)`` processes one sample (streaming); ``update_block(samples)`` and
-``run(data)`` process blocks of samples at once (the residual bank time-parallel,
-the change tests vectorized over samples) and give the same alarms, residuals to
-rounding, and diagnoses.
+``run(data)`` process blocks of samples at once (each unit's predictor and each
+test statistic in a compiled loop over the block's samples) and give the same
+alarms, residuals to rounding, and diagnoses.
 """
 
 from __future__ import annotations
@@ -212,6 +212,9 @@ class Detector:
         self.warmup = int(warmup)
         self.Ts = float(Ts)
         self._plan = [self._bind(t) for t in self.tests]
+        # Residual rows of each test as a slice where they are contiguous (a view, not a copy, of a block).
+        self._rows = [slice(int(c[0]), int(c[-1]) + 1) if c.size and np.array_equal(c, np.arange(c[0], c[-1] + 1))
+                      else c for _, c in self._plan]
         n_stats = sum(len(cols) if t.per_channel else len(gs) for t, (gs, cols) in zip(self.tests, self._plan))
         self.alpha_per_statistic = self.false_alarm_rate / n_stats
         self._mean = np.zeros(generator.n_residuals)
@@ -456,10 +459,11 @@ class Detector:
     def update_block(self, samples: IOData | np.ndarray, time: Sequence[float] | None = None) -> list[Alarm]:
         """Process a block of samples at once and return its alarms; same as :meth:`update` per sample.
 
-        The residual bank runs time-parallel (:class:`~plantwise.detect.BlockFilter`)
-        and every change test on the whole block (running sums and minima, resets
-        resolved exactly), so interleaving blocks and single samples gives the
-        alarms, diagnoses and (to rounding) residuals of the per-sample loop.
+        The residual bank runs on the whole block (:class:`~plantwise.detect.BlockFilter`),
+        and so does every change test (a compiled loop per statistic over the
+        block's samples, resets exactly as in :meth:`update`), so interleaving
+        blocks and single samples gives the alarms, diagnoses and (to rounding)
+        residuals of the per-sample loop.
 
         Parameters
         ----------
@@ -486,8 +490,9 @@ class Detector:
         Notes
         -----
         Seed Sec. 1, subtask T3.1.4 (fault detection in large-scale systems).
-        Cost O(T (nnz of the bank + statistics)) in a few dozen array operations
-        per block instead of a few dozen per sample.
+        Cost O(T (nnz of the bank + statistics)) in a few compiled loops and
+        array operations per block instead of a few dozen array operations per
+        sample.
         """
         s = self._signal_matrix(samples)
         times = self._block_times(samples, time, s.shape[0])
@@ -534,7 +539,7 @@ class Detector:
                 stats[t][:, :tested] = 0.0
             if tested == T:
                 continue
-            sample, which, value, st = state.block(z[cols, tested:], stats is not None)
+            sample, which, value, st = state.block(z[self._rows[t], tested:], stats is not None)
             if stats is not None:
                 stats[t][:, tested:] = st
             for k, i, v in zip(sample + tested, which, value):

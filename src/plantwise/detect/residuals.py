@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+from scipy.sparse import csgraph
 
 from plantwise.errors import DataError, ModelError, StructureError
 from plantwise.linalg.kalman import kalman_gain
@@ -126,9 +127,9 @@ class ResidualGenerator:
 
         Notes
         -----
-        Seed Sec. 1, subtask T3.1.4. The time-parallel recursion of
-        :class:`BlockFilter`; its cost is O(N nnz(F, G, H, J)) in a few large
-        sparse products instead of N small ones.
+        Seed Sec. 1, subtask T3.1.4. The block recursion of :class:`BlockFilter`
+        (compiled per unit, time-parallel for large filters); its cost is
+        O(N nnz(F, G, H, J)).
         """
         x = self.initial_state() if x0 is None else np.asarray(x0, dtype=float)
         return BlockFilter(self).run(np.asarray(s, dtype=float), x)
@@ -168,51 +169,116 @@ class ResidualGenerator:
 
 
 class BlockFilter:
-    """The residual bank of a :class:`ResidualGenerator` run on blocks of samples, vectorized in time.
+    """The residual bank of a :class:`ResidualGenerator` run on blocks of samples.
 
-    The predictor bank ``x+ = F x + G s``, ``r = H x + J s`` is linear and time
-    invariant, so a block of ``C * L`` samples is cut into C chunks of ``lag = L``
-    samples that run side by side as the columns of one matrix: ``L`` sparse
-    products ``F X`` give every chunk's response from a zero state, one short
-    recursion ``x_{c+1} = F^L x_c + e_c`` over the chunks gives their true
-    starting states, and ``r += (H F^j) x_c`` adds those in. The arithmetic is
-    that of :meth:`ResidualGenerator.step` reordered, equal to it up to rounding.
+    The bank's filter matrix is block diagonal: the predictors of different units
+    share no state. Each block of at most ``small`` states (a unit's predictor)
+    runs as its own dense recursion in a compiled loop over the samples, its state
+    held in registers. The remaining large blocks (a plant-wide Kalman filter) run
+    vectorized in time: a block of ``C * L`` samples is cut into C chunks of
+    ``lag = L`` samples that run side by side as the columns of one matrix, ``L``
+    sparse products ``F X`` give every chunk's response from a zero state, one
+    short recursion ``x_{c+1} = F^L x_c + e_c`` over the chunks gives their true
+    starting states, and ``r += (H F^j) x_c`` adds those in. Both are the
+    arithmetic of :meth:`ResidualGenerator.step` reordered, equal to it up to
+    rounding.
 
     Parameters
     ----------
     generator : ResidualGenerator
         The bank to run.
     lag : int
-        Chunk length L (fewer when the powers ``H F^j`` would hold more than
-        ``max_nonzeros`` entries, as for a dense plant-wide filter).
+        Chunk length L of the large blocks (fewer when the powers ``H F^j`` would
+        hold more than ``max_nonzeros`` entries, as for a dense plant-wide filter).
     block : int
-        Samples per block (sparse products stay in cache).
+        Samples per block (the working arrays stay in cache).
     max_nonzeros : int
         Budget for the stored powers ``H F^j``.
+    small : int
+        Largest number of states of a block run by the compiled recursion.
 
     Notes
     -----
-    Seed Sec. 1, subtask T3.1.4 (fault detection at scale). Cost per sample:
-    ``2 nnz(F) + nnz(G) + nnz(J) + nnz(H F^j)`` multiply-adds, the same order as
-    the per-sample recursion, in ``2 L + C`` sparse products per block.
+    Seed Sec. 1, subtask T3.1.4 (fault detection at scale). The blocks are the
+    connected components of the graph of ``F`` and ``H``. Cost per sample: the
+    multiply-adds of the blocks' dense matrices for the small ones;
+    ``2 nnz(F) + nnz(G) + nnz(J) + nnz(H F^j)`` in ``2 L + C`` sparse products per
+    block of samples for the large ones.
     """
 
     def __init__(self, generator: ResidualGenerator, lag: int = 32, block: int = 4096,
-                 max_nonzeros: int = 4_000_000) -> None:
-        self.F, self.G, self.H, self.J = generator.F, generator.G, generator.H, generator.J
-        powers, P, total = [sp.csr_array(self.H)], sp.csr_array(self.H), self.H.nnz
-        FL = sp.csr_array(self.F)
+                 max_nonzeros: int = 4_000_000, small: int = 64) -> None:
+        F, G, H, J = (sp.csr_array(M) for M in (generator.F, generator.G, generator.H, generator.J))
+        n, p = F.shape[0], H.shape[0]
+        graph = sp.bmat([[abs(F), abs(H).T], [abs(H), None]], format="csr") if n else sp.csr_array((p, p))
+        _, label = csgraph.connected_components(graph, directed=False)
+        state_label, residual_label = label[:n], label[n:]
+        sizes = np.bincount(state_label, minlength=label.max(initial=-1) + 1)
+        little = sizes <= int(small)
+        self._pack_small(F, G, H, J, state_label, residual_label, little)
+        self._large_states = np.flatnonzero(~little[state_label])
+        self._large_residuals = np.flatnonzero(~little[residual_label])
+        Fl = sp.csr_array(F[self._large_states][:, self._large_states])
+        self.G = sp.csr_array(G[self._large_states])
+        self.H = sp.csr_array(H[self._large_residuals][:, self._large_states])
+        self.J = sp.csr_array(J[self._large_residuals])
+        self.F = Fl
+        powers, P, total = [self.H], self.H, self.H.nnz
+        FL = Fl
         while len(powers) < int(lag):
-            P = sp.csr_array(P @ self.F)
+            P = sp.csr_array(P @ Fl)
             if total + P.nnz > max_nonzeros:
                 break
             powers.append(P)
             total += P.nnz
-            FL = sp.csr_array(FL @ self.F)
+            FL = sp.csr_array(FL @ Fl)
         self.powers = powers
         self.lag = len(powers)
-        self.F_lag = FL if self.lag > 1 else sp.csr_array(self.F)
-        self.block = max(int(block), self.lag)
+        self.F_lag = FL if self.lag > 1 else Fl
+        # Without large blocks, short blocks of samples keep the transposed signals in cache.
+        self.block = max(int(block), self.lag) if self._large_states.size else min(int(block), 512)
+        self.n_residuals = p
+
+    def _pack_small(self, F: sp.csr_array, G: sp.csr_array, H: sp.csr_array, J: sp.csr_array,
+                    state_label: np.ndarray, residual_label: np.ndarray, little: np.ndarray) -> None:
+        """The small blocks' index lists and dense matrices, flattened for ``_kernels.filter_blocks``."""
+        kept = np.flatnonzero(little)
+        renumber = np.full(little.size, -1, dtype=np.int64)
+        renumber[kept] = np.arange(kept.size)
+        xs_label, rs_label = renumber[state_label], renumber[residual_label]
+        states, x_local, n = _local(xs_label, kept.size)
+        residuals, r_local, p = _local(rs_label, kept.size)
+        # The signals a block reads: the columns of its rows of G and J.
+        G, J = G.tocoo(), J.tocoo()
+        width = max(G.shape[1], 1)
+        keys = np.unique(np.concatenate([xs_label[G.row] * width + G.col, rs_label[J.row] * width + J.col]))
+        keys = keys[keys >= 0]
+        signals = keys % width
+        m = np.bincount(keys // width, minlength=kept.size)
+        m_start = np.concatenate([[0], np.cumsum(m)])
+
+        def signal_local(block: np.ndarray, col: np.ndarray) -> np.ndarray:
+            return np.searchsorted(keys, block * width + col) - m_start[block]
+
+        sizes = np.column_stack([n * n, n * m, p * n, p * m])
+        starts = np.vstack([np.zeros((1, 4), dtype=np.int64), np.cumsum(sizes, axis=0)])
+        mats = [np.zeros(int(starts[-1, i])) for i in range(4)]
+        F, H = F.tocoo(), H.tocoo()
+        for i, (M, rows, row_local, cols_of) in enumerate([
+            (F, xs_label[F.row], x_local[F.row], lambda b, M: (x_local[M.col], n[b])),
+            (G, xs_label[G.row], x_local[G.row], lambda b, M: (signal_local(b, M.col), m[b])),
+            (H, rs_label[H.row], r_local[H.row], lambda b, M: (x_local[M.col], n[b])),
+            (J, rs_label[J.row], r_local[J.row], lambda b, M: (signal_local(b, M.col), m[b])),
+        ]):
+            inside = rows >= 0
+            M = sp.coo_array((M.data[inside], (M.row[inside], M.col[inside])), shape=M.shape)
+            b, local_row = rows[inside], row_local[inside]
+            local_col, ncols = cols_of(b, M)
+            np.add.at(mats[i], starts[b, i] + local_row * ncols + local_col, M.data)
+        counts = np.column_stack([n, m, p])
+        self._offsets = np.ascontiguousarray(np.hstack([
+            np.vstack([np.zeros((1, 3), dtype=np.int64), np.cumsum(counts, axis=0)]), starts]), dtype=np.int64)
+        self._small = (states, np.ascontiguousarray(signals, dtype=np.int64), residuals, *mats)
 
     def run(self, s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Residuals of the samples ``s`` (N, n_signals) from state ``x``; returns ``(r, x_end)``.
@@ -232,7 +298,7 @@ class BlockFilter:
             Filter state after the last sample.
         """
         N = s.shape[0]
-        out = np.empty((self.H.shape[0], N))
+        out = np.empty((self.n_residuals, N))
         x = np.array(x, dtype=float)
         for start in range(0, N, self.block):
             stop = min(start + self.block, N)
@@ -256,6 +322,19 @@ class BlockFilter:
         ndarray, shape (n_states,)
             Filter state after the block.
         """
+        from plantwise.detect import _kernels
+
+        x = np.array(x, dtype=float)
+        if self._offsets.shape[0] > 1:
+            _kernels.filter_blocks(np.ascontiguousarray(seg.T), self._offsets, *self._small, x, out)
+        if self._large_states.size or self._large_residuals.size:
+            large = np.empty((self._large_residuals.size, seg.shape[0]))
+            x[self._large_states] = self._time_parallel(seg, x[self._large_states], large)
+            out[self._large_residuals] = large
+        return x
+
+    def _time_parallel(self, seg: np.ndarray, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The large blocks of one block of samples, vectorized in time; returns their end state."""
         T, L = seg.shape[0], self.lag
         C = T // L if T >= 2 * L else 0
         head = C * L
@@ -280,6 +359,17 @@ class BlockFilter:
             out[:, k] = self.H @ x + self.J @ seg[k]
             x = self.F @ x + self.G @ seg[k]
         return x
+
+
+def _local(label: np.ndarray, n_labels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices with a label >= 0 grouped by label, each index's rank in its label, and the label counts."""
+    order = np.argsort(label, kind="stable")
+    order = order[label[order] >= 0]
+    count = np.bincount(label[order], minlength=n_labels)
+    start = np.concatenate([[0], np.cumsum(count)])
+    rank = np.full(label.size, -1, dtype=np.int64)
+    rank[order] = np.arange(order.size) - start[label[order]]
+    return order.astype(np.int64), rank, count
 
 
 def _check_sensors(sensors: Mapping[str, float]) -> dict[str, float]:
