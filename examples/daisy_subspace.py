@@ -1,14 +1,19 @@
-"""MOESP, N4SID and CVA on the MIMO DaISy data sets (seed Sec. 2.5).
+"""MOESP, N4SID, CVA and the book's robust algorithm on the DaISy data sets (seed Sec. 2.5).
 
-For each set (powerplant, glassfurnace, evaporator, steamgen, winding,
-CD_player_arm, flexible_structure; shared data README) the raw data are
-detrended (constant), the first 2/3 are the estimation data and the last 1/3
-the validation data. Each of the three weightings identifies a model with
-``method="gram"`` (the parsimonious path; ``"hankel"`` while
-``plantwise.linalg.hankel_gram`` is not available), the horizon
+First, the five application sets of Van Overschee & De Moor (1996), Table 6.1
+(dryer, glassfurnace, robot_arm, evaporator, thermic_res_wall;
+``plantwise.data.daisy.BOOK_RESULTS``): each weighting at the book's order and
+horizon, identified on the book's first samples, scored by the book's relative
+error (eq. 6.5, :func:`plantwise.identify.relative_error`) on the identification
+and validation parts, next to the published ``subid`` errors.
+
+Then every DaISy set of the shared data (the book's sets, powerplant and
+CD_player_arm with ``--quick``): the raw data are detrended (constant), the first
+2/3 are the estimation data and the last 1/3 the validation data. Each of the
+four weightings identifies a model with ``method="gram"``, the horizon
 ``i = min(10, i_max)`` with i_max the largest horizon the estimation data allow,
 and the order chosen by the default criterion (Bauer's SVC). The full run adds a
-second table with one fixed order per data set (``FIXED_ORDERS``).
+table with one fixed order per MIMO set (``FIXED_ORDERS``).
 
 On the validation data it reports the one-step Kalman prediction fit and the
 simulation fit (NRMSE %, per output, averaged over the outputs). Both start
@@ -20,9 +25,13 @@ Unstable estimates and errors are reported as such, not dropped.
 Writes figures and ``table.md`` under ``examples/output/daisy_subspace/`` (or ``--output``);
 the full run also writes ``docs/subspace_daisy.md``.
 
-Last line printed: one JSON object with ``method``, ``fraction_estimation``, ``seconds_total``,
-``default_order`` (set -> weighting -> fits, order, horizon), ``failures`` and ``fixed_order``
-(full run only).
+Last line printed: one JSON object with ``sets`` (the book's sets run), ``robust_max_abs_diff_pp``
+(largest difference of subid from the book's 20 published errors, percentage points),
+``moesp_close``, ``n4sid_close``, ``cva_close`` (the book's sets on which each of the four
+errors of that method is within 3 points or 20 % of the book's), ``failures`` (runs that raised
+an error, over every table), ``flagged`` (runs with a warning or an unstable model), ``book``
+(set -> weighting -> the four errors), ``method``, ``fraction_estimation``, ``seconds_total``,
+``default_order`` (set -> weighting -> fits, order, horizon) and ``fixed_order`` (full run only).
 
 Usage::
 
@@ -46,21 +55,25 @@ from pathlib import Path
 import numpy as np
 
 from plantwise.data import IOData
-from plantwise.data.daisy import DAISY_SETS, load_daisy
+from plantwise.data.daisy import BOOK_RESULTS, DAISY_SETS, load_daisy
 from plantwise.errors import PlantwiseError, PlantwiseWarning
-from plantwise.identify import subspace_id
+from plantwise.identify import relative_error, subspace_id
 from plantwise.models import nrmse_fit
 from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 DOC = REPOSITORY / "docs" / "subspace_daisy.md"
-WEIGHTINGS = ("moesp", "n4sid", "cva")
+WEIGHTINGS = ("moesp", "n4sid", "cva", "subid")
 MAX_HORIZON = 10
 ESTIMATION_FRACTION = 2 / 3
 # One order per set for the second table, read off the singular values and exploratory fits; the
 # validation fits of that table are therefore somewhat optimistic.
 FIXED_ORDERS = {"powerplant": 4, "glassfurnace": 8, "evaporator": 6, "steamgen": 9, "winding": 6,
                 "CD_player_arm": 8, "flexible_structure": 40}
+# --quick: the book's sets and these (the MIMO sets of the first tables take minutes).
+QUICK_SETS = ("powerplant", "CD_player_arm")
+# A method is "close" to the book on a set when each of its four errors is within 3 points or 20 %.
+CLOSE_POINTS, CLOSE_RELATIVE = 3.0, 0.2
 
 
 def gram_available() -> bool:
@@ -171,7 +184,7 @@ def set_figure(name: str, results: list[object], val: IOData, path: Path) -> Pat
     fig, (ax_s, ax_y) = plt.subplots(1, 2, figsize=(12, 4.2))
     t = val.time
     ax_y.plot(t, val.y[:, 0], color="black", lw=1.0, label="measured")
-    for weighting, result, color in zip(WEIGHTINGS, results, ("tab:blue", "tab:orange", "tab:green")):
+    for weighting, result, color in zip(WEIGHTINGS, results, ("tab:blue", "tab:orange", "tab:green", "tab:red")):
         if result is None:
             continue
         s = result.singular_values
@@ -195,6 +208,58 @@ def set_figure(name: str, results: list[object], val: IOData, path: Path) -> Pat
     return save_figure(fig, path, dpi=110)
 
 
+@dataclass
+class BookRow:
+    """One method on one of the book's application sets: its four relative errors against the book's."""
+
+    name: str
+    weighting: str
+    errors: tuple[float, ...] | None
+    book: tuple[float, ...]
+    status: str = "ok"
+
+    def close(self) -> bool:
+        return self.errors is not None and all(
+            abs(e - b) <= CLOSE_POINTS or abs(e - b) <= CLOSE_RELATIVE * b for e, b in zip(self.errors, self.book))
+
+    def markdown(self) -> str:
+        cells = ["-"] * 4 if self.errors is None else [f"{e:.1f} ({b:.1f})" for e, b in zip(self.errors, self.book)]
+        return f"| {self.name} | {self.weighting.upper()} | " + " | ".join(cells) + f" | {self.status} |"
+
+
+def book_rows(name: str) -> list[BookRow]:
+    """Every weighting at the book's settings on one set, scored by the book's relative error (eq. 6.5)."""
+    book = BOOK_RESULTS[name]
+    data = load_daisy(name)
+    if book.detrend:
+        data = data.detrend("constant")
+    n_id = book.identification
+    rows = []
+    for weighting in WEIGHTINGS:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PlantwiseWarning)
+            try:
+                fit = subspace_id(data[:n_id], book.order, horizon=book.horizon, weighting=weighting)
+            except PlantwiseError as exc:
+                rows.append(BookRow(name, weighting, None, book.errors, f"error: {type(exc).__name__}: {exc}"))
+                continue
+        parts = [(0, n_id), (n_id, data.n_samples)]
+        with np.errstate(over="ignore", invalid="ignore"):
+            errors = [float(relative_error(fit.model, data, K=fit.noise.K, scored=p).mean()) for p in parts]
+            errors += [float(relative_error(fit.model, data, scored=p).mean()) for p in parts]
+        notes = [str(w.message).split(";")[0] for w in caught if issubclass(w.category, PlantwiseWarning)]
+        rows.append(BookRow(name, weighting, tuple(errors), book.errors, "; ".join(notes) or "ok"))
+    return rows
+
+
+BOOK_HEADER = ("| data set | method | prediction id % (book) | prediction val % (book) | simulation id % (book) | "
+               "simulation val % (book) | notes |\n|---|---|---|---|---|---|---|")
+
+
+def book_table(rows: list[BookRow]) -> str:
+    return "\n".join([BOOK_HEADER] + [r.markdown() for r in rows])
+
+
 HEADER = ("| data set | N | m | l | method | order | horizon | prediction fit % | simulation fit % | notes |\n"
           "|---|---|---|---|---|---|---|---|---|---|")
 
@@ -203,16 +268,16 @@ def table(rows: list[Row]) -> str:
     return "\n".join([HEADER] + [r.markdown() for r in rows])
 
 
-def document(auto_rows: list[Row], fixed_rows: list[Row], method: str, command: str) -> str:
+def document(book: list[BookRow], auto_rows: list[Row], fixed_rows: list[Row], method: str, command: str) -> str:
     method_note = ("" if method == "gram" else
                    f" (`method=\"{method}\"` here: `plantwise.linalg.hankel_gram` was not installed yet; "
                    "it gives the same models to 1e-8)")
     parts = [
-        "# Subspace identification on the DaISy MIMO data sets",
+        "# Subspace identification on the DaISy data sets",
         "",
         "Made by `" + command + "` (plantwise " + _version() + "). Each data set is detrended "
         "(constant), split into the first 2/3 for estimation and the last 1/3 for validation, and "
-        "identified by `plantwise.identify.subspace_id` with the three weightings, "
+        "identified by `plantwise.identify.subspace_id` with the four weightings, "
         f"`method=\"gram\"`{method_note}, horizon `i = min({MAX_HORIZON}, i_max)` (i_max: the largest "
         "horizon the estimation data allow, `j >= 2 i (m + l)` Hankel columns) and the default order "
         "criterion (Bauer's SVC on the canonical correlations). Fits are NRMSE % "
@@ -224,6 +289,19 @@ def document(auto_rows: list[Row], fixed_rows: list[Row], method: str, command: 
         "",
         "Data: B. De Moor, P. De Gersem, B. De Schutter, W. Favoreel, \"DAISY: A database for "
         "identification of systems\", Journal A, 38(3):4-5, 1997.",
+        "",
+        "## The book's application sets",
+        "",
+        "Van Overschee & De Moor (1996), Table 6.1: each set at the book's order n and horizon i, "
+        "identified on the book's first samples (means removed where the book detrends), scored on the whole "
+        "record by the book's relative error (eq. 6.5, `plantwise.identify.relative_error`: initial state by "
+        "least squares on the first 3n samples, per output 100 sqrt(sum of squared errors over the part) / "
+        "sqrt(sum of y^2 over the whole record), clipped at 100, mean over the outputs; prediction by the "
+        "Kalman predictor). In parentheses the book's `subid` errors. SUBID is the book's robust combined "
+        "algorithm (`weighting=\"subid\"`); N4SID and CVA find A, C, B, D and K from the state sequences by "
+        "the same robust steps, MOESP by shift invariance.",
+        "",
+        book_table(book),
         "",
         "## Order by the default criterion",
         "",
@@ -250,7 +328,7 @@ def document(auto_rows: list[Row], fixed_rows: list[Row], method: str, command: 
         "N x N factor). plantwise never forms it: one pass over the data accumulates the lagged "
         "correlations into the (2i(m+l))^2 Gram matrix H H^T, its Cholesky factor takes the place of "
         "the LQ factor of H, and everything after (oblique and orthogonal projections, weighted SVD, "
-        "A and C by shift invariance, B and D, the Kalman gain) works on matrices of size O((m+l) i), "
+        "A and C, B and D, the Kalman gain) works on matrices of size O((m+l) i), "
         "so memory does not grow with N. When the Gram is not numerically positive definite it falls "
         "back to a streaming TSQR of Hankel chunks, which does not square the condition number. "
         "`examples/subspace_scalability.py` measures the difference.",
@@ -272,21 +350,25 @@ def main(argv: list[str] | None = None) -> dict:
     method = "gram" if gram_available() else "hankel"
     if method != "gram":
         print("note: plantwise.linalg.hankel_gram is not available yet; using method='hankel'", file=sys.stderr)
+    book = [row for name in BOOK_RESULTS if name in args.sets for row in book_rows(name)]
     auto_rows: list[Row] = []
     fixed_rows: list[Row] = []
-    for name in args.sets:
+    sets = [n for n in args.sets if not args.quick or n in BOOK_RESULTS or n in QUICK_SETS]
+    for name in sets:
         rows, results, val = run_set(name, None, method)
         auto_rows += rows
         set_figure(name, results, val, args.output / f"{name}.png")
-        if not args.quick:
+        if not args.quick and name in FIXED_ORDERS:
             rows, results, val = run_set(name, FIXED_ORDERS, method)
             fixed_rows += rows
             set_figure(name, results, val, args.output / f"{name}_fixed_order.png")
     command = "python examples/daisy_subspace.py" + (" --quick" if args.quick else "")
-    text = document(auto_rows, fixed_rows, method, command)
+    text = document(book, auto_rows, fixed_rows, method, command)
     (args.output / "table.md").write_text(text)
     if not args.quick:
         DOC.write_text(text)
+    print(book_table(book))
+    print()
     print(table(auto_rows))
     if fixed_rows:
         print()
@@ -295,13 +377,22 @@ def main(argv: list[str] | None = None) -> dict:
         "method": method,
         "fraction_estimation": round(ESTIMATION_FRACTION, 4),
         "seconds_total": round(sum(r.seconds or 0.0 for r in auto_rows + fixed_rows), 2),
+        "sets": len({r.name for r in book}),
+        "robust_max_abs_diff_pp": (None if not book else round(max(
+            (abs(e - b) for r in book if r.weighting == "subid" for e, b in zip(r.errors or (math.inf,), r.book)),
+            default=math.inf), 3)),
+        **{f"{w}_close": sum(r.close() for r in book if r.weighting == w) for w in WEIGHTINGS if w != "subid"},
+        "failures": sum(r.status.startswith("error") for r in auto_rows + fixed_rows + book),
+        "flagged": sum(r.status != "ok" for r in auto_rows + fixed_rows),
         "default_order": {n: {r.weighting: r.summary() | {"horizon": r.horizon} for r in auto_rows if r.name == n}
-                          for n in args.sets},
-        "failures": sum(r.status != "ok" for r in auto_rows + fixed_rows),
+                          for n in sets},
+        "book": {r.name: {} for r in book},
     }
+    for r in book:
+        summary["book"][r.name][r.weighting] = None if r.errors is None else [round(e, 2) for e in r.errors]
     if fixed_rows:
         summary["fixed_order"] = {n: {r.weighting: r.summary() for r in fixed_rows if r.name == n}
-                                  for n in args.sets}
+                                  for n in FIXED_ORDERS if n in sets}
     print_headline(summary)
     return summary
 

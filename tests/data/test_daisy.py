@@ -20,10 +20,21 @@ README_TABLE = {
     "winding": (2500, 5, 2, 0.1),
     "CD_player_arm": (2048, 2, 2, 1.0),
     "flexible_structure": (8523, 2, 28, 1.0 / 1024.0),
+    "destill": (90, 5, 3, 900.0),
+    "dryer2": (867, 3, 3, 10.0),
+    "cstr": (7500, 1, 2, 6.0),
+    "pHdata": (2001, 2, 1, 10.0),
+    "thermic_res_wall": (1680, 2, 1, 1.0),
+    "dryer": (1000, 1, 1, 1.0),
+    "ballbeam": (1000, 1, 1, 0.1),
+    "robot_arm": (1024, 1, 1, 1.0),
+    "flutter": (1024, 1, 1, 1.0),
+    "exchanger": (4000, 1, 1, 1.0),
+    "heating_system": (801, 1, 1, 2.0),
 }
 
 
-def test_every_mimo_set_is_covered():
+def test_every_set_of_the_readme_is_covered():
     assert set(DAISY_SETS) == set(README_TABLE)
 
 
@@ -38,7 +49,8 @@ def test_shapes_and_sample_time_match_the_readme(name):
     assert len(set(data.input_names + data.output_names)) == m + l
 
 
-@pytest.mark.parametrize("name", ["powerplant", "glassfurnace", "steamgen"])
+@pytest.mark.parametrize("name", ["powerplant", "glassfurnace", "steamgen", "dryer2", "cstr", "pHdata", "exchanger",
+                                  "heating_system"])
 def test_leading_time_column_is_not_an_input(name):
     raw = np.loadtxt(ROOT / "daisy" / DAISY_SETS[name].file)
     data = load_daisy(name)

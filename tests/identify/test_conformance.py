@@ -95,6 +95,8 @@ CASES: dict[str, Case] = {
     "moesp": Case(2, options={"horizon": 5}, too_short=12),
     "n4sid": Case(2, options={"horizon": 5}, too_short=12),
     "cva": Case(2, options={"horizon": 5}, too_short=12),
+    # the book's B, D (eq. 4.62) carry no covariance; input_estimate="regression" gives one
+    "subid": Case(2, options={"horizon": 5}, too_short=12, covariance=False),
     "p4sid": Case(2, options={"future": 8}, too_short=12),
     "greyest": Case(_greybox_structure(), options={"mix": 0.5}, too_short=2),
     "cascade_method1": Case((1, 2), **_CASCADE),

@@ -190,11 +190,13 @@ def test_innovations_form_simulates_the_data_generating_structure():
     assert inn.n_inputs == 4 and inn.input_names[-1] == "e@y1"
 
 
-def test_cva_on_noise_free_data_explains_that_it_needs_noise():
+def test_cva_on_noise_free_data_truncates_its_weight_with_a_warning_and_recovers_the_system():
+    # Y_f Pi_perp Y_f^T has rank n without noise: the weight is a pseudo-inverse on that range.
     sys = _system(2, n=3, m=2, l=2)
     u = np.random.default_rng(3).standard_normal((600, 2))
-    with pytest.raises(ExcitationError, match="CVA needs output noise"):
-        cva(IOData(sys.simulate(u), u), order=3, horizon=4, method="hankel")
+    with pytest.warns(PlantwiseWarning, match="collinear once the future inputs are removed"):
+        fit = cva(IOData(sys.simulate(u), u), order=3, horizon=4, method="hankel", stochastic=False)
+    np.testing.assert_allclose(np.sort_complex(fit.model.poles()), np.sort_complex(sys.poles()), rtol=1e-7)
 
 
 # ---------------------------------------------------------------- bad input

@@ -1,4 +1,4 @@
-"""Readers of the MIMO data sets of the DaISy database (De Moor et al., KU Leuven).
+"""Readers of the data sets of the DaISy database (De Moor et al., KU Leuven).
 
 The files are the plain-text (and one MATLAB) copies described in the shared data
 README: one sample a row, whitespace separated. Several files start with a time or
@@ -23,7 +23,7 @@ import numpy as np
 from plantwise.data.iodata import IOData
 from plantwise.errors import DataError, FileFormatError
 
-__all__ = ["DAISY_SETS", "load_daisy", "default_data_root"]
+__all__ = ["BOOK_RESULTS", "DAISY_SETS", "BookResult", "load_daisy", "default_data_root"]
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,62 @@ DAISY_SETS: dict[str, _DaisySet] = {
         Ts=1.0 / 1024.0,
         mat_variable="flexible_structure_dat",
     ),
+    # Destillation column (simulated, 90 samples): the 10 % noise level of the four in the file.
+    "destill": _DaisySet(
+        "destill.dat", _span(7, 11), _span(25, 27),
+        tuple(f"u{k}" for k in range(1, 6)), ("y1", "y2", "y3"), Ts=900.0,
+    ),
+    "dryer2": _DaisySet(
+        "dryer2.dat", _span(2, 4), _span(5, 7),
+        ("fuel_flow", "fan_speed", "raw_material_flow"), ("y1", "y2", "y3"), Ts=10.0,
+    ),
+    "cstr": _DaisySet("cstr.dat", (2,), (3, 4), ("coolant_flow",), ("concentration", "temperature"), Ts=6.0),
+    "pHdata": _DaisySet("pHdata.dat", (2, 3), (4,), ("acid_flow", "base_flow"), ("pH",), Ts=10.0),
+    "thermic_res_wall": _DaisySet(
+        "thermic_res_wall.dat", (1, 2), (3,), ("inside_temperature", "outside_temperature"), ("heat_flux",),
+    ),
+    "dryer": _DaisySet("dryer.dat", (1,), (2,), ("u",), ("y",)),
+    "ballbeam": _DaisySet("ballbeam.dat", (1,), (2,), ("beam_angle",), ("ball_position",), Ts=0.1),
+    "robot_arm": _DaisySet("robot_arm.dat", (1,), (2,), ("u",), ("y",)),
+    "flutter": _DaisySet("flutter.dat", (1,), (2,), ("u",), ("y",)),
+    "exchanger": _DaisySet("exchanger.dat", (2,), (3,), ("liquid_flow",), ("outlet_temperature",), Ts=1.0),
+    "heating_system": _DaisySet("heating_system.dat", (2,), (3,), ("lamp_voltage",), ("temperature",), Ts=2.0),
 }
+"""The DaISy sets of the shared data folder: 1-based input and output columns, names, sample times."""
+
+
+@dataclass(frozen=True)
+class BookResult:
+    """A published result of the robust combined algorithm (Van Overschee & De Moor 1996, Table 6.1).
+
+    Attributes
+    ----------
+    order, horizon : int
+        The book's n and i.
+    identification : int
+        Samples 1..identification identify the model; the rest of the record validates it.
+    detrend : bool
+        Whether the means of the whole record are removed first.
+    errors : tuple of float
+        Relative errors in % (eq. 6.5; :func:`plantwise.identify.relative_error`): one-step
+        prediction on the identification and validation parts, then simulation on both.
+    """
+
+    order: int
+    horizon: int
+    identification: int
+    detrend: bool
+    errors: tuple[float, float, float, float]
+
+
+BOOK_RESULTS: dict[str, BookResult] = {
+    "dryer": BookResult(4, 15, 500, True, (3.3, 3.2, 8.2, 7.5)),
+    "glassfurnace": BookResult(5, 10, 900, True, (10.3, 7.7, 39.6, 32.9)),
+    "robot_arm": BookResult(4, 20, 800, True, (1.2, 0.7, 4.5, 2.4)),
+    "evaporator": BookResult(4, 10, 3300, False, (20.4, 15.9, 37.6, 37.1)),
+    "thermic_res_wall": BookResult(3, 20, 1200, True, (11.8, 7.3, 11.8, 7.4)),
+}
+"""The book's application results on DaISy sets (Van Overschee & De Moor 1996, Ch. 6, Table 6.1)."""
 
 
 def default_data_root() -> Path:
@@ -97,13 +152,15 @@ def default_data_root() -> Path:
 
 
 def load_daisy(name: str, root: str | os.PathLike[str] | None = None) -> IOData:
-    """Load a MIMO DaISy data set as :class:`IOData` with its channel names and sample time.
+    """Load a DaISy data set as :class:`IOData` with its channel names and sample time.
 
     Parameters
     ----------
     name : str
-        One of ``DAISY_SETS``: "powerplant", "glassfurnace", "evaporator", "steamgen",
-        "winding", "CD_player_arm", "flexible_structure".
+        One of ``DAISY_SETS``: the MIMO "powerplant", "glassfurnace", "evaporator",
+        "steamgen", "winding", "CD_player_arm", "flexible_structure", "destill",
+        "dryer2", "cstr", "pHdata", and "thermic_res_wall", "dryer", "ballbeam",
+        "robot_arm", "flutter", "exchanger", "heating_system".
     root : path-like, optional
         The data folder holding ``daisy/<file>`` (or the DaISy folder itself).
         Defaults to :func:`default_data_root`.

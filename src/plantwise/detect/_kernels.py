@@ -182,7 +182,8 @@ def _variance_statistic(q, end, cap, m):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def glr_variance(ext, window, count, dims, h, ends, lo, hi, stats, keep, sample, which, value):  # pragma: no cover - compiled
+def glr_variance(ext, window, count, dims, h, ends, lo, hi, stats, keep,
+                 sample, which, value):  # pragma: no cover - compiled
     """Sliding-window GLR for a variance increase or decrease, per group of ``ext`` (groups, W + T).
 
     ``ext`` holds each group's last ``W`` sums of squares before the block, then

@@ -825,7 +825,8 @@ def _events(kernel: Callable[..., int], state: list[np.ndarray], *args: object) 
     capacity = 256
     saved = [a.copy() for a in state]
     while True:
-        sample, which, value = np.empty(capacity, dtype=np.int64), np.empty(capacity, dtype=np.int64), np.empty(capacity)
+        sample, which = np.empty(capacity, dtype=np.int64), np.empty(capacity, dtype=np.int64)
+        value = np.empty(capacity)
         size = kernel(*args, sample, which, value)
         if size <= capacity:
             break

@@ -1,5 +1,5 @@
-"""Estimators: least squares (ARX, FIR), subspace methods (MOESP, N4SID, CVA), P4SID with prior information,
-grey-box and cascade methods.
+"""Estimators: least squares (ARX, FIR), subspace methods (MOESP, N4SID, CVA, the robust subid), P4SID with
+prior information, grey-box and cascade methods; the book's relative error (``relative_error``).
 
 Every estimator is called ``estimator(data, structure, *, <options>, execution=...)``, returns an
 :class:`Estimate` (or a documented subclass) made by :func:`make_estimate`, and is listed in
@@ -8,6 +8,7 @@ Every estimator is called ``estimator(data, structure, *, <options>, execution=.
 
 from plantwise.identify import priors
 from plantwise.identify.arx import arx, arx_regressor, fir
+from plantwise.identify.comparison import relative_error
 from plantwise.identify.estimate import information_criteria, json_safe, make_estimate, state_space_figures
 from plantwise.identify.registry import ESTIMATORS, EstimatorSpec, OptionSpec, get_estimator, register_estimator
 from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
@@ -35,6 +36,7 @@ from plantwise.identify.subspace import (
     moesp,
     n4sid,
     select_order,
+    subid,
     subspace_id,
 )
 
@@ -47,6 +49,8 @@ __all__ = [
     "state_space_figures",
     "arx", "fir", "arx_regressor",
     "p4sid", "markov_posterior", "P4sidEstimate", "MarkovPosterior", "priors",
-    "subspace_id", "moesp", "n4sid", "cva", "select_order", "SubspaceEstimate", "input_regression", "InputEstimate",
+    "subspace_id", "moesp", "n4sid", "cva", "subid", "select_order", "SubspaceEstimate", "input_regression",
+    "InputEstimate",
     "greyest", "GreyBoxModel", "GreyBoxEstimate",
+    "relative_error",
 ]

@@ -69,10 +69,10 @@ from plantwise.models import StateSpace
 from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.validation import check_order
 
-__all__ = ["SubspaceEstimate", "InputEstimate", "subspace_id", "moesp", "n4sid", "cva", "select_order",
+__all__ = ["SubspaceEstimate", "InputEstimate", "subspace_id", "moesp", "n4sid", "cva", "subid", "select_order",
            "input_regression"]
 
-_WEIGHTINGS = ("moesp", "n4sid", "cva")
+_WEIGHTINGS = ("moesp", "n4sid", "cva", "subid")
 _METHODS = ("gram", "tsqr", "hankel")
 _RANK_TOL = 1e-10
 _REGRESSION_LIMIT = 5e7
@@ -292,14 +292,20 @@ def _oblique(Y: np.ndarray, W: np.ndarray, u_basis: np.ndarray) -> tuple[np.ndar
 
 
 def _inv_sqrt_psd(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``M^(-1/2)`` and ``M^(1/2)`` of the CVA weight, truncated to the eigenvalues above the rank tolerance."""
     w, V = linalg.eigh((M + M.T) / 2)
-    if w.min() <= _RANK_TOL * max(w.max(), np.finfo(float).tiny):
-        raise ExcitationError(
-            "the future outputs are (nearly) collinear once the future inputs are removed, so the CVA "
-            "weight (Y_f Pi_perp Y_f^T)^-1/2 does not exist: CVA needs output noise (or a shorter horizon); "
-            "use MOESP or N4SID on noise-free data."
+    keep = w > _RANK_TOL * max(w.max(), np.finfo(float).tiny)
+    if not keep.all():
+        warnings.warn(
+            f"the future outputs are (nearly) collinear once the future inputs are removed ({int(keep.sum())} of "
+            f"{w.size} directions above the relative tolerance {_RANK_TOL:g}): the CVA weight "
+            "(Y_f Pi_perp Y_f^T)^-1/2 is a pseudo-inverse on those directions (as in Van Overschee & De Moor's "
+            "robust algorithm). Noise-free or nearly noise-free outputs do this.",
+            PlantwiseWarning,
+            stacklevel=3,
         )
-    return (V / np.sqrt(w)) @ V.T, (V * np.sqrt(w)) @ V.T
+    V = V[:, keep]
+    return (V / np.sqrt(w[keep])) @ V.T, (V * np.sqrt(w[keep])) @ V.T
 
 
 @dataclass
@@ -388,9 +394,13 @@ def subspace_id(
         Model order n (1 <= n < l * horizon); chosen from the singular values if omitted.
     horizon : int, default 20
         Number i of block rows of the past and of the future.
-    weighting : {"moesp", "n4sid", "cva"}
+    weighting : {"moesp", "n4sid", "cva", "subid"}
         W1 = I, W2 = Pi_perp(U_f) (PO-MOESP); W1 = W2 = I (N4SID);
-        W1 = (Y_f Pi_perp Y_f^T)^-1/2, W2 = Pi_perp (CVA).
+        W1 = (Y_f Pi_perp Y_f^T)^-1/2, W2 = Pi_perp (CVA); "subid": the book's robust
+        combined algorithm (Van Overschee & De Moor 1996, Fig. 4.8; :mod:`plantwise.identify.robust`):
+        the MOESP weights, A and C from the state sequences, B and D from the structure of
+        their regression on U_f, every inverse rank revealing (no ExcitationError on
+        ill-conditioned data, a warning where a row space is truncated).
     method : {"gram", "tsqr", "hankel"}
         How the data are compressed to L (see the module notes).
     stable : bool
@@ -411,7 +421,8 @@ def subspace_id(
         and the initial state of every experiment (seed Sec. 2.5.1 step 5; robust to
         colored inputs and orders below the truth, costs O(N l n (m + 1)) memory).
         "auto" uses the regression for in-memory data of moderate size (below 5e7
-        regressor entries) when it is well posed, the small factors otherwise. With the
+        regressor entries) when it is well posed, the small factors otherwise. With
+        ``weighting="subid"``, "auto" and "moesp" keep the book's B and D (eq. 4.62). With the
         Kalman gain (``stochastic=True``) the regression is on the predictor form and gives
         the covariance of B and D.
     execution : Execution, optional
@@ -473,6 +484,9 @@ def subspace_id(
     if isinstance(data, tuple):
         data = as_iodata(data)
     L, j, m, l, input_names, output_names = _coefficients(data, i, method, execution)
+    options = {"order": order, "horizon": i, "weighting": weighting, "method": method, "stable": stable,
+               "feedthrough": feedthrough, "stochastic": stochastic, "order_criterion": order_criterion,
+               "input_estimate": input_estimate}
     if order is not None:
         order = check_order(order, "order", 1)
         if order >= l * i:
@@ -481,6 +495,11 @@ def subspace_id(
                 f"use a horizon of at least {order // l + 1}."
             )
     rows = _Rows(L, m, l, i, j)
+    if weighting == "subid":
+        if stable:
+            raise ModelError("stable=True is not available with weighting='subid'; use 'moesp' or 'n4sid'.")
+        return _subid(data, rows, order, order_criterion, feedthrough, stochastic, input_estimate, options,
+                      (input_names, output_names))
     Uf, Up, Yp, Yf = rows.take("u", i, 2 * i), rows.take("u", 0, i), rows.take("y", 0, i), rows.take("y", i, 2 * i)
     Wp = np.vstack([Up, Yp])
     uf_basis = _orth_rows(Uf, "future input")
@@ -491,44 +510,95 @@ def subspace_id(
     canonical = None
     if weighting == "cva" or (order is None and order_criterion != "gap"):
         Yf_perp = _perp(Yf, uf_basis)
-        try:
+        with warnings.catch_warnings():
+            if weighting != "cva":  # the weight only orders the evidence here
+                warnings.simplefilter("ignore", PlantwiseWarning)
             W1, W1_inv = _inv_sqrt_psd(Yf_perp @ Yf_perp.T)
-            canonical = linalg.svd(W1 @ orthogonal, compute_uv=False)
-        except ExcitationError:
-            if weighting == "cva":
-                raise
-            order_criterion = "gap"  # noise-free data: no canonical correlations below 1
+        canonical = np.minimum(linalg.svd(W1 @ orthogonal, compute_uv=False), 1.0)
     weighted = {"n4sid": O, "moesp": orthogonal, "cva": None if W1_inv is None else W1 @ orthogonal}[weighting]
     if weighting != "cva":
         W1_inv = None
     U, s, _ = linalg.svd(weighted, full_matrices=False)
-    max_order = min(l * i - 1, s.size - 1)
-    if order is None:
-        criterion = order_criterion or "svc"
-        if criterion == "svc" and canonical[min(max_order, canonical.size - 1)] > 0.99:
-            # No canonical correlation falls off within the admissible orders (horizon short for the
-            # dynamics): SVC would be decided by its penalty alone, so take the largest gap instead.
-            criterion = "gap"
-        n = select_order(s if criterion == "gap" else canonical, j, m, l, max_order, criterion)
-    else:
-        n = order
+    n = _order(order, order_criterion, s, canonical, j, m, l, i)
     Gamma = U[:, :n] * np.sqrt(s[:n])
     if W1_inv is not None:
         Gamma = W1_inv @ Gamma
-    A, C = _shift_invariance(Gamma, l, stable)
-    # PO-MOESP (Verhaegen 1994): the U_f part of the regression of Y_f on [U_f; W_p]; with W_p in
-    # the regressors the states X_f (a function of the past) do not leak into T through colored inputs.
-    joint = np.vstack([Uf, Wp])
-    T = linalg.lstsq(joint @ joint.T, joint @ Yf.T)[0].T[:, : Uf.shape[0]]
-    B, D = _input_matrices(A, C, Gamma, T, m, l, i, feedthrough)
-    K = noise = None
     if stochastic and i < 2:
         raise ModelError("the Kalman gain needs horizon >= 2; use a longer horizon or stochastic=False.")
-    if stochastic:
-        K, noise = _kalman_gain(rows, A, B, C, D, Gamma, O, i)
+    if weighting != "moesp" and not stable and i >= 2:
+        # N4SID and CVA as their authors define them: A, C, B, D and K from the state sequences
+        # (Van Overschee & De Moor 1994; Larimore 1990), here by the robust combined steps.
+        from plantwise.identify import robust
+
+        A, B, C, D, K, noise, _ = robust.robust_combined(rows, Gamma, feedthrough, stochastic)
+    else:
+        A, C = _shift_invariance(Gamma, l, stable)
+        # PO-MOESP (Verhaegen 1994): the U_f part of the regression of Y_f on [U_f; W_p]; with W_p in
+        # the regressors the states X_f (a function of the past) do not leak into T through colored inputs.
+        joint = np.vstack([Uf, Wp])
+        T = linalg.lstsq(joint @ joint.T, joint @ Yf.T)[0].T[:, : Uf.shape[0]]
+        B, D = _input_matrices(A, C, Gamma, T, m, l, i, feedthrough)
+        K = noise = None
+        if stochastic:
+            K, noise = _kalman_gain(rows, A, B, C, D, Gamma, O, i)
+    options.update(order=n, order_criterion=order_criterion)
+    return _estimate(data, rows, (A, B, C, D), K, noise, input_estimate, options, (input_names, output_names),
+                     {"singular_values": s, "observability": Gamma, "canonical_correlations": canonical}, O)
+
+
+def _order(order: int | None, criterion: str | None, s: np.ndarray, canonical: np.ndarray | None, j: int, m: int,
+           l: int, i: int) -> int:
+    """The given order, or the one chosen from the singular values (see :func:`select_order`)."""
+    if order is not None:
+        return order
+    max_order = min(l * i - 1, s.size - 1)
+    criterion = criterion or ("svc" if canonical is not None else "gap")
+    if criterion == "svc" and canonical[min(max_order, canonical.size - 1)] > 0.99:
+        # No canonical correlation falls off within the admissible orders (horizon short for the
+        # dynamics): SVC would be decided by its penalty alone, so take the largest gap instead.
+        criterion = "gap"
+    return select_order(s if criterion == "gap" else canonical, j, m, l, max_order, criterion)
+
+
+def _subid(data: Any, rows: _Rows, order: int | None, order_criterion: str | None, feedthrough: bool,
+           stochastic: bool, input_estimate: str, options: dict[str, Any],
+           names: tuple[Any, Any]) -> SubspaceEstimate:
+    """The robust combined algorithm (Van Overschee & De Moor 1996, Fig. 4.8; :mod:`plantwise.identify.robust`)."""
+    from plantwise.identify import robust
+
+    i, l = rows.horizon, rows.l
+    if i < 2:
+        raise ModelError("weighting='subid' needs horizon >= 2 (Gamma_{i-1} must have rows).")
+    Yf = rows.take("y", i, 2 * i)
+    weighted = robust.oblique_perp(Yf, np.vstack([rows.take("u", 0, i), rows.take("y", 0, i)]),
+                                   rows.take("u", i, 2 * i))
+    U, s, _ = linalg.svd(weighted, full_matrices=False)
+    canonical = None
+    if order is None and order_criterion != "gap":
+        canonical = robust.canonical_correlations(Yf, rows.take("u", i, 2 * i), weighted)
+    n = _order(order, order_criterion, s, canonical, rows.n_columns, rows.m, l, i)
+    Gamma = U[:, :n] * np.sqrt(s[:n])
+    A, B, C, D, K, noise, output_residuals = robust.robust_combined(rows, Gamma, feedthrough, stochastic)
+    options.update(order=n, order_criterion=order_criterion)
+    return _estimate(data, rows, (A, B, C, D), K, noise, input_estimate if input_estimate == "regression" else "book",
+                     options, names, {"singular_values": s, "observability": Gamma,
+                                      "canonical_correlations": canonical}, _residual_figures(rows, output_residuals))
+
+
+def _estimate(data: Any, rows: _Rows, matrices: tuple[np.ndarray, ...], K: np.ndarray | None,
+              noise: np.ndarray | None, input_estimate: str, options: dict[str, Any], names: tuple[Any, Any],
+              evidence: dict[str, Any], pass_figures: np.ndarray | dict[str, Any]) -> SubspaceEstimate:
+    """The SubspaceEstimate of (A, B, C, D, K): B and D refitted by regression where asked, fit figures.
+
+    ``pass_figures``: for a chunk source (read once), the figures from the pass, or the oblique
+    projection O_i they are computed from (:func:`_pass_figures`).
+    """
+    A, B, C, D = matrices
+    m, l, i, j = rows.m, rows.l, rows.horizon, rows.n_columns
+    n, feedthrough, weighting = A.shape[0], options["feedthrough"], options["weighting"]
     input_cov = None
-    if input_estimate != "moesp" and isinstance(data, IOData):
-        size = data.n_samples * l * (A.shape[0] * (m + l + data.n_experiments) + l * m)
+    if input_estimate in ("auto", "regression") and isinstance(data, IOData):
+        size = data.n_samples * l * (n * (m + l + data.n_experiments) + l * m)
         if input_estimate == "regression" or size <= _REGRESSION_LIMIT:
             try:
                 est = input_regression(data, A, C, K=K, feedthrough=feedthrough)
@@ -536,34 +606,35 @@ def subspace_id(
             except StabilityError:
                 if input_estimate == "regression":
                     raise
-    radius = float(np.max(np.abs(linalg.eigvals(A))))
-    if not stable and radius >= 1.0:
+    radius = float(np.max(np.abs(linalg.eigvals(A)))) if n else 0.0
+    if not options["stable"] and radius >= 1.0:
         warnings.warn(
             f"the estimated A is unstable (spectral radius {radius:.4g}); "
             "check the order and horizon, or pass stable=True to enforce stability.",
             PlantwiseWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
     Ts = data.Ts if isinstance(data, IOData) else 1.0
-    model = StateSpace(A, B, C, D, Ts=Ts, input_names=input_names, output_names=output_names)
+    model = StateSpace(A, B, C, D, Ts=Ts, input_names=names[0], output_names=names[1])
     covariance = None
     if input_cov is not None:
-        names = [f"B[{x},{u}]" for u in model.input_names for x in model.state_names]
+        labels = [f"B[{x},{u}]" for u in model.input_names for x in model.state_names]
         if feedthrough:
-            names += [f"D[{y},{u}]" for u in model.input_names for y in model.output_names]
-        covariance = ParameterCovariance((input_cov + input_cov.T) / 2, names)
-    options = {"order": n, "horizon": i, "weighting": weighting, "method": method, "stable": stable,
-               "feedthrough": feedthrough, "stochastic": stochastic, "order_criterion": order_criterion,
-               "input_estimate": input_estimate}
-    diagnostics = {"singular_values": s, "order": n, "horizon": i, "weighting": weighting, "compression": method,
-                   "observability": Gamma, "n_columns": j}
-    if canonical is not None:
-        diagnostics["canonical_correlations"] = canonical
+            labels += [f"D[{y},{u}]" for u in model.input_names for y in model.output_names]
+        covariance = ParameterCovariance((input_cov + input_cov.T) / 2, labels)
+    diagnostics = {"singular_values": evidence["singular_values"], "order": n, "horizon": i, "weighting": weighting,
+                   "compression": options["method"], "observability": evidence["observability"], "n_columns": j}
+    if evidence["canonical_correlations"] is not None:
+        diagnostics["canonical_correlations"] = evidence["canonical_correlations"]
     n_params = n * (m + l + (l if K is not None else 0)) + (l * m if feedthrough else 0)
+    if isinstance(data, IOData):
+        figures = state_space_figures(data, model, K)
+    elif isinstance(pass_figures, dict):
+        figures = pass_figures
+    else:
+        figures = _pass_figures(rows, np.asarray(model.D), C, evidence["observability"], pass_figures, i)
     return make_estimate(
-        weighting, options, data, model, n_params=n_params,
-        **(state_space_figures(data, model, K) if isinstance(data, IOData) else
-           _pass_figures(rows, np.asarray(model.D), C, Gamma, O, i)),
+        weighting, options, data, model, n_params=n_params, **figures,
         covariance=covariance, noise=NoiseDescription(K=K, covariance=noise), diagnostics=diagnostics,
         cls=SubspaceEstimate,
     )
@@ -695,8 +766,14 @@ def _pass_figures(rows: _Rows, D: np.ndarray, C: np.ndarray, Gamma: np.ndarray, 
     X_i = linalg.lstsq(Gamma, O_i)[0]
     Y_i = rows.take("y", i, i + 1)
     E = Y_i - C @ X_i - D @ rows.take("u", i, i + 1)
-    covariance, power = E @ E.T, np.einsum("ij,ij->i", Y_i, Y_i)
-    l = C.shape[0]
+    return _residual_figures(rows, E @ E.T)
+
+
+def _residual_figures(rows: _Rows, covariance: np.ndarray) -> dict[str, Any]:
+    """Loss and fit from the mean square ``covariance`` of residuals of block row i over the Hankel columns."""
+    Y_i = rows.take("y", rows.horizon, rows.horizon + 1)
+    power = np.einsum("ij,ij->i", Y_i, Y_i)
+    l = rows.l
     loss = float(covariance[0, 0]) if l == 1 else float(np.linalg.det(covariance))
     with np.errstate(divide="ignore", invalid="ignore"):
         fits = 100.0 * (1.0 - np.sqrt(np.diag(covariance) / power))
@@ -766,3 +843,6 @@ def _variant(weighting: str, title: str, reference: str) -> Callable[..., Subspa
 moesp = _variant("moesp", "PO-MOESP", "M. Verhaegen, Automatica 30(1), 1994.")
 n4sid = _variant("n4sid", "N4SID", "P. Van Overschee and B. De Moor, Automatica 30(1), 1994.")
 cva = _variant("cva", "CVA", "W. E. Larimore, Proc. 29th IEEE CDC, 1990.")
+subid = _variant("subid", "The robust combined algorithm",
+                 "P. Van Overschee and B. De Moor, Subspace Identification for Linear Systems, Kluwer, 1996, "
+                 "Fig. 4.8 (:mod:`plantwise.identify.robust`).")
