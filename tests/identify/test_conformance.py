@@ -97,6 +97,7 @@ CASES: dict[str, Case] = {
     "cva": Case(2, options={"horizon": 5}, too_short=12),
     # the book's B, D (eq. 4.62) carry no covariance; input_estimate="regression" gives one
     "subid": Case(2, options={"horizon": 5}, too_short=12, covariance=False),
+    "ssarx": Case(2, options={"horizon": 5}, too_short=12),
     "p4sid": Case(2, options={"future": 8}, too_short=12),
     "greyest": Case(_greybox_structure(), options={"mix": 0.5}, too_short=2),
     "cascade_method1": Case((1, 2), **_CASCADE),
