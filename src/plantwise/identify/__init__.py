@@ -9,7 +9,7 @@ Every estimator is called ``estimator(data, structure, *, <options>, execution=.
 from plantwise.identify import priors
 from plantwise.identify.arx import arx, arx_regressor, fir
 from plantwise.identify.closed_loop import ssarx
-from plantwise.identify.comparison import relative_error
+from plantwise.identify.comparison import ResidualAnalysis, compare, predict_k_step, relative_error, resid
 from plantwise.identify.estimate import information_criteria, json_safe, make_estimate, state_space_figures
 from plantwise.identify.registry import ESTIMATORS, EstimatorSpec, OptionSpec, get_estimator, register_estimator
 from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
@@ -53,5 +53,5 @@ __all__ = [
     "subspace_id", "moesp", "n4sid", "cva", "subid", "select_order", "SubspaceEstimate", "input_regression",
     "InputEstimate",
     "greyest", "GreyBoxModel", "GreyBoxEstimate",
-    "relative_error", "ssarx",
+    "relative_error", "resid", "ResidualAnalysis", "compare", "predict_k_step", "ssarx",
 ]
