@@ -69,6 +69,35 @@ def test_summary_agrees_with_the_parts(run2):
     assert len(run2.table().splitlines()) == 1 + 11 + 2 + 14 + 2 + 1
 
 
+def test_every_unit_is_tested_on_each_estimation_experiment_and_the_exact_structures_pass(run2):
+    # The demo's units are in their model classes with white equation noise, so the one-step errors
+    # on the estimation experiments are white and independent of past inputs: each experiment is
+    # tested at 99.5 % (two experiments), the unit at 99 %.
+    for name, u in run2.units.items():
+        assert set(u.residual_tests) == set(u.individual), name
+        assert all(t.level == pytest.approx(0.995) for t in u.residual_tests.values())
+    verdicts = [u.residual_verdict for u in run2.units.values()]
+    assert verdicts.count("pass") >= 10, verdicts
+    table = run2.table().splitlines()
+    assert "residuals" in table[0] and sum(" white " in line for line in table[1:12]) == verdicts.count("pass")
+
+
+def test_an_under_modelled_unit_fails_its_residual_tests():
+    from plantwise.data import IOData
+    from plantwise.models import ARX
+    from plantwise.workflows.steps import noise_model, residual_tests
+
+    rng = np.random.default_rng(0)
+    true = ARX(a=[1.0, -1.5, 0.7], b=[[0.0, 1.0, 0.5]], Ts=1.0, noise_variance=0.01)
+    u = rng.standard_normal((3000, 1))
+    data = IOData(true.simulate(u, e=0.1 * rng.standard_normal(3000)), u, name="step_test")
+    from plantwise.identify import arx
+
+    low = arx(data, (1, [1], [1])).model
+    tests = residual_tests(low, noise_model(low, [data]), [data], ["step_test"])
+    assert not tests["step_test"].white[0]
+
+
 def test_every_reduced_configuration_is_stored_with_its_error(run2):
     store = ModelStore(run2.output_dir.parent / "models.db", create=False)
     for r in run2.reductions:

@@ -234,9 +234,9 @@ class ResidualAnalysis:
         ``N sum_{tau=1}^{M} rho_e(tau)^2`` (chi-square with M degrees of freedom when white)
         and its p-value.
     independence_statistic, independence_p : ndarray (l, m)
-        ``N r^T P^-1 r`` over tau = 0..M, with P the Toeplitz matrix of the input's
-        autocorrelation (chi-square with M + 1 degrees of freedom when e is white and
-        independent of past u), and its p-value.
+        ``N r^T P^-1 r`` over tau = first_lag..M, with P the Toeplitz matrix of the input's
+        autocorrelation (chi-square with M + 1 - first_lag degrees of freedom when e is white
+        and independent of past u), and its p-value.
     level : float
         Confidence level of the bounds and the tests.
     n_samples : int
@@ -272,14 +272,16 @@ class ResidualAnalysis:
 
 
 def _correlation(a: np.ndarray, b: np.ndarray, lags: int) -> np.ndarray:
-    """``sum_t a(t) b(t - tau) / N`` for tau = -lags..lags (a, b zero-mean, same length)."""
+    """``sum_t a(t) b(t - tau) / N`` for tau = -lags..lags (a, b zero-mean, same length); O(lags N)."""
     N = a.size
-    full = np.correlate(a, b, mode="full") / N  # index N - 1 + tau
-    return full[N - 1 - lags:N + lags]
+    out = np.empty(2 * lags + 1)
+    for tau in range(-lags, lags + 1):
+        out[tau + lags] = a[tau:] @ b[:N - tau] if tau >= 0 else a[:N + tau] @ b[-tau:]
+    return out / N
 
 
 def resid(model: Any, data: IOData, *, K: Any = None, max_lag: int = 25, level: float = 0.99,
-          skip: int | None = None) -> ResidualAnalysis:
+          skip: int | None = None, first_lag: int = 0) -> ResidualAnalysis:
     """Residual tests of a model on one record: whiteness and independence of the inputs.
 
     Parameters
@@ -298,6 +300,10 @@ def resid(model: Any, data: IOData, *, K: Any = None, max_lag: int = 25, level: 
         Confidence level in (0, 1) of the bounds and tests (MATLAB's default 0.99).
     skip : int, optional
         Start-up samples left out (default 3 n, the predictor's transient from a zero state).
+    first_lag : {0, 1}
+        Smallest lag of the independence test. 1 leaves out ``E e(t) u(t)``, which is not zero
+        when u(t) responds to y(t) within the sample (feedback without delay, as between the
+        units of a plant) even for a correct model.
 
     Returns
     -------
@@ -326,6 +332,8 @@ def resid(model: Any, data: IOData, *, K: Any = None, max_lag: int = 25, level: 
     M = int(max_lag)
     if M < 1:
         raise ModelError(f"max_lag must be >= 1; got {max_lag!r}.")
+    if first_lag not in (0, 1):
+        raise ModelError(f"first_lag must be 0 or 1; got {first_lag!r}.")
     A, B, C, D = _matrices(model)
     data = _check_data(data, B.shape[1], C.shape[0])
     gain = _gain(model, K)
@@ -356,12 +364,12 @@ def resid(model: Any, data: IOData, *, K: Any = None, max_lag: int = 25, level: 
         for j in range(m):
             spread = 1.0 + 2.0 * np.sum(auto[1:, i] * input_auto[1:, j])
             cross_bound[i, j] = z * np.sqrt(max(spread, 0.0) / N)
-            P = linalg.toeplitz(input_auto[:, j])
-            r = cross[M:, i, j]
+            P = linalg.toeplitz(input_auto[:M + 1 - first_lag, j])
+            r = cross[M + first_lag:, i, j]
             indep_stat[i, j] = N * float(r @ linalg.lstsq(P, r)[0])
     return ResidualAnalysis(
         lags=np.arange(M + 1), autocorrelation=auto, cross_correlation=cross, bound=float(z / np.sqrt(N)),
         cross_bound=cross_bound, whiteness_statistic=white_stat, whiteness_p=stats.chi2.sf(white_stat, M),
-        independence_statistic=indep_stat, independence_p=stats.chi2.sf(indep_stat, M + 1),
+        independence_statistic=indep_stat, independence_p=stats.chi2.sf(indep_stat, M + 1 - first_lag),
         level=float(level), n_samples=int(N),
     )

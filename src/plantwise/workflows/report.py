@@ -111,6 +111,7 @@ def _unit_row(u: Any) -> dict[str, Any]:
             "simulation fit %": next(iter(u.fit.values()), np.nan),
             "one-step fit %": next(iter(u.fit_one_step.values()), np.nan),
             "merge p-value": None if u.consistency is None else u.consistency["p_value"],
+            "residual tests (99 %)": u.residual_verdict or None,
             "innovation std": None if u.noise is None else float(np.sqrt(u.noise[1][0, 0])),
             "store version": u.store_version, "reused": u.reused}
 
@@ -296,6 +297,35 @@ def _frequency_charts(page: Report, name: str, u: Any) -> None:
                                   xlog=True, ylog=True), caption=f"Magnitude of the frequency response {inp} -> {out}")
 
 
+def _residual_section(page: Report, name: str, u: Any) -> None:
+    """Residual tests of one unit (plantwise.identify.resid): verdicts, then the correlations with their bands."""
+    outputs, inputs = u.model.output_names, u.model.input_names
+    first = next(iter(u.residual_tests.values()))
+    page.section("Residual tests", "Whiteness of the one-step prediction errors on each estimation experiment's "
+                                   "boundary signals and their independence of the inputs (Ljung 1999, Sec. 16.6; "
+                                   f"lags up to {first.lags[-1]}), each experiment at {100 * first.level:.4g} % so "
+                                   "that the unit's verdict holds at 99 %.")
+    rows = []
+    for experiment, test in u.residual_tests.items():
+        rows += [{"experiment": experiment, "test": f"whiteness of {y}", "statistic": float(test.whiteness_statistic[i]),
+                  "p-value": float(test.whiteness_p[i]), "passes": bool(test.white[i])}
+                 for i, y in enumerate(outputs)]
+        rows += [{"experiment": experiment, "test": f"{y} independent of {v}",
+                  "statistic": float(test.independence_statistic[i, j]), "p-value": float(test.independence_p[i, j]),
+                  "passes": bool(test.independent[i, j])}
+                 for i, y in enumerate(outputs) for j, v in enumerate(inputs)]
+    page.table(rows, caption=f"{name}: residual tests ({u.residual_verdict})")
+    for experiment, test in u.residual_tests.items():
+        lags = test.lags[1:].astype(float)
+        band = np.full(lags.size, test.bound)
+        for i, y in enumerate(outputs):
+            page.chart(line_chart({"autocorrelation": (lags, test.autocorrelation[1:, i]), "upper bound": (lags, band),
+                                   "lower bound": (lags, -band)},
+                                  title=f"residual of {y}, {experiment}", xlabel="lag", ylabel="correlation"),
+                       caption=f"Autocorrelation of the residual of {y} on {experiment} with its "
+                               f"{100 * test.level:.4g} % band")
+
+
 def _unit_page(run: RunResult, name: str, pages: UnitPages, connections: list[dict[str, Any]], alarms: int,
                back: str) -> Report:
     """The page of one unit: the figures of its table row and everything behind them."""
@@ -310,6 +340,8 @@ def _unit_page(run: RunResult, name: str, pages: UnitPages, connections: list[di
                 for y in u.model.output_names], caption="Fit per output on the validation data's boundary signals")
     if u.consistency is not None:
         page.table([u.consistency], caption="Merging: chi-square test of the experiments' consistency")
+    if u.residual_tests:
+        _residual_section(page, name, u)
     page.section("Connections")
     page.table(connections, caption="Signals at the unit's boundary and the other end of each", interactive=True)
     page.section("Frequency response", "The plant model and, when several experiments were combined, "

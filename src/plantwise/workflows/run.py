@@ -54,6 +54,7 @@ from plantwise.workflows.steps import (
     plant_uncertainty,
     read_experiment,
     reduce_groups,
+    residual_tests,
     validate,
 )
 
@@ -176,14 +177,16 @@ class RunResult:
         for a in (self.monitoring.result.alarms if self.monitoring is not None else []):
             alarms[a.group] = alarms.get(a.group, 0) + 1
         lines = [f"{'submodel':<14} {'method':<9} {'exp':>3} {'states':>6} {'sim fit %':>9} {'1-step %':>8} "
-                 f"{'merge p':>8} {'alarms':>6}  stored"]
+                 f"{'merge p':>8} {'alarms':>6} {'residuals':<10} stored"]
         for name, u in self.units.items():
             fit = next(iter(u.fit.values()), float("nan"))
             one = next(iter(u.fit_one_step.values()), float("nan"))
             p = "" if u.consistency is None else f"{u.consistency['p_value']:.3f}"
             stored = "" if u.store_version is None else f"v{u.store_version}" + (" (reused)" if u.reused else "")
+            verdict = {"pass": "white", "": ""}.get(u.residual_verdict, "not white" if "whiteness" in
+                                                    u.residual_verdict else "correlated")
             lines.append(f"{name:<14} {u.settings.method:<9} {len(u.individual):>3} {u.n_states:>6} {fit:9.2f} "
-                         f"{one:8.2f} {p:>8} {alarms.get(name, 0):>6}  {stored}")
+                         f"{one:8.2f} {p:>8} {alarms.get(name, 0):>6} {verdict:<10} {stored}")
         if self.reductions:
             lines.append("")
             lines.append(f"{'group':<8} {'units on':<44} {'states':>11} {'Hinf error':>11} {'relative':>9}")
@@ -330,8 +333,9 @@ def _reuse(store: ModelStore | None, record: _Record, name: str, key: str, setti
         noise, sv = noise_model(model, local), None
         consistency = merge_estimates(list(individual.values()))[1] \
             if settings.method == "arx" and len(individual) > 1 else None
+    tests = {} if noise is None else residual_tests(model, noise, local, [d.name for d in local])
     result = UnitResult(name, settings, model, individual, sv, consistency, noise=noise, reused=True,
-                        store_version=versions[0])
+                        store_version=versions[0], residual_tests=tests)
     if cached is None:
         record.keep(name, key, result)
     return result

@@ -32,7 +32,7 @@ from plantwise.detect.detector import DetectionResult
 from plantwise.errors import (
     DataError, FileFormatError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError, located,
 )
-from plantwise.identify import ESTIMATORS, CascadeModel
+from plantwise.identify import ESTIMATORS, CascadeModel, ResidualAnalysis, resid
 from plantwise.linalg.chunks import progress_bar
 from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
@@ -252,6 +252,11 @@ class UnitResult:
     noise : (K, Sigma) or None
         Innovations form x+ = A x + B u + K e, y = C x + D u + e, Cov(e) = Sigma, in the
         coordinates of the model's realization in the plant (for fault detection).
+    residual_tests : dict
+        Experiment -> :func:`plantwise.identify.resid` of the model's one-step prediction errors
+        on that estimation experiment's boundary signals: whiteness and independence of the
+        inputs (from lag 1) at 99 % overall (Bonferroni over the experiments; validation data
+        may be noise-free, where residuals are model errors only). Empty without a noise model.
     reused : bool
         Taken from the model store: same data and settings as a stored version.
     store_version : int or None
@@ -268,6 +273,17 @@ class UnitResult:
     noise: tuple[np.ndarray, np.ndarray] | None = None
     reused: bool = False
     store_version: int | None = None
+    residual_tests: dict[str, ResidualAnalysis] = field(default_factory=dict)
+
+    @property
+    def residual_verdict(self) -> str:
+        """``"pass"``, ``"fail: whiteness"``, ``"fail: independence"`` (or both), or ``""`` without a test."""
+        if not self.residual_tests:
+            return ""
+        tests = self.residual_tests.values()
+        failed = [what for what, ok in (("whiteness", all(t.white.all() for t in tests)),
+                                        ("independence", all(t.independent.all() for t in tests))) if not ok]
+        return "pass" if not failed else "fail: " + ", ".join(failed)
 
     @property
     def n_states(self) -> int:
@@ -328,7 +344,29 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
         noise = noise_model(model, experiments)
     except PlantwiseError as exc:
         raise located(exc, f"unit {name!r} ({settings.method}), experiments {'+'.join(individual)}") from exc
-    return UnitResult(name, settings, model, individual, svs, consistency, noise=noise)
+    return UnitResult(name, settings, model, individual, svs, consistency, noise=noise,
+                      residual_tests=residual_tests(model, noise, experiments, list(individual)))
+
+
+def residual_tests(model: Any, noise: tuple[np.ndarray, np.ndarray], experiments: Sequence[IOData],
+                   names: Sequence[str], level: float = 0.99) -> dict[str, ResidualAnalysis]:
+    """:func:`plantwise.identify.resid` of a unit's one-step prediction errors on each estimation experiment.
+
+    Each experiment is tested at ``1 - (1 - level) / k`` (k experiments, Bonferroni), so the
+    unit's verdict has the stated level; experiments too short for the lags, or with a
+    constant boundary signal, are left out.
+    """
+    sys = model.to_statespace() if isinstance(model, PolynomialModel) else model
+    each = 1.0 - (1.0 - level) / max(len(experiments), 1)
+    out = {}
+    for name, data in zip(names, experiments):
+        try:
+            # lag 0 left out: a unit's inputs are other units' outputs, which may respond to its
+            # output within the sample (feedback without delay through the interconnection)
+            out[name] = resid(sys, data, K=noise[0], level=each, first_lag=1)
+        except (DataError, ModelError):
+            continue
+    return out
 
 
 def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, np.ndarray]:
