@@ -81,7 +81,8 @@ def test_every_unit_is_tested_on_each_estimation_experiment_and_the_exact_struct
     verdicts = [u.residual_verdict for u in run2.units.values()]
     assert all(u.residual_verdict == "pass" for u in run2.units.values() if u.settings.method == "arx"), verdicts
     table = run2.table().splitlines()
-    assert "residuals" in table[0] and sum(" white " in line for line in table[1:12]) == verdicts.count("pass")
+    failed = sum(("not white" in line) or ("correlated" in line) for line in table[1:12])
+    assert "residuals" in table[0] and failed == 11 - verdicts.count("pass")
 
 
 def test_an_under_modelled_unit_fails_its_residual_tests():
