@@ -57,23 +57,9 @@ def filter_blocks(sT, offsets, states, signals, residuals, F, G, H, J, x, out): 
         n, m, p = s1 - s0, g1 - g0, r1 - r0
         f, g, h, j = offsets[b, 3], offsets[b, 4], offsets[b, 5], offsets[b, 6]
         for i in range(n):
-            row = V[i]
-            row[:] = 0.0
-            for l in range(m):
-                c = G[g + i * m + l]
-                if c != 0.0:
-                    src = sT[signals[g0 + l]]
-                    for k in range(T):
-                        row[k] += c * src[k]
+            _signal_terms(V[i], G[g + i * m:g + (i + 1) * m], sT, signals[g0:g1])
         for i in range(p):
-            row = out[residuals[r0 + i]]
-            row[:] = 0.0
-            for l in range(m):
-                c = J[j + i * m + l]
-                if c != 0.0:
-                    src = sT[signals[g0 + l]]
-                    for k in range(T):
-                        row[k] += c * src[k]
+            _signal_terms(out[residuals[r0 + i]], J[j + i * m:j + (i + 1) * m], sT, signals[g0:g1])
         if n == 2:
             _recursion_2(V, out, residuals[r0:r1], F[f:f + 4], H[h:h + 2 * p], x, states[s0:s1])
             continue
@@ -94,6 +80,18 @@ def filter_blocks(sT, offsets, states, signals, residuals, F, G, H, J, x, out): 
                 xb[i] = xn[i]
         for i in range(n):
             x[states[s0 + i]] = xb[i]
+
+
+@njit(cache=True)
+def _signal_terms(row, coefficients, sT, signals):  # pragma: no cover - compiled
+    """``row = sum_l coefficients[l] * sT[signals[l]]`` over the samples (contiguous, vectorized)."""
+    row[:] = 0.0
+    for l in range(signals.size):
+        c = coefficients[l]
+        if c != 0.0:
+            src = sT[signals[l]]
+            for k in range(row.size):
+                row[k] += c * src[k]
 
 
 @njit(cache=True)
