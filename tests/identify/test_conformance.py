@@ -98,6 +98,9 @@ CASES: dict[str, Case] = {
     # the book's B, D (eq. 4.62) carry no covariance; input_estimate="regression" gives one
     "subid": Case(2, options={"horizon": 5}, too_short=12, covariance=False),
     "ssarx": Case(2, options={"horizon": 5}, too_short=12),
+    "oe": Case((2, 2, 1), too_short=4),
+    "armax": Case((2, 2, 1, 1), too_short=5),
+    "bj": Case((2, 1, 1, 2, 1), too_short=6),
     "p4sid": Case(2, options={"future": 8}, too_short=12),
     "greyest": Case(_greybox_structure(), options={"mix": 0.5}, too_short=2),
     "cascade_method1": Case((1, 2), **_CASCADE),

@@ -28,6 +28,7 @@ from plantwise.identify.cascade import (
     refine_cascade,
 )
 from plantwise.identify.greybox import GreyBoxEstimate, GreyBoxModel, greyest
+from plantwise.identify.pem import armax, bj, oe, pem
 from plantwise.identify.p4sid import MarkovPosterior, P4sidEstimate, markov_posterior, p4sid
 from plantwise.identify.subspace import (
     InputEstimate,
@@ -53,5 +54,6 @@ __all__ = [
     "subspace_id", "moesp", "n4sid", "cva", "subid", "select_order", "SubspaceEstimate", "input_regression",
     "InputEstimate",
     "greyest", "GreyBoxModel", "GreyBoxEstimate",
+    "oe", "armax", "bj", "pem",
     "relative_error", "resid", "ResidualAnalysis", "compare", "predict_k_step", "ssarx",
 ]

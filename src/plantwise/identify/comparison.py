@@ -31,7 +31,7 @@ from scipy import stats
 from plantwise.data import IOData
 from plantwise.errors import DataError, ModelError
 from plantwise.linalg.kalman import predictor, simulate
-from plantwise.models import StateSpace, nrmse_fit
+from plantwise.models import PolynomialModel, StateSpace, nrmse_fit
 
 __all__ = ["ResidualAnalysis", "compare", "predict_k_step", "relative_error", "resid"]
 
@@ -115,9 +115,19 @@ def relative_error(
     return np.minimum(100.0, 100.0 * np.sqrt(error / power))
 
 
+def _innovations_of(model: PolynomialModel) -> tuple[StateSpace, np.ndarray]:
+    """A polynomial model as the innovations form (A, B, C, D) with its K (H = C/(A D) is monic)."""
+    full = model.to_statespace(noise=True)
+    m = model.n_inputs
+    B, D = np.asarray(full.B), np.asarray(full.D)
+    return StateSpace(full.A, B[:, :m], full.C, D[:, :m], Ts=model.Ts), B[:, m:]
+
+
 def _matrices(model: Any) -> tuple[np.ndarray, ...]:
-    """(A, B, C, D) of a StateSpace, or of the ``model`` of an estimate; ModelError otherwise."""
+    """(A, B, C, D) of a StateSpace or polynomial model, or of the ``model`` of an estimate."""
     model = getattr(model, "model", model)
+    if isinstance(model, PolynomialModel):
+        model = _innovations_of(model)[0]
     if not isinstance(model, StateSpace) or model.Ts is None:
         raise ModelError(f"a discrete-time StateSpace model (or an estimate of one) is needed; got {type(model).__name__}.")
     return tuple(np.asarray(M.toarray() if hasattr(M, "toarray") else M, dtype=float)
@@ -127,6 +137,9 @@ def _matrices(model: Any) -> tuple[np.ndarray, ...]:
 def _gain(model: Any, K: Any) -> np.ndarray | None:
     if K is not None:
         return np.asarray(K, dtype=float)
+    inner = getattr(model, "model", model)
+    if isinstance(inner, PolynomialModel):
+        return _innovations_of(inner)[1]
     noise = getattr(model, "noise", None)
     return None if noise is None or noise.K is None else np.asarray(noise.K, dtype=float)
 

@@ -1,0 +1,389 @@
+"""Prediction-error estimation of polynomial models: OE, ARMAX, Box-Jenkins and the general family.
+
+The model ``A(q) y(t) = sum_j B_j(q)/F_j(q) u_j(t - nk_j) + C(q)/D(q) e(t)`` has the one-step
+prediction error ``eps = (D/C) [A y - sum_j (B_j/F_j) u_j]`` (Ljung 1999, Sec. 4.2), and
+the estimate minimizes ``sum eps^2`` over the free coefficients by Levenberg-Marquardt steps
+on the analytic gradient (Ljung 1999, Sec. 10.2, eqs. 10.46-10.57), all filters run by
+:func:`scipy.signal.lfilter`:
+
+* ``d eps / d a_k = (D/C) y(t-k)``,
+* ``d eps / d b_jk = -(D/(C F_j)) u_j(t - nk_j - k)``,
+* ``d eps / d f_jk = (D/(C F_j)) w_j(t-k)`` with ``w_j = (B_j/F_j) u_j``,
+* ``d eps / d c_k = -(1/C) eps(t-k)``,
+* ``d eps / d d_k = (1/C) v(t-k)`` with ``v = A y - sum_j w_j``.
+
+A step that would make C or an F_j unstable (the predictor would diverge) is refused and
+the damping raised, so every iterate has a stable predictor. Experiments are filtered
+separately from zero initial conditions and stacked. At the optimum the parameter
+covariance is ``s^2 (J^T J)^-1`` with ``s^2 = sum eps^2 / (N - d)`` (Ljung 1999, eq. 9.17).
+Starts: ARX for A and B (its A as F for OE and BJ), C = D = 1; ``starts`` adds
+perturbed ones (multi-start), keeping the best.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy import linalg, signal
+
+from plantwise.data import IOData, as_iodata
+from plantwise.errors import ConvergenceError, ExcitationError, InsufficientDataError, ModelError, StructureError
+from plantwise.identify.arx import _output_index, arx
+from plantwise.identify.estimate import make_estimate
+from plantwise.identify.registry import register_estimator
+from plantwise.models import ARMAX, OE, PolynomialModel
+from plantwise.models.estimate import Estimate, NoiseDescription
+from plantwise.validation import check_order, check_orders_per_input, check_rng
+
+__all__ = ["armax", "bj", "oe", "pem"]
+
+
+def _shift(x: np.ndarray, k: int) -> np.ndarray:
+    out = np.zeros_like(x)
+    if k < x.size:
+        out[k:] = x[:x.size - k]
+    return out
+
+
+def _stable(poly: np.ndarray) -> bool:
+    return poly.size <= 1 or bool(np.all(np.abs(np.roots(poly)) < 1.0))
+
+
+def _reflected(poly: np.ndarray) -> np.ndarray:
+    """The monic polynomial with its roots outside the unit circle reflected inside (same spectrum)."""
+    if poly.size <= 1:
+        return poly
+    roots = np.roots(poly)
+    outside = np.abs(roots) >= 1.0
+    roots[outside] = 1.0 / np.conj(roots[outside]) * 0.999
+    return np.real(np.poly(roots))
+
+
+class _Structure:
+    """Which polynomials are free, their sizes, and the map between theta and the polynomials."""
+
+    def __init__(self, model: PolynomialModel) -> None:
+        self.template = model
+        self.nk = model.nk
+        self.sizes = (model.na, model.nb, model.nc, model.nd, model.nf)
+
+    def polys(self, theta: np.ndarray) -> dict[str, Any]:
+        return self.template._split(theta)
+
+    def errors(self, theta: np.ndarray, experiments: Sequence[tuple[np.ndarray, np.ndarray]],
+               jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        p = self.polys(theta)
+        a, b, c, d, f = p["a"], p["b"], p["c"], p["d"], p["f"]
+        eps_all, jac_all = [], []
+        for y, u in experiments:
+            w = [signal.lfilter(np.r_[np.zeros(nk), bj], fj, u[:, j])
+                 for j, (bj, fj, nk) in enumerate(zip(b, f, self.nk))]
+            v = signal.lfilter(a, [1.0], y) - (np.sum(w, axis=0) if w else 0.0)
+            eps = signal.lfilter(d, c, v)
+            eps_all.append(eps)
+            if not jacobian:
+                continue
+            cols = []
+            yf = signal.lfilter(d, c, y)
+            cols += [_shift(yf, k) for k in range(1, a.size)]
+            for j, (bj, fj, nk) in enumerate(zip(b, f, self.nk)):
+                uf = signal.lfilter(d, np.convolve(c, fj), u[:, j])
+                cols += [-_shift(uf, nk + i) for i in range(bj.size)]
+            ef = signal.lfilter([1.0], c, eps)
+            cols += [-_shift(ef, k) for k in range(1, c.size)]
+            vf = signal.lfilter([1.0], c, v)
+            cols += [_shift(vf, k) for k in range(1, d.size)]
+            for j, fj in enumerate(f):
+                wf = signal.lfilter(d, np.convolve(c, fj), w[j])
+                cols += [_shift(wf, k) for k in range(1, fj.size)]
+            jac_all.append(np.column_stack(cols) if cols else np.zeros((y.size, 0)))
+        return np.concatenate(eps_all), (np.vstack(jac_all) if jacobian else None)
+
+    def admissible(self, theta: np.ndarray) -> bool:
+        p = self.polys(theta)
+        return _stable(p["c"]) and all(_stable(fj) for fj in p["f"])
+
+
+def _levenberg_marquardt(structure: _Structure, theta: np.ndarray, experiments: list[tuple[np.ndarray, np.ndarray]],
+                         max_iterations: int, tolerance: float) -> tuple[np.ndarray, float, int, bool]:
+    """Minimize the sum of squared prediction errors from ``theta``; returns (theta, loss, iterations, converged)."""
+    eps, J = structure.errors(theta, experiments, jacobian=True)
+    loss = float(eps @ eps)
+    damping = 1e-3
+    for iteration in range(1, max_iterations + 1):
+        g = J.T @ eps
+        H = J.T @ J
+        scale = np.maximum(np.diag(H), np.finfo(float).tiny)
+        improved = False
+        while damping < 1e12:
+            step = linalg.solve(H + damping * np.diag(scale), -g, assume_a="pos")
+            trial = theta + step
+            if structure.admissible(trial):
+                e_trial, _ = structure.errors(trial, experiments, jacobian=False)
+                trial_loss = float(e_trial @ e_trial)
+                if np.isfinite(trial_loss) and trial_loss < loss:
+                    improved = True
+                    break
+            damping *= 10.0
+        if not improved:
+            return theta, loss, iteration, True  # no descent direction left: a (local) minimum
+        relative = (loss - trial_loss) / max(loss, np.finfo(float).tiny)
+        small_step = np.linalg.norm(step) <= tolerance * (1.0 + np.linalg.norm(theta))
+        theta, loss = trial, trial_loss
+        damping = max(damping / 10.0, 1e-9)
+        eps, J = structure.errors(theta, experiments, jacobian=True)
+        if relative < tolerance or small_step:
+            return theta, loss, iteration, True
+    return theta, loss, max_iterations, False
+
+
+def pem(
+    data: IOData | tuple[Any, Any],
+    initial: PolynomialModel,
+    *,
+    output: str | int | None = None,
+    max_iterations: int = 100,
+    tolerance: float = 1e-8,
+    starts: int = 0,
+    seed: int | None = 0,
+    method: str = "pem",
+) -> Estimate:
+    """Refine a polynomial model by minimizing its one-step prediction errors (Ljung 1999, Ch. 7, 10).
+
+    Parameters
+    ----------
+    data : IOData or tuple (y, u)
+        Estimation data; experiments are filtered separately and stacked.
+    initial : PolynomialModel
+        Starting model; its structure (orders, delays, which polynomials are free) is kept.
+    output : str or int, optional
+        Output modelled (the first by default).
+    max_iterations : int
+        Levenberg-Marquardt iterations per start.
+    tolerance : float
+        Stop when the relative decrease of the loss, or the relative step, falls below it.
+    starts : int
+        Extra starts from ``initial`` with its parameters perturbed by 10 % (multi-start);
+        the best converged one is returned.
+    seed : int, optional
+        Seed of the perturbations.
+    method : str
+        Name recorded in the provenance (``"oe"``, ``"armax"``, ``"bj"`` through those estimators).
+
+    Returns
+    -------
+    Estimate
+        ``model`` of the initial model's class with the parameter covariance ``s^2 (J^T J)^-1``
+        (normalized P and s^2 on the model), ``covariance`` with its parameter names,
+        ``noise.covariance`` = s^2, the loss and fit of the prediction errors, and
+        ``diagnostics`` (iterations, starts, converged).
+
+    Raises
+    ------
+    ConvergenceError
+        No start converged within ``max_iterations``; the exception's ``best`` holds the
+        estimate at the best iterate.
+    InsufficientDataError
+        Not more samples than parameters.
+    ExcitationError
+        ``J^T J`` singular at the optimum (parameters the data cannot tell apart).
+    DataError, ModelError
+        Bad data, or an initial model that does not fit the data's inputs.
+
+    Notes
+    -----
+    Seed Sec. 2.5 (identification of the submodels, with the noise coloured and the
+    units not in the ARX class). Cost per iteration O(N d) filtering and O(N d^2) for
+    J^T J, d the number of free parameters.
+    """
+    data = as_iodata(data)
+    if not isinstance(initial, PolynomialModel):
+        raise ModelError(f"initial must be a polynomial model (OE, ARMAX, PolynomialModel); got {type(initial).__name__}.")
+    if initial.n_inputs != data.n_inputs:
+        raise ModelError(f"the initial model has {initial.n_inputs} inputs; the data {data.n_inputs}.")
+    k = 0 if output is None else _output_index(data, output)
+    max_iterations = check_order(max_iterations, "max_iterations", 1)
+    experiments = [(exp.y[:, k], exp.u) for exp in data.experiments]
+    N = sum(y.size for y, _ in experiments)
+    d = initial.n_params
+    if N <= d:
+        raise InsufficientDataError(f"{N} samples for {d} parameters: a prediction-error estimate needs more samples.")
+    structure = _Structure(initial)
+    theta0 = np.array(initial.parameters, dtype=float)
+    p0 = structure.polys(theta0)
+    theta0 = np.concatenate([p0["a"][1:], *p0["b"], _reflected(p0["c"])[1:], p0["d"][1:],
+                             *(_reflected(fj)[1:] for fj in p0["f"])])
+    rng = check_rng(seed)
+    candidates = [theta0] + [theta0 * (1 + 0.1 * rng.standard_normal(theta0.size)) for _ in range(int(starts))]
+    results = []
+    for start in candidates:
+        if not structure.admissible(start):
+            continue
+        results.append(_levenberg_marquardt(structure, start, experiments, max_iterations, tolerance))
+    if not results:
+        raise ModelError("no admissible start: the initial C or F polynomials are unstable.")
+    converged = [r for r in results if r[3]]
+    theta, loss, iterations, ok = min(converged or results, key=lambda r: r[1])
+    eps, J = structure.errors(theta, experiments, jacobian=True)
+    s2 = loss / (N - d)
+    H = J.T @ J
+    sv = linalg.svdvals(H) if d else np.ones(1)
+    if d and sv[-1] <= 1e-12 * sv[0]:
+        raise ExcitationError(
+            f"J^T J is singular at the optimum (condition {sv[0] / max(sv[-1], 1e-300):.2e}): the parameters "
+            f"{list(initial.parameter_names)} cannot all be told apart from these data; lower the orders."
+        )
+    P = linalg.inv(H) if d else np.zeros((0, 0))
+    model = initial.with_parameters(theta, covariance=(P + P.T) / 2, noise_variance=s2)
+    model = model.with_names(input_names=data.input_names, output_names=[data.output_names[k]])
+    options = {"orders": {"na": initial.na, "nb": list(initial.nb), "nc": initial.nc, "nd": initial.nd,
+                          "nf": list(initial.nf), "nk": list(initial.nk)},
+               "output": data.output_names[k], "max_iterations": max_iterations, "tolerance": tolerance,
+               "starts": int(starts)}
+    estimate = make_estimate(
+        method, options, data, model, n_params=d, residuals=[eps], targets=[np.concatenate([y for y, _ in experiments])],
+        covariance=(model.covariance, model.parameter_names), noise=NoiseDescription(covariance=[[s2]]),
+        diagnostics={"iterations": iterations, "starts": len(candidates), "converged": ok},
+    )
+    if not ok:
+        error = ConvergenceError(
+            f"{method}: no start converged in {max_iterations} iterations (best loss {loss:.6g}); raise "
+            "max_iterations, loosen tolerance or give a better initial model. The best iterate is in .best."
+        )
+        error.best = estimate
+        raise error
+    return estimate
+
+
+def _per_input(value: Any, m: int, name: str, minimum: int) -> tuple[int, ...]:
+    return check_orders_per_input(value, m, name, minimum)
+
+
+def _orders(orders: Any, names: Sequence[str], what: str) -> tuple[Any, ...]:
+    if isinstance(orders, dict):
+        missing = [n for n in names if n not in orders and n != "nk"]
+        if missing:
+            raise StructureError(f"{what} orders need {list(names)}; missing {missing}.")
+        return tuple(orders.get(n, 1) for n in names)
+    orders = tuple(orders)
+    if len(orders) not in (len(names) - 1, len(names)):
+        raise StructureError(f"{what} orders are ({', '.join(names)}); got {orders!r}.")
+    return orders if len(orders) == len(names) else (*orders, 1)
+
+
+def _arx_start(data: IOData, output: str | int | None, na: int, nb: tuple[int, ...],
+               nk: tuple[int, ...]) -> PolynomialModel:
+    fit = arx(data, (na, list(nb), list(nk)), output=output if output is not None else 0)
+    return fit.model
+
+
+@register_estimator("oe", structure="orders (nb, nf, nk) or {'nb', 'nf', 'nk'}")
+def oe(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None = None, **options: Any) -> Estimate:
+    """Output-error model ``y = sum_j B_j/F_j u_j(t - nk_j) + e`` by prediction error (MATLAB's ``oe``).
+
+    Parameters
+    ----------
+    data : IOData or tuple (y, u)
+        Estimation data (multi-experiment allowed).
+    orders : tuple (nb, nf, nk) or (nb, nf), or mapping
+        Coefficients of each B_j, order of each F_j, delay of each input (ints or one per input).
+    output : str or int, optional
+        Output modelled (the first by default).
+    **options
+        ``max_iterations``, ``tolerance``, ``starts``, ``seed`` of :func:`pem`.
+
+    Returns
+    -------
+    Estimate
+        With an :class:`plantwise.models.OE` model and its parameter covariance.
+
+    Raises
+    ------
+    StructureError, ConvergenceError, InsufficientDataError, ExcitationError
+        As for :func:`pem`.
+    """
+    data = as_iodata(data)
+    nb, nf, nk = _orders(orders, ("nb", "nf", "nk"), "OE")
+    m = data.n_inputs
+    nb, nf, nk = _per_input(nb, m, "nb", 1), _per_input(nf, m, "nf", 0), _per_input(nk, m, "nk", 0)
+    f_start, b_start = [], []
+    for j in range(m):  # each input's F from an ARX fit of its own order on the full data
+        start = _arx_start(data, output, nf[j], nb, nk)
+        f_start.append(_reflected(np.asarray(start.a)))
+        b_start.append(np.asarray(start.b[j]))
+    initial = OE(b=b_start, f=f_start, nk=nk, Ts=data.Ts, input_names=data.input_names)
+    return pem(data, initial, output=output, method="oe", **options)
+
+
+@register_estimator("armax", structure="orders (na, nb, nc, nk) or {'na', 'nb', 'nc', 'nk'}")
+def armax(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None = None,
+          **options: Any) -> Estimate:
+    """ARMAX model ``A y = sum_j B_j u_j(t - nk_j) + C e`` by prediction error (MATLAB's ``armax``).
+
+    Parameters
+    ----------
+    data : IOData or tuple (y, u)
+        Estimation data.
+    orders : tuple (na, nb, nc, nk) or (na, nb, nc), or mapping
+        As MATLAB's ``armax(data, [na nb nc nk])``.
+    output : str or int, optional
+        Output modelled.
+    **options
+        As for :func:`oe`.
+
+    Returns
+    -------
+    Estimate
+        With an :class:`plantwise.models.ARMAX` model and its parameter covariance.
+
+    Raises
+    ------
+    StructureError, ConvergenceError, InsufficientDataError, ExcitationError
+        As for :func:`pem`.
+    """
+    data = as_iodata(data)
+    na, nb, nc, nk = _orders(orders, ("na", "nb", "nc", "nk"), "ARMAX")
+    m = data.n_inputs
+    na, nc = check_order(na, "na", 0), check_order(nc, "nc", 0)
+    nb, nk = _per_input(nb, m, "nb", 1), _per_input(nk, m, "nk", 0)
+    start = _arx_start(data, output, na, nb, nk)
+    initial = ARMAX(a=start.a, b=start.b, c=np.r_[1.0, np.zeros(nc)], nk=nk, Ts=data.Ts,
+                    input_names=data.input_names)
+    return pem(data, initial, output=output, method="armax", **options)
+
+
+@register_estimator("bj", structure="orders (nb, nc, nd, nf, nk) or {'nb', 'nc', 'nd', 'nf', 'nk'}")
+def bj(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None = None, **options: Any) -> Estimate:
+    """Box-Jenkins model ``y = sum_j B_j/F_j u_j(t - nk_j) + C/D e`` by prediction error (MATLAB's ``bj``).
+
+    Parameters
+    ----------
+    data : IOData or tuple (y, u)
+        Estimation data.
+    orders : tuple (nb, nc, nd, nf, nk) or (nb, nc, nd, nf), or mapping
+        As MATLAB's ``bj(data, [nb nc nd nf nk])``.
+    output : str or int, optional
+        Output modelled.
+    **options
+        As for :func:`oe`.
+
+    Returns
+    -------
+    Estimate
+        With a :class:`plantwise.models.PolynomialModel` (A = 1) and its parameter covariance.
+
+    Raises
+    ------
+    StructureError, ConvergenceError, InsufficientDataError, ExcitationError
+        As for :func:`pem`.
+    """
+    data = as_iodata(data)
+    nb, nc, nd, nf, nk = _orders(orders, ("nb", "nc", "nd", "nf", "nk"), "BJ")
+    m = data.n_inputs
+    nc, nd = check_order(nc, "nc", 0), check_order(nd, "nd", 0)
+    start = oe(data, (nb, nf, nk), output=output, **{k: v for k, v in options.items() if k != "starts"}).model
+    initial = PolynomialModel(b=start.b, f=start.f, c=np.r_[1.0, np.zeros(nc)], d=np.r_[1.0, np.zeros(nd)],
+                              nk=start.nk, Ts=data.Ts, input_names=data.input_names)
+    return pem(data, initial, output=output, method="bj", **options)
