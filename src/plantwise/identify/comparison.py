@@ -279,9 +279,22 @@ class ResidualAnalysis:
         return self.independence_p > 1.0 - self.level
 
     @property
+    def failed(self) -> tuple[str, ...]:
+        """``"whiteness"`` and/or ``"independence"`` where a test fails at the family-wise level.
+
+        Family-wise: each of the k tests (l whiteness, l m independence) at
+        ``1 - (1 - level) / k`` (Bonferroni), so a correct model fails with probability at
+        most ``1 - level``.
+        """
+        k = self.whiteness_p.size + self.independence_p.size
+        alpha = (1.0 - self.level) / k
+        return tuple(what for what, p in (("whiteness", self.whiteness_p), ("independence", self.independence_p))
+                     if np.any(p <= alpha))
+
+    @property
     def passed(self) -> bool:
-        """Every whiteness and independence test passes."""
-        return bool(np.all(self.white) and np.all(self.independent))
+        """Every test passes at the family-wise level (see :attr:`failed`)."""
+        return not self.failed
 
 
 def _correlation(a: np.ndarray, b: np.ndarray, lags: int) -> np.ndarray:
@@ -321,8 +334,8 @@ def resid(model: Any, data: IOData, *, K: Any = None, max_lag: int = 25, level: 
     Returns
     -------
     ResidualAnalysis
-        Correlations, bounds, statistics, p-values and the verdicts ``white``,
-        ``independent`` and ``passed``.
+        Correlations, bounds, statistics, p-values, the per-test verdicts ``white`` and
+        ``independent`` at ``level``, and the family-wise ``failed`` and ``passed``.
 
     Raises
     ------

@@ -255,8 +255,9 @@ class UnitResult:
     residual_tests : dict
         Experiment -> :func:`plantwise.identify.resid` of the model's one-step prediction errors
         on that estimation experiment's boundary signals: whiteness and independence of the
-        inputs (from lag 1) at 99 % overall (Bonferroni over the experiments; validation data
-        may be noise-free, where residuals are model errors only). Empty without a noise model.
+        inputs (from lag 1) at 99 % overall (Bonferroni over the experiments and the tests;
+        validation data may be noise-free, where residuals are model errors only). Empty
+        without a noise model.
     reused : bool
         Taken from the model store: same data and settings as a stored version.
     store_version : int or None
@@ -280,9 +281,8 @@ class UnitResult:
         """``"pass"``, ``"fail: whiteness"``, ``"fail: independence"`` (or both), or ``""`` without a test."""
         if not self.residual_tests:
             return ""
-        tests = self.residual_tests.values()
-        failed = [what for what, ok in (("whiteness", all(t.white.all() for t in tests)),
-                                        ("independence", all(t.independent.all() for t in tests))) if not ok]
+        failed = sorted({what for t in self.residual_tests.values() for what in t.failed},
+                        key=("whiteness", "independence").index)
         return "pass" if not failed else "fail: " + ", ".join(failed)
 
     @property
