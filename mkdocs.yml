@@ -39,6 +39,7 @@ nav:
       - "Foundation: data, models, least squares": foundation.md
       - Subspace identification at plant scale: subspace.md
       - Subspace identification on DaISy: subspace_daisy.md
+      - "Prediction-error methods: OE, ARMAX, BJ": pem.md
       - Uncertainty of interconnected models: uncertainty.md
       - Subspace identification with priors (P4SID): p4sid.md
       - Grey-box identification: greybox.md

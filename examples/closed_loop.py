@@ -8,7 +8,8 @@ noise are the only excitation, as in routine operation.
 
 For N = 10^3, 10^4, 10^5 samples, ``--runs`` Monte Carlo runs (100; ``--quick`` 6) identify
 order 2 with the horizon (past = future) 10, 15, 20: the predictor poles have modulus 0.8, so a
-past of p leaves a truncation bias of order 0.8^p, and the past grows with N: :func:`plantwise.identify.ssarx`, MOESP and N4SID
+past of p leaves a truncation bias of order 0.8^p, and the past grows with N:
+:func:`plantwise.identify.ssarx`, MOESP and N4SID
 (:func:`plantwise.identify.subspace_id`, small-factor B, D), and SIPPY's PARSIM-K
 (``sippy_unipi``, the same f = p, when it is installed: a peer for the comparison, not a dependency).
 Errors: the largest distance of the sorted estimated poles from the true ones, and the relative

@@ -23,7 +23,8 @@ Writes ``pem_coverage.json`` under ``examples/output/pem_coverage/`` (or ``--out
 Last line printed: one JSON object with ``runs``, ``coverage_oe``, ``coverage_armax``,
 ``coverage_bj``, ``resid_false_rejection`` (the true models, over the three structures),
 ``resid_rejection_estimated`` (the estimates), ``coverage_range_99``
-(the binomial range as fractions), ``resid_false_rejection_by_structure``, ``sippy_median_diff``
+(the binomial range as fractions), ``resid_false_rejection_by_structure``,
+``resid_rejection_estimated_by_structure``, ``sippy_median_diff``
 (structure -> median largest parameter difference, or null without SIPPY) and ``seconds``.
 
 Usage: ``python examples/pem_coverage.py [--quick] [--runs N] [--output DIR]``.
@@ -81,8 +82,8 @@ def sippy_parameters(kind: str, data: IOData) -> np.ndarray | None:
                 m = sippy_unipi.system_identification(y, u, "BJ", BJ_orders=[2, 1, 1, 2, 0])
     except Exception:  # a peer's failure is a data point, not ours to diagnose
         return None
-    num, den = np.atleast_1d(np.squeeze(np.asarray(m.NUMERATOR))), np.atleast_1d(np.squeeze(np.asarray(m.DENOMINATOR)))
-    num_h, den_h = (np.atleast_1d(np.squeeze(np.asarray(m.NUMERATOR_H))), np.atleast_1d(np.squeeze(np.asarray(m.DENOMINATOR_H))))
+    num, den, num_h, den_h = (np.atleast_1d(np.squeeze(np.asarray(p))) for p in
+                              (m.NUMERATOR, m.DENOMINATOR, m.NUMERATOR_H, m.DENOMINATOR_H))
     if np.any(np.abs(np.roots(den)) >= 1) if den.size > 1 else False:
         return None
     # SIPPY's delay counts beyond one sample, so its 0 is nk = 1: NUM = [b1, b2] over z^2 + a1 z + a2.

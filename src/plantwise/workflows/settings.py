@@ -15,7 +15,7 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
     priors = [{kind = "GainRatio", output = "F", numerator = "p_out", denominator = "p_in", ratio = -1.0}]
 
     [identification.main]
-    method = "subspace"              # weighting = "moesp" (default), "n4sid" or "cva"
+    method = "subspace"              # weighting = "moesp" (default), "n4sid", "cva" or "subid"
     order = 1
     horizon = 10
     stable = true
@@ -53,7 +53,7 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
 The methods are those registered in :data:`plantwise.identify.ESTIMATORS`. Three keep the
 tables of the demo's plant descriptions, shorthands for a structure and options of the registered
 estimator (``arx``: ``na``, ``nb``, ``nk``; ``p4sid``: ``order``, ``future``, ``past``, ``priors``;
-``subspace``, the workflow's name for ``moesp``, ``n4sid`` and ``cva`` chosen by ``weighting``:
+``subspace``, the workflow's name for ``moesp``, ``n4sid``, ``cva`` and ``subid`` chosen by ``weighting``:
 ``order``, ``horizon``, ``weighting``, ``stable``); every unit, whatever its method, is identified
 by the same call ``ESTIMATORS[estimator](data, structure, **options)``. Every other
 method takes ``structure`` (the estimator's second argument: a number, a list, or a
@@ -400,8 +400,9 @@ def _check_options(method: str, options: Mapping[str, Any], where: str, path: Pa
     for key in ("order", "horizon", "future", "past"):
         if key in options and not _is_int(options[key], 1):
             raise _fail(path, f"[{where}] {key} must be a positive integer; got {options[key]!r}.")
-    if "weighting" in options and options["weighting"] not in ("moesp", "n4sid", "cva"):
-        raise _fail(path, f"[{where}] weighting must be 'moesp', 'n4sid' or 'cva'; got {options['weighting']!r}.")
+    if "weighting" in options and options["weighting"] not in ("moesp", "n4sid", "cva", "subid"):
+        raise _fail(path, f"[{where}] weighting must be 'moesp', 'n4sid', 'cva' or 'subid'; "
+                          f"got {options['weighting']!r}.")
     if "stable" in options and not isinstance(options["stable"], bool):
         raise _fail(path, f"[{where}] stable must be true or false; got {options['stable']!r}.")
     if "priors" in options and not isinstance(options["priors"], list):
