@@ -26,7 +26,8 @@ Writes figures and ``table.md`` under ``examples/output/daisy_subspace/`` (or ``
 the full run also writes ``docs/subspace_daisy.md``.
 
 Last line printed: one JSON object with ``sets`` (the book's sets run), ``robust_max_abs_diff_pp``
-(largest difference of subid from the book's 20 published errors, percentage points),
+(largest difference of subid from the book's 20 published errors, percentage points; the book
+table also has SSEST, the prediction-error refinement of subid),
 ``moesp_close``, ``n4sid_close``, ``cva_close`` (the book's sets on which each of the four
 errors of that method is within 3 points or 20 % of the book's), ``failures`` (runs that raised
 an error, over every table), ``flagged`` (runs with a warning or an unstable model), ``book``
@@ -57,7 +58,7 @@ import numpy as np
 from plantwise.data import IOData
 from plantwise.data.daisy import BOOK_RESULTS, DAISY_SETS, load_daisy
 from plantwise.errors import PlantwiseError, PlantwiseWarning
-from plantwise.identify import relative_error, subspace_id
+from plantwise.identify import relative_error, ssest, subspace_id
 from plantwise.models import nrmse_fit
 from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
@@ -235,14 +236,19 @@ def book_rows(name: str) -> list[BookRow]:
         data = data.detrend("constant")
     n_id = book.identification
     rows = []
-    for weighting in WEIGHTINGS:
+    fits = {}
+    for weighting in (*WEIGHTINGS, "ssest"):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PlantwiseWarning)
             try:
-                fit = subspace_id(data[:n_id], book.order, horizon=book.horizon, weighting=weighting)
-            except PlantwiseError as exc:
+                if weighting == "ssest":  # the prediction-error refinement of subid's model
+                    fit = ssest(data[:n_id], initial=fits["subid"], feedthrough=True, max_iterations=300)
+                else:
+                    fit = subspace_id(data[:n_id], book.order, horizon=book.horizon, weighting=weighting)
+            except (PlantwiseError, KeyError) as exc:
                 rows.append(BookRow(name, weighting, None, book.errors, f"error: {type(exc).__name__}: {exc}"))
                 continue
+        fits[weighting] = fit
         parts = [(0, n_id), (n_id, data.n_samples)]
         with np.errstate(over="ignore", invalid="ignore"):
             errors = [float(relative_error(fit.model, data, K=fit.noise.K, scored=p).mean()) for p in parts]
@@ -299,7 +305,10 @@ def document(book: list[BookRow], auto_rows: list[Row], fixed_rows: list[Row], m
         "sqrt(sum of y^2 over the whole record), clipped at 100, mean over the outputs; prediction by the "
         "Kalman predictor). In parentheses the book's `subid` errors. SUBID is the book's robust combined "
         "algorithm (`weighting=\"subid\"`); N4SID and CVA find A, C, B, D and K from the state sequences by "
-        "the same robust steps, MOESP by shift invariance.",
+        "the same robust steps, MOESP by shift invariance. SSEST refines SUBID's model by prediction error "
+        "(`plantwise.identify.ssest`, data-driven local coordinates, D estimated): it lowers the one-step "
+        "prediction error on the identification part, which is what it minimizes; the simulation error may "
+        "rise.",
         "",
         book_table(book),
         "",

@@ -101,6 +101,7 @@ CASES: dict[str, Case] = {
     "oe": Case((2, 2, 1), too_short=4),
     "armax": Case((2, 2, 1, 1), too_short=5),
     "bj": Case((2, 1, 1, 2, 1), too_short=6),
+    "ssest": Case(2, options={"horizon": 5}, too_short=12),
     "p4sid": Case(2, options={"future": 8}, too_short=12),
     "greyest": Case(_greybox_structure(), options={"mix": 0.5}, too_short=2),
     "cascade_method1": Case((1, 2), **_CASCADE),

@@ -100,3 +100,60 @@ def test_bad_structures_and_models_are_refused():
         pem(data, OE(b=[[1.0], [1.0]], f=[[1.0], [1.0]], nk=1))
     with pytest.raises(ModelError, match="polynomial model"):
         pem(data, "oe")
+
+
+# ------------------------------------------------------------------ ssest
+def _innovations_data(N: int, rng: np.random.Generator) -> IOData:
+    from plantwise.models import StateSpace
+
+    A = np.array([[1.5, -0.7], [1.0, 0.0]])
+    B, C, K = np.array([[1.0], [0.0]]), np.array([[0.5, 0.3]]), np.array([[0.6], [0.2]])
+    u, e = rng.standard_normal((N, 1)), 0.5 * rng.standard_normal((N, 1))
+    return IOData(StateSpace(A, np.hstack([B, K]), C, np.array([[0.0, 1.0]])).simulate(np.hstack([u, e])), u)
+
+
+def test_ssest_local_coordinates_have_the_identifiable_dimension_and_the_analytic_gradient():
+    from plantwise.identify import subid
+    from plantwise.identify.pem import _StateSpaceStructure
+
+    data = _innovations_data(400, np.random.default_rng(8))
+    start = subid(data, 2, horizon=6)
+    m = start.model
+    for feedthrough, expected in ((True, 2 * (1 + 2) + 1), (False, 2 * (1 + 2))):
+        structure = _StateSpaceStructure(np.asarray(m.A), np.asarray(m.B), np.asarray(m.C),
+                                         np.asarray(m.D) if feedthrough else np.zeros((1, 1)), start.noise.K,
+                                         feedthrough, np.eye(1))
+        assert structure.basis.shape[1] == expected
+    experiments = [(data.y, data.u)]
+    theta = 0.01 * np.arange(structure.basis.shape[1])
+    _, J = structure.errors(theta, experiments, jacobian=True)
+    h = 1e-6
+    for i in range(theta.size):
+        step = np.zeros_like(theta)
+        step[i] = h
+        up, _ = structure.errors(theta + step, experiments, jacobian=False)
+        down, _ = structure.errors(theta - step, experiments, jacobian=False)
+        np.testing.assert_allclose(J[:, i], (up - down) / (2 * h), atol=1e-6, rtol=1e-5)
+
+
+def test_ssest_never_worsens_the_prediction_error_of_its_start_and_finds_the_noise():
+    from plantwise.identify import ssest
+
+    data = _innovations_data(5000, np.random.default_rng(9))
+    fit = ssest(data, 2, horizon=6)
+    assert fit.diagnostics["loss"] <= fit.diagnostics["start_loss"]
+    assert fit.noise_covariance[0, 0] == pytest.approx(0.25, rel=0.05)
+    np.testing.assert_allclose(np.sort_complex(fit.model.poles()),
+                               np.sort_complex(np.roots([1.0, -1.5, 0.7])), atol=0.02)
+    assert fit.covariance is not None and len(fit.covariance.names) == 4 + 2 + 2 + 1 + 2
+
+
+def test_ssest_without_convergence_raises_with_the_best_iterate_and_refuses_a_start_without_k():
+    from plantwise.identify import ssest, subid
+
+    data = _innovations_data(600, np.random.default_rng(10))
+    with pytest.raises(ConvergenceError, match="best iterate") as caught:
+        ssest(data, 2, horizon=6, max_iterations=1, tolerance=1e-15)
+    assert caught.value.best.diagnostics["loss"] <= caught.value.best.diagnostics["start_loss"]
+    with pytest.raises(ModelError, match="Kalman gain"):
+        ssest(data, initial=subid(data, 2, horizon=6, stochastic=False))

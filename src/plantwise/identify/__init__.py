@@ -28,7 +28,7 @@ from plantwise.identify.cascade import (
     refine_cascade,
 )
 from plantwise.identify.greybox import GreyBoxEstimate, GreyBoxModel, greyest
-from plantwise.identify.pem import armax, bj, oe, pem
+from plantwise.identify.pem import armax, bj, oe, pem, ssest
 from plantwise.identify.p4sid import MarkovPosterior, P4sidEstimate, markov_posterior, p4sid
 from plantwise.identify.subspace import (
     InputEstimate,
@@ -54,6 +54,6 @@ __all__ = [
     "subspace_id", "moesp", "n4sid", "cva", "subid", "select_order", "SubspaceEstimate", "input_regression",
     "InputEstimate",
     "greyest", "GreyBoxModel", "GreyBoxEstimate",
-    "oe", "armax", "bj", "pem",
+    "oe", "armax", "bj", "pem", "ssest",
     "relative_error", "resid", "ResidualAnalysis", "compare", "predict_k_step", "ssarx",
 ]

@@ -31,13 +31,13 @@ from scipy import linalg, signal
 from plantwise.data import IOData, as_iodata
 from plantwise.errors import ConvergenceError, ExcitationError, InsufficientDataError, ModelError, StructureError
 from plantwise.identify.arx import _output_index, arx
-from plantwise.identify.estimate import make_estimate
+from plantwise.identify.estimate import make_estimate, state_space_figures
 from plantwise.identify.registry import register_estimator
-from plantwise.models import ARMAX, OE, PolynomialModel
+from plantwise.models import ARMAX, OE, PolynomialModel, StateSpace
 from plantwise.models.estimate import Estimate, NoiseDescription
 from plantwise.validation import check_order, check_orders_per_input, check_rng
 
-__all__ = ["armax", "bj", "oe", "pem"]
+__all__ = ["armax", "bj", "oe", "pem", "ssest"]
 
 
 def _shift(x: np.ndarray, k: int) -> np.ndarray:
@@ -387,3 +387,195 @@ def bj(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None 
     initial = PolynomialModel(b=start.b, f=start.f, c=np.r_[1.0, np.zeros(nc)], d=np.r_[1.0, np.zeros(nd)],
                               nk=start.nk, Ts=data.Ts, input_names=data.input_names)
     return pem(data, initial, output=output, method="bj", **options)
+
+
+class _StateSpaceStructure:
+    """An innovations form (A, B, C, D, K) in data-driven local coordinates around a start.
+
+    The entries of (A, B, C, D, K) move only in the orthogonal complement of the tangent of the
+    similarity orbit at the start, ``dA = T A - A T, dB = T B, dC = -C T, dK = T K``
+    (McKelvey, Helmersson & Ribarits 2004), so the ``n (m + 2 l) + l m`` coordinates are locally
+    identifiable and ``J^T J`` is regular. The criterion is the sum of squared one-step
+    prediction errors, whitened by the start's innovation covariance.
+    """
+
+    def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, K: np.ndarray,
+                 feedthrough: bool, weight: np.ndarray) -> None:
+        from plantwise.identify.greybox import _responses
+
+        self._responses = _responses
+        self.shapes = [A.shape, B.shape, C.shape, D.shape, K.shape]
+        self.p0 = np.concatenate([M.ravel() for M in (A, B, C, D, K)])
+        n, l = A.shape[0], C.shape[0]
+        tangent = []
+        for i in range(n):
+            for j in range(n):
+                T = np.zeros((n, n))
+                T[i, j] = 1.0
+                tangent.append(np.concatenate([(T @ A - A @ T).ravel(), (T @ B).ravel(), (-C @ T).ravel(),
+                                               np.zeros(D.size), (T @ K).ravel()]))
+        free = np.ones(self.p0.size, dtype=bool)
+        if not feedthrough:
+            start = A.size + B.size + C.size
+            free[start:start + D.size] = False
+        Q = np.array(tangent).T[free] if tangent else np.zeros((int(free.sum()), 0))
+        U, s, _ = linalg.svd(Q, full_matrices=True)
+        rank = int(np.sum(s > 1e-10 * max(s.max(initial=0.0), 1.0)))
+        basis = np.zeros((self.p0.size, U.shape[0] - rank))
+        basis[free] = U[:, rank:]
+        self.basis = basis
+        self.weight = weight
+        self.l = l
+
+    def matrices(self, theta: np.ndarray) -> list[np.ndarray]:
+        p = self.p0 + self.basis @ theta
+        out, at = [], 0
+        for shape in self.shapes:
+            size = int(np.prod(shape))
+            out.append(p[at:at + size].reshape(shape))
+            at += size
+        return out
+
+    def _derivatives(self) -> tuple[np.ndarray, ...]:
+        P = self.basis.shape[1]
+        parts, at = [], 0
+        for shape in self.shapes:
+            size = int(np.prod(shape))
+            parts.append(self.basis[at:at + size].T.reshape(P, *shape))
+            at += size
+        return (*parts, np.zeros((P, self.shapes[0][0])))
+
+    def errors(self, theta: np.ndarray, experiments: Sequence[tuple[np.ndarray, np.ndarray]],
+               jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        A, B, C, D, K = self.matrices(theta)
+        derivs = self._derivatives() if jacobian else None
+        eps_all, jac_all = [], []
+        for y, u in experiments:
+            pred, dpred = self._responses(A, B, C, D, K, y, u, np.zeros(A.shape[0]), False, 0, ("pred",), None,
+                                          derivs)["pred"]
+            eps_all.append(((y - pred) @ self.weight.T).ravel())
+            if jacobian:
+                jac_all.append(-(dpred @ self.weight.T).transpose(0, 2, 1).reshape(-1, dpred.shape[1]))
+        return np.concatenate(eps_all), (np.vstack(jac_all) if jacobian else None)
+
+    def admissible(self, theta: np.ndarray) -> bool:
+        A, _, C, _, K = self.matrices(theta)
+        return bool(np.max(np.abs(np.linalg.eigvals(A - K @ C)), initial=0.0) < 1.0)
+
+
+@register_estimator("ssest", structure="order n (None: from the subspace start)",
+                    data_forms=("iodata", "arrays"))
+def ssest(
+    data: IOData | tuple[Any, Any],
+    order: int | None = None,
+    *,
+    initial: Any = None,
+    horizon: int = 10,
+    feedthrough: bool = False,
+    max_iterations: int = 50,
+    tolerance: float = 1e-8,
+) -> Any:
+    """A state-space innovations form by prediction error, started from a subspace estimate (MATLAB's ``ssest``).
+
+    Parameters
+    ----------
+    data : IOData or tuple (y, u)
+        Estimation data (multi-experiment allowed; each starts from a zero state).
+    order : int, optional
+        Model order for the subspace start (chosen by it when omitted).
+    initial : SubspaceEstimate, optional
+        The start; default :func:`plantwise.identify.subid` of ``order`` and ``horizon``
+        (robust on ill-conditioned data). It needs a Kalman gain.
+    horizon : int
+        Horizon of the default subspace start.
+    feedthrough : bool
+        Estimate D (False keeps it zero, MATLAB's default for ``ssest``).
+    max_iterations, tolerance
+        Of the Levenberg-Marquardt iterations (as for :func:`pem`).
+
+    Returns
+    -------
+    SubspaceEstimate
+        ``model`` (A, B, C, D), ``noise`` (K and the innovation covariance), ``covariance`` of
+        every entry of A, B, C, D, K (``A[i,j]`` ...; rank n (m + 2 l) + l m, the data-driven
+        local coordinates mapped back), ``diagnostics`` with the iterations, the start's and the
+        final loss. The prediction error never exceeds the start's: a step is taken only when
+        it lowers it, and every iterate has a stable predictor (A - K C).
+
+    Raises
+    ------
+    ConvergenceError
+        No convergence within ``max_iterations`` (``.best`` holds the best iterate).
+    ModelError
+        A start without a Kalman gain, or with an unstable predictor.
+
+    Notes
+    -----
+    Seed Sec. 2.5. Free parameterization in data-driven local coordinates (McKelvey,
+    Helmersson & Ribarits, Automatica 40(9), 2004; MATLAB's ``ssest`` default), the
+    predictor's sensitivities from :mod:`plantwise.identify.greybox`, covariance
+    ``s^2 (J^T J)^-1`` (Ljung 1999, eq. 9.17).
+    """
+    from plantwise.identify.subspace import SubspaceEstimate, subid
+
+    data = as_iodata(data)
+    start = initial if initial is not None else subid(data, order, horizon=horizon, feedthrough=feedthrough)
+    K0 = getattr(getattr(start, "noise", None), "K", None)
+    if K0 is None:
+        raise ModelError("ssest needs a start with a Kalman gain (a subspace estimate with stochastic=True).")
+    mats = [np.asarray(M.toarray() if hasattr(M, "toarray") else M, dtype=float)
+            for M in (start.model.A, start.model.B, start.model.C, start.model.D)]
+    A, B, C, D = mats
+    if not feedthrough:
+        D = np.zeros_like(D)
+    K = np.asarray(K0, dtype=float)
+    experiments = [(exp.y, exp.u) for exp in data.experiments]
+    innovations = np.vstack([y - _one_step(A, B, C, D, K, y, u) for y, u in experiments])
+    weight = linalg.inv(linalg.sqrtm((innovations.T @ innovations) / innovations.shape[0]).real)
+    structure = _StateSpaceStructure(A, B, C, D, K, feedthrough, weight)
+    theta0 = np.zeros(structure.basis.shape[1])
+    if not structure.admissible(theta0):
+        raise ModelError("the start's predictor A - K C is unstable; give another start (initial=).")
+    start_loss = float(np.sum(structure.errors(theta0, experiments, jacobian=False)[0] ** 2))
+    theta, loss, iterations, ok = _levenberg_marquardt(structure, theta0, experiments,
+                                                       check_order(max_iterations, "max_iterations", 1), tolerance)
+    A, B, C, D, K = structure.matrices(theta)
+    eps, J = structure.errors(theta, experiments, jacobian=True)
+    N, l = sum(y.shape[0] for y, _ in experiments), C.shape[0]
+    d = theta.size
+    raw = np.vstack([y - _one_step(A, B, C, D, K, y, u) for y, u in experiments])
+    sigma = raw.T @ raw / max(N - d / l, 1.0)
+    s2 = loss / max(N * l - d, 1)
+    cov_theta = s2 * linalg.pinv(J.T @ J)
+    cov = structure.basis @ cov_theta @ structure.basis.T
+    names = ([f"A[{i},{j}]" for i in range(A.shape[0]) for j in range(A.shape[1])]
+             + [f"B[{i},{j}]" for i in range(B.shape[0]) for j in range(B.shape[1])]
+             + [f"C[{i},{j}]" for i in range(C.shape[0]) for j in range(C.shape[1])]
+             + [f"D[{i},{j}]" for i in range(D.shape[0]) for j in range(D.shape[1])]
+             + [f"K[{i},{j}]" for i in range(K.shape[0]) for j in range(K.shape[1])])
+    model = StateSpace(A, B, C, D, Ts=data.Ts, input_names=data.input_names, output_names=data.output_names)
+    options = {"order": A.shape[0], "horizon": horizon, "feedthrough": feedthrough, "max_iterations": max_iterations,
+               "tolerance": tolerance, "initial": None if initial is None else getattr(start, "method", "given")}
+    figures = state_space_figures(data, model, K)
+    estimate = make_estimate(
+        "ssest", options, data, model, n_params=d, **figures,
+        covariance=((cov + cov.T) / 2, names), noise=NoiseDescription(K=K, covariance=(sigma + sigma.T) / 2),
+        diagnostics={"iterations": iterations, "converged": ok, "start_loss": start_loss, "loss": loss,
+                     "order": A.shape[0], "horizon": horizon, "singular_values": start.diagnostics.get(
+                         "singular_values"), "weighting": "ssest", "compression": "pem",
+                     "observability": None, "n_columns": N},
+        cls=SubspaceEstimate,
+    )
+    if not ok:
+        error = ConvergenceError(f"ssest: no convergence in {max_iterations} iterations (loss {loss:.6g} from "
+                                 f"{start_loss:.6g}); the best iterate is in .best.")
+        error.best = estimate
+        raise error
+    return estimate
+
+
+def _one_step(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, K: np.ndarray, y: np.ndarray,
+              u: np.ndarray) -> np.ndarray:
+    from plantwise.linalg.kalman import predict_one_step
+
+    return predict_one_step(A, B, C, D, K, u, y)
