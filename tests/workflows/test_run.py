@@ -85,6 +85,21 @@ def test_every_unit_is_tested_on_each_estimation_experiment_and_the_exact_struct
     assert "residuals" in table[0] and failed == 11 - verdicts.count("pass")
 
 
+def test_each_units_page_compares_its_plant_model_with_each_experiments_estimate(run2, demo2):
+    from plantwise.identify import compare
+    from plantwise.workflows.steps import boundary_datasets, read_experiment
+
+    validation = read_experiment(demo2["validation"], run2.identified)
+    local = boundary_datasets(run2.identified, validation, list(run2.units))
+    for name, u in run2.units.items():
+        assert u.comparison["plant model"]["simulation"] == u.fit
+        assert set(u.comparison) == {"plant model", *(f"@ {e}" for e in u.individual)}
+        for experiment, model in u.individual.items():
+            expected = compare(model, local[name])["model"]
+            got = [u.comparison[f"@ {experiment}"]["simulation"][o] for o in local[name].output_names]
+            np.testing.assert_allclose(got, expected, rtol=1e-12)
+
+
 def test_an_under_modelled_unit_fails_its_residual_tests():
     from plantwise.data import IOData
     from plantwise.models import ARX

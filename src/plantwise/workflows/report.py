@@ -336,8 +336,15 @@ def _unit_page(run: RunResult, name: str, pages: UnitPages, connections: list[di
     page.section("Identification")
     page.table([{"figure": k, "value": v} for k, v in {**_unit_row(u), "estimator": u.settings.estimator,
                                                        "alarms": alarms}.items()], caption="The unit at a glance")
-    page.table([{"output": y, "simulation fit %": u.fit.get(y), "one-step fit %": u.fit_one_step.get(y)}
-                for y in u.model.output_names], caption="Fit per output on the validation data's boundary signals")
+    if len(u.comparison) > 1:
+        page.table([{"model": label, "output": y, "simulation fit %": fits.get("simulation", {}).get(y),
+                     "one-step fit %": fits.get("one-step", {}).get(y)}
+                    for label, fits in u.comparison.items() for y in u.model.output_names],
+                   caption="The plant model and each experiment's own estimate side by side: fit per output on "
+                           "the validation data's boundary signals (plantwise.identify.compare)")
+    else:
+        page.table([{"output": y, "simulation fit %": u.fit.get(y), "one-step fit %": u.fit_one_step.get(y)}
+                    for y in u.model.output_names], caption="Fit per output on the validation data's boundary signals")
     if u.consistency is not None:
         page.table([u.consistency], caption="Merging: chi-square test of the experiments' consistency")
     if u.residual_tests:

@@ -32,7 +32,7 @@ from plantwise.detect.detector import DetectionResult
 from plantwise.errors import (
     DataError, FileFormatError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError, located,
 )
-from plantwise.identify import ESTIMATORS, CascadeModel, ResidualAnalysis, resid
+from plantwise.identify import ESTIMATORS, CascadeModel, ResidualAnalysis, compare, resid
 from plantwise.linalg.chunks import progress_bar
 from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
@@ -258,6 +258,11 @@ class UnitResult:
         inputs (from lag 1) at 99 % overall (Bonferroni over the experiments and the tests;
         validation data may be noise-free, where residuals are model errors only). Empty
         without a noise model.
+    comparison : dict
+        Model label (``"plant model"``, ``"@ experiment"`` for each per-experiment estimate) ->
+        ``"simulation"`` / ``"one-step"`` -> output -> fit in % on the validation data's boundary
+        signals (:func:`plantwise.identify.compare`; one-step only for models with a noise
+        model; filled by validate).
     reused : bool
         Taken from the model store: same data and settings as a stored version.
     store_version : int or None
@@ -275,6 +280,7 @@ class UnitResult:
     reused: bool = False
     store_version: int | None = None
     residual_tests: dict[str, ResidualAnalysis] = field(default_factory=dict)
+    comparison: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
 
     @property
     def residual_verdict(self) -> str:
@@ -890,7 +896,28 @@ def validate(plant: Plant, data: IOData, units: Mapping[str, UnitResult] | None 
             A, B, C, D = (M.toarray() if hasattr(M, "toarray") else M for M in (sys.A, sys.B, sys.C, sys.D))
             y_one = predict_one_step(A, B, C, D, result.noise[0], local.u, local.y)
             result.fit_one_step = {o: nrmse_fit(local.y[:, k], y_one[:, k]) for k, o in enumerate(local.output_names)}
+        result.comparison = _comparison(result, local)
     return Validation(data.name, data.time, measured, simulated, fit)
+
+
+def _comparison(result: UnitResult, local: IOData) -> dict[str, dict[str, dict[str, float]]]:
+    """Fits of the unit's plant model and of each per-experiment estimate side by side (``compare``)."""
+    outputs = local.output_names
+    out = {"plant model": {"simulation": dict(result.fit)}}
+    if result.fit_one_step:
+        out["plant model"]["one-step"] = dict(result.fit_one_step)
+    if len(result.individual) < 2:
+        return out
+    for experiment, model in result.individual.items():
+        label = f"@ {experiment}"
+        try:
+            entry = {"simulation": dict(zip(outputs, compare(model, local)["model"].tolist()))}
+        except (DataError, ModelError):
+            continue
+        if isinstance(model, PolynomialModel):  # its own noise model gives the one-step predictor
+            entry["one-step"] = dict(zip(outputs, compare(model, local, horizon=1)["model"].tolist()))
+        out[label] = entry
+    return out
 
 
 # ----------------------------------------------------------------------------- detection
