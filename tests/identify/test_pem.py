@@ -26,12 +26,8 @@ def _data(kind: str, N: int, rng: np.random.Generator, noise: float = 0.5) -> IO
     return IOData(TRUE[kind].simulate(u, e=noise * rng.standard_normal(N)), u)
 
 
-@pytest.mark.parametrize("kind", sorted(TRUE))
-def test_the_analytic_gradient_equals_finite_differences(kind):
-    data = _data(kind, 300, np.random.default_rng(0))
-    structure = _Structure(TRUE[kind])
-    theta = TRUE[kind].parameters * 0.95
-    experiments = [(data.y[:, 0], data.u)]
+def _assert_gradient(structure, theta, experiments):
+    """The Jacobian of the prediction errors against central differences (step 1e-6)."""
     _, J = structure.errors(theta, experiments, jacobian=True)
     h = 1e-6
     for i in range(theta.size):
@@ -40,6 +36,15 @@ def test_the_analytic_gradient_equals_finite_differences(kind):
         up, _ = structure.errors(theta + step, experiments, jacobian=False)
         down, _ = structure.errors(theta - step, experiments, jacobian=False)
         np.testing.assert_allclose(J[:, i], (up - down) / (2 * h), atol=1e-6, rtol=1e-5)
+
+
+@pytest.mark.parametrize("kind", sorted(TRUE))
+def test_the_analytic_gradient_equals_finite_differences(kind):
+    data = _data(kind, 300, np.random.default_rng(0))
+    structure = _Structure(TRUE[kind])
+    theta = TRUE[kind].parameters * 0.95
+    experiments = [(data.y[:, 0], data.u)]
+    _assert_gradient(structure, theta, experiments)
 
 
 @pytest.mark.parametrize("kind", sorted(TRUE))
@@ -126,14 +131,7 @@ def test_ssest_local_coordinates_have_the_identifiable_dimension_and_the_analyti
         assert structure.basis.shape[1] == expected
     experiments = [(data.y, data.u)]
     theta = 0.01 * np.arange(structure.basis.shape[1])
-    _, J = structure.errors(theta, experiments, jacobian=True)
-    h = 1e-6
-    for i in range(theta.size):
-        step = np.zeros_like(theta)
-        step[i] = h
-        up, _ = structure.errors(theta + step, experiments, jacobian=False)
-        down, _ = structure.errors(theta - step, experiments, jacobian=False)
-        np.testing.assert_allclose(J[:, i], (up - down) / (2 * h), atol=1e-6, rtol=1e-5)
+    _assert_gradient(structure, theta, experiments)
 
 
 def test_ssest_never_worsens_the_prediction_error_of_its_start_and_finds_the_noise():
