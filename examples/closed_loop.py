@@ -15,14 +15,22 @@ past of p leaves a truncation bias of order 0.8^p, and the past grows with N:
 Errors: the largest distance of the sorted estimated poles from the true ones, and the relative
 error of the DC gain; medians over the runs.
 
+Then the demo plant under control (:func:`plantwise.workflows.steam_network.closed_loop_record`:
+five boiler houses, each header's pressure held by a PI on its boilers' fuel, set-point changes
+and the demand's routine variation the only excitation, 10^5 samples, both runs): the main header
+(inputs F and SD, output p; a true integrator, gain ratio -1) and the first house header from
+their boundary signals, order 1, horizon 10, D = 0, by SSARX and by MOESP: the pole and the
+relative error of the gain ratio G_F / G_SD (G_SF / G_F for the house) at 0.01 rad/s.
+
 Writes ``pole_errors.png`` and ``closed_loop.json`` under ``examples/output/closed_loop/`` (or
 ``--output``).
 
 Last line printed: one JSON object with ``runs``, ``cl_pole_err_1e3``, ``cl_pole_err_1e5`` (SSARX's
 median pole errors), ``moesp_pole_err_1e5``, ``n4sid_pole_err_1e5``, ``parsimk_pole_err_1e5`` (null
 without SIPPY), ``cl_dc_err_1e5``, ``moesp_dc_err_1e5``, ``header_pole`` and
-``header_gain_ratio_err`` (null: the closed-loop steam-network demo is not built yet),
-``medians`` (method -> N -> pole and DC-gain errors) and ``seconds`` per method.
+``header_gain_ratio_err`` (SSARX on the controlled plant's main header), ``header_pole_moesp``,
+``header_gain_ratio_err_moesp``, ``house_header`` (method -> pole and gain-ratio error of h1's
+header), ``medians`` (method -> N -> pole and DC-gain errors) and ``seconds`` per method.
 
 Usage: ``python examples/closed_loop.py [--quick] [--runs N] [--output DIR]``.
 """
@@ -97,6 +105,27 @@ def parsim_k(data: IOData, horizon: int) -> tuple[np.ndarray, StateSpace] | None
     return A_, StateSpace(A_, B_, C_, D_)
 
 
+def headers() -> dict[str, dict[str, list[float]]]:
+    """Pole and gain-ratio error of the controlled demo plant's main header and first house header."""
+    from plantwise.workflows.steam_network import closed_loop_record, network_spec, steam_network
+    from plantwise.workflows.steps import boundary_datasets
+
+    spec = network_spec(houses=5, seed=0)
+    record_ = closed_loop_record(spec, 100_000, seed=7)
+    local = boundary_datasets(steam_network(spec), record_, ["main", "h1_header"])
+    out: dict[str, dict[str, list[float]]] = {}
+    for unit in ("main", "h1_header"):
+        for name, estimator in (("ssarx", ssarx), ("moesp", moesp)):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PlantwiseWarning)
+                options = {"input_estimate": "states"} if name == "ssarx" else {"input_estimate": "moesp"}
+                fit = estimator(local[unit], 1, horizon=10, feedthrough=False, **options)
+            g = fit.model.freqresp(np.array([0.01])).response[0, 0]
+            ratio = float((g[0] / g[1]).real)
+            out.setdefault(unit, {})[name] = [float(fit.model.poles()[0].real), abs(ratio / -1.0 - 1.0)]
+    return out
+
+
 def main() -> None:
     parser = ScriptParser(__doc__, __file__, quick="6 runs per size")
     parser.add_argument("--runs", type=int, default=None)
@@ -159,6 +188,9 @@ def main() -> None:
     for name in results:
         print(f"{name:8s} " + "  ".join(
             f"N={N}: pole {pole(name, N)}, dc {dc(name, N)}" for N in SIZES) + f"  ({seconds[name]:.1f} s)")
+    controlled = headers()
+    for unit, by in controlled.items():
+        print(f"{unit:10s} " + "  ".join(f"{m}: pole {v[0]:.5f}, gain-ratio error {v[1]:.4f}" for m, v in by.items()))
     headline = {
         "runs": runs,
         "cl_pole_err_1e3": pole("ssarx", 1_000),
@@ -168,8 +200,11 @@ def main() -> None:
         "parsimk_pole_err_1e5": pole("parsimk", 100_000),
         "cl_dc_err_1e5": dc("ssarx", 100_000),
         "moesp_dc_err_1e5": dc("moesp", 100_000),
-        "header_pole": None,
-        "header_gain_ratio_err": None,
+        "header_pole": round(controlled["main"]["ssarx"][0], 6),
+        "header_gain_ratio_err": round(controlled["main"]["ssarx"][1], 5),
+        "header_pole_moesp": round(controlled["main"]["moesp"][0], 6),
+        "header_gain_ratio_err_moesp": round(controlled["main"]["moesp"][1], 5),
+        "house_header": controlled["h1_header"],
         "medians": {name: {str(N): v for N, v in by_size.items()} for name, by_size in medians.items()},
         "seconds": {k: round(v, 2) for k, v in seconds.items()},
     }

@@ -101,3 +101,32 @@ def test_fault_shifts_only_the_faulty_boilers_fuel_balance(demo2, plant2):
         bound = 5 * _noise_std(name) * np.sqrt(1 / before.size + 1 / after.size)
         assert abs(shift - expected) < bound, (name, shift, expected, bound)
     assert abs(sn.FAULT_SIZE * np.sum(UNITS2[sn.FAULT_UNIT].b[0])) > 20 * bound  # the shift is not lost in noise
+
+
+def test_the_closed_loop_record_is_the_open_loop_plant_driven_by_its_recorded_fuels():
+    # Co-simulation: the open-loop network fed with the controllers' recorded fuels and the
+    # demand reproduces the closed loop's outputs (noise-free), and every boiler of a house gets
+    # the same fuel, a PI of that house's pressure read one sample late.
+    from plantwise.workflows.steam_network import (
+        PRESSURE_GAIN,
+        PRESSURE_INTEGRAL,
+        closed_loop_network,
+        closed_loop_record,
+        network_spec,
+        simulate_network,
+    )
+
+    spec = network_spec(houses=2, seed=0)
+    system, _, _ = closed_loop_network(spec)
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(system.A)))) < 1.0
+    loop = closed_loop_record(spec, 800, seed=3, noise=False)
+    open_loop = simulate_network(spec, loop.u, noise=False)
+    np.testing.assert_allclose(open_loop.y, loop.y, atol=1e-9)
+    fuel = loop.u[:, :-1]
+    np.testing.assert_allclose(fuel[:, :3], fuel[:, [0]] * np.ones((1, 3)), atol=1e-12)
+    p = loop.y[:, loop.output_names.index("h1_header.p")]
+    # fuel(t) - fuel(t-1) = g (r(t) - r(t-1)) - g (p(t-1) - p(t-2)) + ki (r(t-1) - p(t-2)), so
+    # fuel increments + g dp(t-1) + ki p(t-2) = g dr(t) + ki r(t-1): constant between set-point steps
+    rest = np.diff(fuel[:, 0])[1:] + PRESSURE_GAIN * np.diff(p)[:-1] + PRESSURE_INTEGRAL * p[:-2]
+    changes = np.abs(np.diff(rest)) > 1e-9
+    assert 0 < changes.sum() < 0.05 * changes.size

@@ -43,7 +43,7 @@ from plantwise.validation import check_rng
 from plantwise.workflows.demo import boiler_arx
 
 __all__ = ["NetworkSpec", "network_spec", "steam_network", "simulate_network", "demo_experiments", "write_demo",
-           "FAULT_UNIT", "fault_unit"]
+           "FAULT_UNIT", "fault_unit", "closed_loop_network", "closed_loop_record"]
 
 TS = 1.0
 BOILERS_PER_HOUSE = 3
@@ -347,6 +347,111 @@ def simulate_network(spec: NetworkSpec, inputs: np.ndarray, noise: bool = True, 
     y = model.simulate(w)
     outputs = [plant.outputs[o][0].source for o in plant.outputs]
     return IOData(y, inputs, Ts=TS, output_names=outputs, input_names=[*fuels, "SD"], name=name)
+
+
+# PI control of each house header's pressure by its boilers' fuel, read one sample late: with
+# these gains the closed loop's largest pole modulus is 0.992 at five houses (the plant's own 0.991).
+PRESSURE_GAIN = 2.0
+PRESSURE_INTEGRAL = 0.1
+
+
+def closed_loop_network(spec: NetworkSpec, gain: float = PRESSURE_GAIN,
+                        integral: float = PRESSURE_INTEGRAL) -> tuple[Any, list[str], list[str]]:
+    """The plant with a PI controller on each house header's pressure, as one LTI system.
+
+    Every boiler of house h gets the fuel ``g (r_h - p_h(t-1)) + k_i I_h`` with
+    ``I_h(t+1) = I_h(t) + r_h(t) - p_h(t-1)``: the pressure is read one sample late, so
+    the loop has no algebraic part.
+
+    Parameters
+    ----------
+    spec : NetworkSpec
+        The plant.
+    gain, integral : float
+        Proportional gain g and integral gain k_i (per sample).
+
+    Returns
+    -------
+    system : StateSpace
+        States ``[x, p(t-1) per house, I per house]``; inputs ``[r per house, SD, e per unit]``;
+        outputs every unit output, then every boiler's fuel.
+    outputs : list of str
+        The unit outputs ``unit.signal`` in the system's order.
+    noise : list of str
+        The units whose equation noise are the last inputs, in order.
+    """
+    from plantwise.models import StateSpace
+
+    plant = steam_network(spec, noise_inputs=True)
+    G = plant.global_model(sparse=False)
+    A, B, C, D = (np.asarray(M) for M in (G.A, G.B, G.C, G.D))
+    n, width = B.shape
+    inputs = list(plant.inputs)
+    outputs = [plant.outputs[o][0].source for o in plant.outputs]
+    fuels = _boiler_inputs(spec)
+    houses = [f"h{h}" for h in range(1, spec.houses + 1)]
+    H, nf = len(houses), len(fuels)
+    S = np.zeros((nf, H))
+    for j, boiler in enumerate(spec.boilers):
+        S[j, houses.index(boiler.split("_")[0])] = 1.0
+    pressure = [outputs.index(f"{h}_header.p") for h in houses]
+    noise = [s[2:] for s in inputs if s.startswith("e_")]
+    exogenous = 1 + len(noise)
+    fuel_z = np.hstack([np.zeros((nf, n)), -gain * S, integral * S])
+    fuel_v = np.hstack([gain * S, np.zeros((nf, exogenous))])
+    to_fuel = np.zeros((width, nf))
+    to_fuel[[inputs.index(f) for f in fuels], range(nf)] = 1.0
+    to_rest = np.zeros((width, exogenous))
+    to_rest[inputs.index("SD"), 0] = 1.0
+    for k, unit in enumerate(noise):
+        to_rest[inputs.index(f"e_{unit}"), 1 + k] = 1.0
+    Wz = to_fuel @ fuel_z
+    Wv = to_fuel @ fuel_v + np.hstack([np.zeros((width, H)), to_rest])
+    X = np.hstack([np.eye(n), np.zeros((n, 2 * H))])
+    Cy, Dy = C @ X + D @ Wz, D @ Wv
+    integrator = np.hstack([np.zeros((H, n)), -np.eye(H), np.eye(H)])
+    F = np.vstack([A @ X + B @ Wz, Cy[pressure], integrator])
+    Gm = np.vstack([B @ Wv, Dy[pressure], np.hstack([np.eye(H), np.zeros((H, exogenous))])])
+    return StateSpace(F, Gm, np.vstack([Cy, fuel_z]), np.vstack([Dy, fuel_v]), Ts=TS), outputs, noise
+
+
+def closed_loop_record(spec: NetworkSpec, n_samples: int, seed: int = 0, name: str = "closed_loop",
+                       noise: bool = True) -> IOData:
+    """Routine operation under pressure control: set-point changes and demand variation only.
+
+    The house pressures follow set points that step between random levels in [-0.5, 0.5]
+    held 100-400 s (:func:`closed_loop_network`); the demand SD varies slowly (the routine
+    variation of :func:`demo_experiments`); every unit has its equation noise.
+
+    Parameters
+    ----------
+    spec : NetworkSpec
+        The plant.
+    n_samples : int
+        Length of the record.
+    seed : int or numpy.random.Generator
+        Source of the set points, the demand and the noise.
+    name : str
+        Name of the experiment.
+    noise : bool
+        Equation noise in every unit (False: the noise-free closed loop).
+
+    Returns
+    -------
+    IOData
+        As :func:`simulate_network`: inputs the recorded fuels (the controllers' output) and SD;
+        outputs every unit output. Starts from rest.
+    """
+    system, outputs, units = closed_loop_network(spec)
+    gen = check_rng(seed)
+    r = np.column_stack([_steps(n_samples, 0.5, (100, 400), gen) for _ in range(spec.houses)])
+    sd = _routine(n_samples, 10.0, gen)
+    e = np.column_stack([spec.noise_std["boiler" if "boiler" in unit else unit.split("_")[-1]]
+                         * gen.standard_normal(n_samples) for unit in units]) * float(noise)
+    z = system.simulate(np.column_stack([r, sd, e]))
+    y, fuel = z[:, :len(outputs)], z[:, len(outputs):]
+    return IOData(y, np.column_stack([fuel, sd]), Ts=TS, output_names=outputs,
+                  input_names=[*_boiler_inputs(spec), "SD"], name=name)
 
 
 def demo_experiments(spec: NetworkSpec, seed: int = 0, n_samples: int = 3000) -> dict[str, IOData]:
