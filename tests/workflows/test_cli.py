@@ -198,3 +198,13 @@ def test_unwritable_store_is_refused_by_the_write_check_before_anything_is_writt
                                    "is not writable"), lines[0]
         assert not (tmp_path / "out").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]
+
+
+@pytest.mark.filterwarnings("ignore::plantwise.errors.PlantwiseWarning")  # SSARX names what it truncates
+def test_demo_closed_loop_identifies_from_one_controlled_record(tmp_path):
+    result, summary = _invoke("demo", "--closed-loop", "--houses", 1, "--samples", 400, "--output", tmp_path / "d",
+                              "--no-progress")
+    assert (tmp_path / "d" / "data" / "closed_loop.csv").exists()
+    assert not (tmp_path / "d" / "data" / "routine.csv").exists()
+    assert summary["submodels"] == 6
+    assert "ssarx" in result.stdout

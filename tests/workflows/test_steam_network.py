@@ -130,3 +130,25 @@ def test_the_closed_loop_record_is_the_open_loop_plant_driven_by_its_recorded_fu
     rest = np.diff(fuel[:, 0])[1:] + PRESSURE_GAIN * np.diff(p)[:-1] + PRESSURE_INTEGRAL * p[:-2]
     changes = np.abs(np.diff(rest)) > 1e-9
     assert 0 < changes.sum() < 0.05 * changes.size
+
+
+def test_the_closed_loop_demo_identifies_every_unit_by_ssarx_and_the_main_headers_integrator(tmp_path):
+    import warnings
+
+    from plantwise.errors import PlantwiseWarning
+    from plantwise.workflows.run import run_workflow
+    from plantwise.workflows.steam_network import write_demo
+
+    paths = write_demo(tmp_path / "data", houses=1, n_samples=2000, closed_loop=True)
+    assert "step_test" not in paths and "routine" not in paths
+    with warnings.catch_warnings():
+        # the boundary signals of a controlled plant are nearly collinear: SSARX says what it truncates
+        warnings.simplefilter("ignore", PlantwiseWarning)
+        run = run_workflow(paths["plant"], [paths["closed_loop"]], validation=paths["validation"],
+                           monitoring=paths["monitoring"], store=None, output_dir=tmp_path / "out", report=False)
+    assert {u.settings.method for u in run.units.values()} == {"ssarx"}
+    main = run.units["main"].model
+    assert abs(main.poles()[0].real - 1.0) < 0.01
+    g = main.freqresp(np.array([0.01])).response[0, 0]
+    assert abs((g[0] / g[1]).real + 1.0) < 0.05  # the gain ratio F : SD of the true integrator is -1
+    assert run.validation.median_fit > 90.0

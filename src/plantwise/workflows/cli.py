@@ -142,16 +142,20 @@ def run(plant_file: Path, data: tuple[Path, ...], validation: Path | None, monit
               help="Samples per estimation experiment.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Random seed of the plant and its data.")
 @click.option("--quick", is_flag=True, help="A reduced run: 2 houses, 1500 samples.")
+@click.option("--closed-loop", is_flag=True,
+              help="Estimate from one record under pressure control (10 x samples), every unit by SSARX.")
 @_PARALLEL
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Progress bars (shown only when standard error is a terminal).")
-def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, parallel: bool, progress: bool) -> None:
+def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, closed_loop: bool, parallel: bool,
+         progress: bool) -> None:
     """Simulate the bundled steam network, then run the whole workflow on it and write the report.
 
     \b
     Example:
       plantwise demo --output demo-output
       plantwise demo --quick --output /tmp/demo
+      plantwise demo --closed-loop --output demo-closed-loop
     """
     from plantwise.workflows.steam_network import write_demo
 
@@ -160,8 +164,9 @@ def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, pa
     data_dir = output_dir / "data"
     click.echo(f"plantwise demo: {houses} boiler houses feeding a main header (seed Sec. 2.7), Ts = 1 s; "
                f"data in {data_dir}", err=True)
-    paths = write_demo(data_dir, houses=houses, seed=seed, n_samples=samples)
-    result = _workflow(paths["plant"], [paths["step_test"], paths["routine"]], paths["validation"],
+    paths = write_demo(data_dir, houses=houses, seed=seed, n_samples=samples, closed_loop=closed_loop)
+    estimation = [paths["closed_loop"]] if closed_loop else [paths["step_test"], paths["routine"]]
+    result = _workflow(paths["plant"], estimation, paths["validation"],
                        paths["monitoring"], str(output_dir / "models.db"), output_dir, parallel, None, progress, True)
     _finish(result, _RUN_KEYS)
 

@@ -307,8 +307,9 @@ def _residual_section(page: Report, name: str, u: Any) -> None:
                                    "that the unit's verdict holds at 99 %.")
     rows = []
     for experiment, test in u.residual_tests.items():
-        rows += [{"experiment": experiment, "test": f"whiteness of {y}", "statistic": float(test.whiteness_statistic[i]),
-                  "p-value": float(test.whiteness_p[i]), "passes": bool(test.white[i])}
+        rows += [{"experiment": experiment, "test": f"whiteness of {y}",
+                  "statistic": float(test.whiteness_statistic[i]), "p-value": float(test.whiteness_p[i]),
+                  "passes": bool(test.white[i])}
                  for i, y in enumerate(outputs)]
         rows += [{"experiment": experiment, "test": f"{y} independent of {v}",
                   "statistic": float(test.independence_statistic[i, j]), "p-value": float(test.independence_p[i, j]),

@@ -496,8 +496,45 @@ def demo_experiments(spec: NetworkSpec, seed: int = 0, n_samples: int = 3000) ->
     }
 
 
-def _settings_text(spec: NetworkSpec) -> str:
+_CLOSED_LOOP_IDENTIFICATION = '''
+# ---- workflow settings (plantwise.workflows.settings) ----
+# closed-loop data: every unit by SSARX, consistent under feedback (plantwise.identify.ssarx)
+[identification."h*_boiler*"]
+method = "ssarx"
+structure = 2
+horizon = 10
+feedthrough = true               # the boilers' p input acts within the sample (nk = 0)
+
+[identification."h*_header"]
+method = "ssarx"
+structure = 1
+horizon = 10
+feedthrough = false
+
+[identification."h*_pipe"]
+method = "ssarx"
+structure = 1
+horizon = 10
+feedthrough = false
+
+[identification.main]
+method = "ssarx"
+structure = 1
+horizon = 10
+feedthrough = false
+'''
+
+
+def _settings_text(spec: NetworkSpec, closed_loop: bool = False) -> str:
     groups = "\n".join(f'h{h} = "h{h}_boiler*"' for h in range(1, spec.houses + 1))
+    text = _settings_text_open(spec, groups)
+    if not closed_loop:
+        return text
+    rest = text[text.index("[reduction]"):].replace('calibration = "routine"', 'calibration = "closed_loop"')
+    return _CLOSED_LOOP_IDENTIFICATION + "\n" + rest
+
+
+def _settings_text_open(spec: NetworkSpec, groups: str) -> str:
     return f'''
 # ---- workflow settings (plantwise.workflows.settings) ----
 [identification."h*_boiler*"]
@@ -552,7 +589,7 @@ draws = 200
 
 
 def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: int = 3000,
-               fmt: str = "csv") -> dict[str, Path]:
+               fmt: str = "csv", closed_loop: bool = False) -> dict[str, Path]:
     """Write the demo plant's description and data files into ``folder``.
 
     Returns the paths by role: ``plant`` (the TOML description, submodels declared
@@ -572,12 +609,16 @@ def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: in
         Samples per experiment (:func:`demo_experiments`).
     fmt : {"csv", "parquet"}
         Format of the data files.
+    closed_loop : bool
+        Estimate from one record of routine operation under pressure control instead
+        (:func:`closed_loop_record`, ``10 n_samples`` samples: routine data are long), with every
+        unit identified by SSARX; the step test and routine files are not written.
 
     Returns
     -------
     dict of str to Path
         ``plant`` (``plant.toml``, with ``plant.npz`` beside it), then
-        ``step_test``, ``routine``, ``validation`` and ``monitoring``.
+        ``step_test`` and ``routine`` (or ``closed_loop``), ``validation`` and ``monitoring``.
 
     Raises
     ------
@@ -607,9 +648,13 @@ def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: in
     spec = network_spec(houses, seed)
     plant = steam_network(spec, models={})
     topology, _ = write_plant(plant, out / "plant.toml")
-    topology.write_text(topology.read_text(encoding="utf-8") + _settings_text(spec), encoding="utf-8")
+    topology.write_text(topology.read_text(encoding="utf-8") + _settings_text(spec, closed_loop), encoding="utf-8")
     paths = {"plant": topology}
-    for role, data in demo_experiments(spec, seed, n_samples).items():
+    experiments = demo_experiments(spec, seed, n_samples)
+    if closed_loop:
+        del experiments["step_test"], experiments["routine"]
+        experiments = {"closed_loop": closed_loop_record(spec, 10 * n_samples, seed=seed + 1), **experiments}
+    for role, data in experiments.items():
         path = out / f"{role}.{fmt}"
         (data.to_csv if fmt == "csv" else data.to_parquet)(path)
         paths[role] = path
