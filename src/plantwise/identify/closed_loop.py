@@ -33,19 +33,21 @@ identification", Automatica 43(6), 2007.
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
 from scipy import linalg
 
 from plantwise.data import as_iodata
-from plantwise.errors import ModelError, PlantwiseWarning
+from plantwise.errors import ModelError
 from plantwise.identify.registry import register_estimator
 from plantwise.identify.subspace import (
+    _METHODS,
+    _RANK_TOL,
     SubspaceEstimate,
     _coefficients,
     _estimate,
+    _inv_sqrt_psd,
     _order,
     _residual_figures,
     _Rows,
@@ -54,24 +56,6 @@ from plantwise.linalg import Execution, as_execution
 from plantwise.validation import check_order
 
 __all__ = ["ssarx"]
-
-_RANK_TOL = 1e-10
-_METHODS = ("gram", "tsqr", "hankel")
-
-
-def _inv_sqrt(M: np.ndarray, what: str) -> np.ndarray:
-    """``M^(-1/2)`` on the eigenvalues above the rank tolerance (a warning when some are dropped)."""
-    w, V = linalg.eigh((M + M.T) / 2)
-    keep = w > _RANK_TOL * max(w.max(initial=0.0), np.finfo(float).tiny)
-    if not keep.all():
-        warnings.warn(
-            f"the {what} are (nearly) collinear: {int(keep.sum())} of {w.size} directions above the relative "
-            f"tolerance {_RANK_TOL:g} are used in the canonical correlation analysis.",
-            PlantwiseWarning,
-            stacklevel=4,
-        )
-    return (V[:, keep] / np.sqrt(w[keep])) @ V[:, keep].T
-
 
 def _lstsq_rows(target: np.ndarray, regressors: np.ndarray) -> np.ndarray:
     """Theta with ``target ~ Theta regressors`` (rows are signals, columns the L coordinates)."""
@@ -195,8 +179,8 @@ def ssarx(
         corrected.append(yh)
     Yf = np.vstack(corrected)
     # 3. Canonical correlations of the corrected future and the past: the state sequence.
-    Wy = _inv_sqrt(Yf @ Yf.T, "corrected future outputs")
-    Wp = _inv_sqrt(past @ past.T, "past inputs and outputs")
+    Wy = _inv_sqrt_psd(Yf @ Yf.T, "the corrected future outputs are (nearly) collinear")[0]
+    Wp = _inv_sqrt_psd(past @ past.T, "the past inputs and outputs are (nearly) collinear")[0]
     _, s, Vt = linalg.svd(Wy @ (Yf @ past.T) @ Wp)
     s = np.minimum(s, 1.0)
     n = _order(order, order_criterion, s, s, j, m, l, i)

@@ -18,18 +18,16 @@ whole record.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import linalg
-
-from collections.abc import Mapping
-from dataclasses import dataclass
-
-from scipy import stats
+from scipy import linalg, stats
 
 from plantwise.data import IOData
 from plantwise.errors import DataError, ModelError
+from plantwise.identify.subspace import _observability
 from plantwise.linalg.kalman import predictor, simulate
 from plantwise.models import PolynomialModel, StateSpace, nrmse_fit
 
@@ -103,10 +101,7 @@ def relative_error(
     if N0 > 0 and n:
         N0 = min(N0, N)
         free = simulate(F, G, H, J, v[:N0])[0]
-        O = [H]
-        for _ in range(N0 - 1):
-            O.append(O[-1] @ F)
-        x0 = linalg.lstsq(np.vstack(O), (y[:N0] - free).reshape(-1))[0]
+        x0 = linalg.lstsq(_observability(F, H, N0), (y[:N0] - free).reshape(-1))[0]
     y_hat = simulate(F, G, H, J, v, x0)[0]
     power = np.sum(y * y, axis=0)
     if np.any(power == 0):
@@ -129,7 +124,8 @@ def _matrices(model: Any) -> tuple[np.ndarray, ...]:
     if isinstance(model, PolynomialModel):
         model = _innovations_of(model)[0]
     if not isinstance(model, StateSpace) or model.Ts is None:
-        raise ModelError(f"a discrete-time StateSpace model (or an estimate of one) is needed; got {type(model).__name__}.")
+        raise ModelError("a discrete-time StateSpace model (or an estimate of one) is needed; "
+                         f"got {type(model).__name__}.")
     return tuple(np.asarray(M.toarray() if hasattr(M, "toarray") else M, dtype=float)
                  for M in (model.A, model.B, model.C, model.D))
 

@@ -32,7 +32,9 @@ from plantwise.data import IOData, as_iodata
 from plantwise.errors import ConvergenceError, ExcitationError, InsufficientDataError, ModelError, StructureError
 from plantwise.identify.arx import _output_index, arx
 from plantwise.identify.estimate import make_estimate, state_space_figures
+from plantwise.identify.greybox import _responses
 from plantwise.identify.registry import register_estimator
+from plantwise.linalg.kalman import predict_one_step
 from plantwise.models import ARMAX, OE, PolynomialModel, StateSpace
 from plantwise.models.estimate import Estimate, NoiseDescription
 from plantwise.validation import check_order, check_orders_per_input, check_rng
@@ -107,8 +109,12 @@ class _Structure:
 
 
 def _levenberg_marquardt(structure: _Structure, theta: np.ndarray, experiments: list[tuple[np.ndarray, np.ndarray]],
-                         max_iterations: int, tolerance: float) -> tuple[np.ndarray, float, int, bool]:
-    """Minimize the sum of squared prediction errors from ``theta``; returns (theta, loss, iterations, converged)."""
+                         max_iterations: int, tolerance: float) -> tuple[Any, ...]:
+    """Minimize the sum of squared prediction errors from ``theta``.
+
+    Returns ``(theta, loss, iterations, converged, eps, J)``, the errors and their Jacobian
+    at the returned ``theta``.
+    """
     eps, J = structure.errors(theta, experiments, jacobian=True)
     loss = float(eps @ eps)
     damping = 1e-3
@@ -128,15 +134,15 @@ def _levenberg_marquardt(structure: _Structure, theta: np.ndarray, experiments: 
                     break
             damping *= 10.0
         if not improved:
-            return theta, loss, iteration, True  # no descent direction left: a (local) minimum
+            return theta, loss, iteration, True, eps, J  # no descent direction left: a (local) minimum
         relative = (loss - trial_loss) / max(loss, np.finfo(float).tiny)
         small_step = np.linalg.norm(step) <= tolerance * (1.0 + np.linalg.norm(theta))
         theta, loss = trial, trial_loss
         damping = max(damping / 10.0, 1e-9)
         eps, J = structure.errors(theta, experiments, jacobian=True)
         if relative < tolerance or small_step:
-            return theta, loss, iteration, True
-    return theta, loss, max_iterations, False
+            return theta, loss, iteration, True, eps, J
+    return theta, loss, max_iterations, False, eps, J
 
 
 def pem(
@@ -200,7 +206,8 @@ def pem(
     """
     data = as_iodata(data)
     if not isinstance(initial, PolynomialModel):
-        raise ModelError(f"initial must be a polynomial model (OE, ARMAX, PolynomialModel); got {type(initial).__name__}.")
+        raise ModelError("initial must be a polynomial model (OE, ARMAX, PolynomialModel); "
+                         f"got {type(initial).__name__}.")
     if initial.n_inputs != data.n_inputs:
         raise ModelError(f"the initial model has {initial.n_inputs} inputs; the data {data.n_inputs}.")
     k = 0 if output is None else _output_index(data, output)
@@ -225,8 +232,7 @@ def pem(
     if not results:
         raise ModelError("no admissible start: the initial C or F polynomials are unstable.")
     converged = [r for r in results if r[3]]
-    theta, loss, iterations, ok = min(converged or results, key=lambda r: r[1])
-    eps, J = structure.errors(theta, experiments, jacobian=True)
+    theta, loss, iterations, ok, eps, J = min(converged or results, key=lambda r: r[1])
     s2 = loss / (N - d)
     H = J.T @ J
     sv = linalg.svdvals(H) if d else np.ones(1)
@@ -243,7 +249,8 @@ def pem(
                "output": data.output_names[k], "max_iterations": max_iterations, "tolerance": tolerance,
                "starts": int(starts)}
     estimate = make_estimate(
-        method, options, data, model, n_params=d, residuals=[eps], targets=[np.concatenate([y for y, _ in experiments])],
+        method, options, data, model, n_params=d, residuals=[eps],
+        targets=[np.concatenate([y for y, _ in experiments])],
         covariance=(model.covariance, model.parameter_names), noise=NoiseDescription(covariance=[[s2]]),
         diagnostics={"iterations": iterations, "starts": len(candidates), "converged": ok},
     )
@@ -255,10 +262,6 @@ def pem(
         error.best = estimate
         raise error
     return estimate
-
-
-def _per_input(value: Any, m: int, name: str, minimum: int) -> tuple[int, ...]:
-    return check_orders_per_input(value, m, name, minimum)
 
 
 def _orders(orders: Any, names: Sequence[str], what: str) -> tuple[Any, ...]:
@@ -307,7 +310,8 @@ def oe(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None 
     data = as_iodata(data)
     nb, nf, nk = _orders(orders, ("nb", "nf", "nk"), "OE")
     m = data.n_inputs
-    nb, nf, nk = _per_input(nb, m, "nb", 1), _per_input(nf, m, "nf", 0), _per_input(nk, m, "nk", 0)
+    nb, nf = check_orders_per_input(nb, m, "nb", 1), check_orders_per_input(nf, m, "nf", 0)
+    nk = check_orders_per_input(nk, m, "nk", 0)
     f_start, b_start = [], []
     for j in range(m):  # each input's F from an ARX fit of its own order on the full data
         start = _arx_start(data, output, nf[j], nb, nk)
@@ -347,7 +351,7 @@ def armax(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | No
     na, nb, nc, nk = _orders(orders, ("na", "nb", "nc", "nk"), "ARMAX")
     m = data.n_inputs
     na, nc = check_order(na, "na", 0), check_order(nc, "nc", 0)
-    nb, nk = _per_input(nb, m, "nb", 1), _per_input(nk, m, "nk", 0)
+    nb, nk = check_orders_per_input(nb, m, "nb", 1), check_orders_per_input(nk, m, "nk", 0)
     start = _arx_start(data, output, na, nb, nk)
     initial = ARMAX(a=start.a, b=start.b, c=np.r_[1.0, np.zeros(nc)], nk=nk, Ts=data.Ts,
                     input_names=data.input_names)
@@ -381,7 +385,6 @@ def bj(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None 
     """
     data = as_iodata(data)
     nb, nc, nd, nf, nk = _orders(orders, ("nb", "nc", "nd", "nf", "nk"), "BJ")
-    m = data.n_inputs
     nc, nd = check_order(nc, "nc", 0), check_order(nd, "nd", 0)
     start = oe(data, (nb, nf, nk), output=output, **{k: v for k, v in options.items() if k != "starts"}).model
     initial = PolynomialModel(b=start.b, f=start.f, c=np.r_[1.0, np.zeros(nc)], d=np.r_[1.0, np.zeros(nd)],
@@ -401,9 +404,6 @@ class _StateSpaceStructure:
 
     def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, K: np.ndarray,
                  feedthrough: bool, weight: np.ndarray) -> None:
-        from plantwise.identify.greybox import _responses
-
-        self._responses = _responses
         self.shapes = [A.shape, B.shape, C.shape, D.shape, K.shape]
         self.p0 = np.concatenate([M.ravel() for M in (A, B, C, D, K)])
         n, l = A.shape[0], C.shape[0]
@@ -451,7 +451,7 @@ class _StateSpaceStructure:
         derivs = self._derivatives() if jacobian else None
         eps_all, jac_all = [], []
         for y, u in experiments:
-            pred, dpred = self._responses(A, B, C, D, K, y, u, np.zeros(A.shape[0]), False, 0, ("pred",), None,
+            pred, dpred = _responses(A, B, C, D, K, y, u, np.zeros(A.shape[0]), False, 0, ("pred",), None,
                                           derivs)["pred"]
             eps_all.append(((y - pred) @ self.weight.T).ravel())
             if jacobian:
@@ -530,20 +530,19 @@ def ssest(
         D = np.zeros_like(D)
     K = np.asarray(K0, dtype=float)
     experiments = [(exp.y, exp.u) for exp in data.experiments]
-    innovations = np.vstack([y - _one_step(A, B, C, D, K, y, u) for y, u in experiments])
+    innovations = np.vstack([y - predict_one_step(A, B, C, D, K, u, y) for y, u in experiments])
     weight = linalg.inv(linalg.sqrtm((innovations.T @ innovations) / innovations.shape[0]).real)
     structure = _StateSpaceStructure(A, B, C, D, K, feedthrough, weight)
     theta0 = np.zeros(structure.basis.shape[1])
     if not structure.admissible(theta0):
         raise ModelError("the start's predictor A - K C is unstable; give another start (initial=).")
     start_loss = float(np.sum(structure.errors(theta0, experiments, jacobian=False)[0] ** 2))
-    theta, loss, iterations, ok = _levenberg_marquardt(structure, theta0, experiments,
-                                                       check_order(max_iterations, "max_iterations", 1), tolerance)
+    theta, loss, iterations, ok, _, J = _levenberg_marquardt(
+        structure, theta0, experiments, check_order(max_iterations, "max_iterations", 1), tolerance)
     A, B, C, D, K = structure.matrices(theta)
-    eps, J = structure.errors(theta, experiments, jacobian=True)
     N, l = sum(y.shape[0] for y, _ in experiments), C.shape[0]
     d = theta.size
-    raw = np.vstack([y - _one_step(A, B, C, D, K, y, u) for y, u in experiments])
+    raw = np.vstack([y - predict_one_step(A, B, C, D, K, u, y) for y, u in experiments])
     sigma = raw.T @ raw / max(N - d / l, 1.0)
     s2 = loss / max(N * l - d, 1)
     cov_theta = s2 * linalg.pinv(J.T @ J)
@@ -573,9 +572,3 @@ def ssest(
         raise error
     return estimate
 
-
-def _one_step(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, K: np.ndarray, y: np.ndarray,
-              u: np.ndarray) -> np.ndarray:
-    from plantwise.linalg.kalman import predict_one_step
-
-    return predict_one_step(A, B, C, D, K, u, y)

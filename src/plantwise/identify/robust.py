@@ -37,11 +37,10 @@ import numpy as np
 from scipy import linalg
 
 from plantwise.errors import ExcitationError, NumericalError, PlantwiseWarning
+from plantwise.identify.subspace import _RANK_TOL, _inv_sqrt_psd, _observability
 from plantwise.linalg.kalman import kalman_gain
 
 __all__ = ["canonical_correlations", "oblique_perp", "robust_combined"]
-
-_RANK_TOL = 1e-10
 
 
 def _row_basis(X: np.ndarray, what: str | None = None) -> np.ndarray:
@@ -92,13 +91,6 @@ def oblique_perp(Yf: np.ndarray, Wp: np.ndarray, Uf: np.ndarray) -> np.ndarray:
     return (Yf_perp @ _pinv(Wp_perp)) @ Wp_perp
 
 
-def _observability(A: np.ndarray, C: np.ndarray, blocks: int) -> np.ndarray:
-    out = [C]
-    for _ in range(blocks - 1):
-        out.append(out[-1] @ A)
-    return np.vstack(out)
-
-
 def canonical_correlations(Yf: np.ndarray, Uf: np.ndarray, weighted: np.ndarray) -> np.ndarray:
     """Singular values of ``(Y_f Pi_perp Y_f^T)^(-1/2) O_i Pi_perp`` (the CVA weight by a truncated inverse).
 
@@ -107,9 +99,7 @@ def canonical_correlations(Yf: np.ndarray, Uf: np.ndarray, weighted: np.ndarray)
     """
     basis = _row_basis(Uf, "future input")
     Yf_perp = Yf - _project(Yf, basis)
-    w, V = linalg.eigh(Yf_perp @ Yf_perp.T)
-    keep = w > _RANK_TOL * max(w.max(initial=0.0), np.finfo(float).tiny)
-    W1 = (V[:, keep] / np.sqrt(w[keep])) @ V[:, keep].T
+    W1, _ = _inv_sqrt_psd(Yf_perp @ Yf_perp.T, None)
     return np.minimum(linalg.svd(W1 @ weighted, compute_uv=False), 1.0)
 
 

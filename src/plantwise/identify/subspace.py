@@ -291,16 +291,18 @@ def _oblique(Y: np.ndarray, W: np.ndarray, u_basis: np.ndarray) -> tuple[np.ndar
     return F @ W, F
 
 
-def _inv_sqrt_psd(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``M^(-1/2)`` and ``M^(1/2)`` of the CVA weight, truncated to the eigenvalues above the rank tolerance."""
+def _inv_sqrt_psd(M: np.ndarray, collinear: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """``M^(-1/2)`` and ``M^(1/2)`` on the eigenvalues above the rank tolerance (pseudo-inverse weights).
+
+    ``collinear`` opens the warning given when eigenvalues are dropped (None: none is given, for
+    weights that only order the evidence).
+    """
     w, V = linalg.eigh((M + M.T) / 2)
-    keep = w > _RANK_TOL * max(w.max(), np.finfo(float).tiny)
-    if not keep.all():
+    keep = w > _RANK_TOL * max(w.max(initial=0.0), np.finfo(float).tiny)
+    if not keep.all() and collinear is not None:
         warnings.warn(
-            f"the future outputs are (nearly) collinear once the future inputs are removed ({int(keep.sum())} of "
-            f"{w.size} directions above the relative tolerance {_RANK_TOL:g}): the CVA weight "
-            "(Y_f Pi_perp Y_f^T)^-1/2 is a pseudo-inverse on those directions (as in Van Overschee & De Moor's "
-            "robust algorithm). Noise-free or nearly noise-free outputs do this.",
+            f"{collinear} ({int(keep.sum())} of {w.size} directions above the relative tolerance {_RANK_TOL:g}); "
+            "the weight is a pseudo-inverse on those directions (as in Van Overschee & De Moor's robust algorithm).",
             PlantwiseWarning,
             stacklevel=3,
         )
@@ -510,10 +512,9 @@ def subspace_id(
     canonical = None
     if weighting == "cva" or (order is None and order_criterion != "gap"):
         Yf_perp = _perp(Yf, uf_basis)
-        with warnings.catch_warnings():
-            if weighting != "cva":  # the weight only orders the evidence here
-                warnings.simplefilter("ignore", PlantwiseWarning)
-            W1, W1_inv = _inv_sqrt_psd(Yf_perp @ Yf_perp.T)
+        W1, W1_inv = _inv_sqrt_psd(Yf_perp @ Yf_perp.T, None if weighting != "cva" else (
+            "the future outputs are (nearly) collinear once the future inputs are removed, so is the CVA weight "
+            "(Y_f Pi_perp Y_f^T)^-1/2 (noise-free or nearly noise-free outputs do this)"))
         canonical = np.minimum(linalg.svd(W1 @ orthogonal, compute_uv=False), 1.0)
     weighted = {"n4sid": O, "moesp": orthogonal, "cva": None if W1_inv is None else W1 @ orthogonal}[weighting]
     if weighting != "cva":
