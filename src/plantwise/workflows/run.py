@@ -183,8 +183,9 @@ class RunResult:
             one = next(iter(u.fit_one_step.values()), float("nan"))
             p = "" if u.consistency is None else f"{u.consistency['p_value']:.3f}"
             stored = "" if u.store_version is None else f"v{u.store_version}" + (" (reused)" if u.reused else "")
-            verdict = {"pass": "white", "": ""}.get(u.residual_verdict, "not white" if "whiteness" in
-                                                    u.residual_verdict else "correlated")
+            failed = u.residual_failures
+            verdict = ("" if failed is None else "white" if not failed else
+                       "not white" if "whiteness" in failed else "correlated")
             lines.append(f"{name:<14} {u.settings.method:<9} {len(u.individual):>3} {u.n_states:>6} {fit:9.2f} "
                          f"{one:8.2f} {p:>8} {alarms.get(name, 0):>6} {verdict:<10} {stored}")
         if self.reductions:

@@ -183,6 +183,11 @@ def _units(spec: NetworkSpec) -> dict[str, ARX]:
     return units
 
 
+def _noise_std(spec: NetworkSpec, unit: str) -> float:
+    """The equation-noise standard deviation of ``unit`` (by its kind: boiler, header, pipe, main)."""
+    return spec.noise_std["boiler" if "boiler" in unit else unit.split("_")[-1]]
+
+
 def _boiler_inputs(spec: NetworkSpec) -> list[str]:
     return [f"FF_{name.replace('_boiler', 'b')}" for name in spec.boilers]
 
@@ -342,8 +347,7 @@ def simulate_network(spec: NetworkSpec, inputs: np.ndarray, noise: bool = True, 
         w[:, index[s]] = actual[:, k]
     if noise:
         for unit in plant.submodels:
-            kind = "boiler" if "boiler" in unit else unit.split("_")[-1]
-            w[:, index[f"e_{unit}"]] = spec.noise_std[kind] * gen.standard_normal(n)
+            w[:, index[f"e_{unit}"]] = _noise_std(spec, unit) * gen.standard_normal(n)
     y = model.simulate(w)
     outputs = [plant.outputs[o][0].source for o in plant.outputs]
     return IOData(y, inputs, Ts=TS, output_names=outputs, input_names=[*fuels, "SD"], name=name)
@@ -446,8 +450,7 @@ def closed_loop_record(spec: NetworkSpec, n_samples: int, seed: int = 0, name: s
     gen = check_rng(seed)
     r = np.column_stack([_steps(n_samples, 0.5, (100, 400), gen) for _ in range(spec.houses)])
     sd = _routine(n_samples, 10.0, gen)
-    e = np.column_stack([spec.noise_std["boiler" if "boiler" in unit else unit.split("_")[-1]]
-                         * gen.standard_normal(n_samples) for unit in units]) * float(noise)
+    e = np.column_stack([_noise_std(spec, unit) * gen.standard_normal(n_samples) for unit in units]) * float(noise)
     z = system.simulate(np.column_stack([r, sd, e]))
     y, fuel = z[:, :len(outputs)], z[:, len(outputs):]
     return IOData(y, np.column_stack([fuel, sd]), Ts=TS, output_names=outputs,
@@ -496,8 +499,41 @@ def demo_experiments(spec: NetworkSpec, seed: int = 0, n_samples: int = 3000) ->
     }
 
 
+_OPEN_LOOP_IDENTIFICATION = '''
+[identification."h*_boiler*"]
+method = "arx"
+na = 2
+nb = [2, 3]
+nk = [1, 0]
+
+[identification."h*_header"]
+method = "arx"
+na = 1
+nb = [1, 1]
+nk = [1, 1]
+
+[identification."h*_pipe"]
+method = "p4sid"
+order = 1
+future = 10
+priors = [
+    {kind = "GainRatio", output = "F", numerator = "p_out", denominator = "p_in", ratio = -1.0},
+    {kind = "NoFeedthrough"},
+]
+
+[identification."h1_boiler*"]     # later entries override earlier patterns
+method = "subspace"
+order = 2
+horizon = 10
+
+[identification.main]
+method = "arx"
+na = 1
+nb = [1, 1]
+nk = [1, 1]
+'''
+
 _CLOSED_LOOP_IDENTIFICATION = '''
-# ---- workflow settings (plantwise.workflows.settings) ----
 # closed-loop data: every unit by SSARX, consistent under feedback (plantwise.identify.ssarx)
 [identification."h*_boiler*"]
 method = "ssarx"
@@ -527,48 +563,10 @@ feedthrough = false
 
 def _settings_text(spec: NetworkSpec, closed_loop: bool = False) -> str:
     groups = "\n".join(f'h{h} = "h{h}_boiler*"' for h in range(1, spec.houses + 1))
-    text = _settings_text_open(spec, groups)
-    if not closed_loop:
-        return text
-    rest = text[text.index("[reduction]"):].replace('calibration = "routine"', 'calibration = "closed_loop"')
-    return _CLOSED_LOOP_IDENTIFICATION + "\n" + rest
-
-
-def _settings_text_open(spec: NetworkSpec, groups: str) -> str:
+    identification = _CLOSED_LOOP_IDENTIFICATION if closed_loop else _OPEN_LOOP_IDENTIFICATION
+    calibration = "closed_loop" if closed_loop else "routine"
     return f'''
-# ---- workflow settings (plantwise.workflows.settings) ----
-[identification."h*_boiler*"]
-method = "arx"
-na = 2
-nb = [2, 3]
-nk = [1, 0]
-
-[identification."h*_header"]
-method = "arx"
-na = 1
-nb = [1, 1]
-nk = [1, 1]
-
-[identification."h*_pipe"]
-method = "p4sid"
-order = 1
-future = 10
-priors = [
-    {{kind = "GainRatio", output = "F", numerator = "p_out", denominator = "p_in", ratio = -1.0}},
-    {{kind = "NoFeedthrough"}},
-]
-
-[identification."h1_boiler*"]     # later entries override earlier patterns
-method = "subspace"
-order = 2
-horizon = 10
-
-[identification.main]
-method = "arx"
-na = 1
-nb = [1, 1]
-nk = [1, 1]
-
+# ---- workflow settings (plantwise.workflows.settings) ----{identification}
 [reduction]
 outputs = ["h*_header_p", "h*_pipe_F", "main_p"]
 order = 2
@@ -581,7 +579,7 @@ configurations = "all"
 [detection]
 false_alarm_rate = 1e-4
 sensor_std = 0.01
-calibration = "routine"
+calibration = "{calibration}"
 
 [uncertainty]
 draws = 200

@@ -283,13 +283,18 @@ class UnitResult:
     comparison: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
 
     @property
+    def residual_failures(self) -> tuple[str, ...] | None:
+        """The residual tests failed on some experiment (``"whiteness"``, ``"independence"``); None without tests."""
+        if not self.residual_tests:
+            return None
+        failed = {what for t in self.residual_tests.values() for what in t.failed}
+        return tuple(what for what in ("whiteness", "independence") if what in failed)
+
+    @property
     def residual_verdict(self) -> str:
         """``"pass"``, ``"fail: whiteness"``, ``"fail: independence"`` (or both), or ``""`` without a test."""
-        if not self.residual_tests:
-            return ""
-        failed = sorted({what for t in self.residual_tests.values() for what in t.failed},
-                        key=("whiteness", "independence").index)
-        return "pass" if not failed else "fail: " + ", ".join(failed)
+        failed = self.residual_failures
+        return "" if failed is None else "fail: " + ", ".join(failed) if failed else "pass"
 
     @property
     def n_states(self) -> int:
