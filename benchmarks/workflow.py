@@ -1,9 +1,12 @@
 """Time the plant-wide workflow on the steam network, serial against a local Dask cluster, side by side.
 
 The plant is ``--houses`` (10; ``--quick`` 3) boiler houses of the demo
-(:mod:`plantwise.workflows.steam_network`, 5 submodels each plus the main header),
-with two estimation experiments of ``--samples`` (20,000; ``--quick`` 3,000) samples,
-a held-out validation experiment and a monitoring segment. In one process the
+(:mod:`plantwise.workflows.steam_network`, 5 submodels each plus the main header) under
+pressure control: one estimation record of routine closed-loop operation of ``10 --samples``
+samples (``--samples`` 20,000; ``--quick`` 3,000), every unit identified by SSARX
+(``write_demo(closed_loop=True)``), a held-out validation experiment and a monitoring segment.
+``--open-loop`` takes the open-loop demo instead (a step test and a routine experiment of
+``--samples`` samples each, the units' own estimators). In one process the
 workflow runs three times: serially, with a two-worker ``LocalCluster`` (units
 and configurations as Dask tasks), and serially again with the model store of the
 first run (every unit reused). Measured: the seconds of each step, the speed-up of
@@ -16,12 +19,13 @@ bar chart under ``<output>/workflow/``.
 
 Last line printed: one JSON object with ``submodels``, ``samples``, ``serial_identify_s``,
 ``dask_identify_s``, ``dask_speedup``, ``serial_reduce_s``, ``dask_reduce_s``,
-``dask_reduce_speedup``, ``same_models``, ``rerun_identify_s``, ``rerun_reused`` (units the
+``dask_reduce_speedup``, ``same_models``, ``closed_loop``, ``rerun_identify_s``, ``rerun_reused`` (units the
 rerun took from the store), ``median_fit`` and ``total_serial_s``.
 
 Usage::
 
     python benchmarks/workflow.py --quick
+    python benchmarks/workflow.py --quick --open-loop
     python benchmarks/workflow.py --output benchmarks/results
 """
 
@@ -51,7 +55,8 @@ def _parameters(model: object) -> np.ndarray:
 
 
 def _run(paths: dict[str, Path], folder: Path, client: object = None) -> object:
-    return run_workflow(paths["plant"], [paths["step_test"], paths["routine"]], validation=paths["validation"],
+    estimation = [paths[role] for role in ("closed_loop", "step_test", "routine") if role in paths]
+    return run_workflow(paths["plant"], estimation, validation=paths["validation"],
                         monitoring=paths["monitoring"], store=folder / "models.db", output_dir=folder,
                         client=client, report=False)
 
@@ -60,6 +65,7 @@ def main() -> None:
     parser = ScriptParser(__doc__, __file__, quick="3 houses, 3,000 samples")
     parser.add_argument("--houses", type=int, default=None)
     parser.add_argument("--samples", type=int, default=None)
+    parser.add_argument("--open-loop", action="store_true", help="the open-loop demo (two experiments)")
     args = parser.parse_args()
     houses = args.houses or (3 if args.quick else 10)
     samples = args.samples or (3000 if args.quick else 20000)
@@ -68,7 +74,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        paths = write_demo(root / "data", houses=houses, n_samples=samples)
+        paths = write_demo(root / "data", houses=houses, n_samples=samples, closed_loop=not args.open_loop)
         serial = _run(paths, root / "serial")
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
                 Client(cluster) as client:
@@ -86,6 +92,7 @@ def main() -> None:
         "dask_reduce_s": parallel.timings["reduce"],
         "dask_reduce_speedup": serial.timings["reduce"] / parallel.timings["reduce"],
         "same_models": same,
+        "closed_loop": not args.open_loop,
         "rerun_identify_s": rerun.timings["identify"],
         "rerun_reused": rerun.summary()["reused"],
         "median_fit": serial.summary()["median_fit"],
@@ -111,7 +118,8 @@ def main() -> None:
             ax.bar(x + (k - 1) * 0.27, [run.timings[s] for s in steps], 0.27, label=label)
         ax.set_xticks(x, steps)
         ax.set_ylabel("seconds")
-        ax.set_title(f"steam network, {summary['submodels']} submodels, {samples} samples per experiment")
+        mode = f"closed loop, {10 * samples} samples" if not args.open_loop else f"{samples} samples per experiment"
+        ax.set_title(f"steam network, {summary['submodels']} submodels, {mode}")
         ax.legend()
         save_figure(fig, args.output / "workflow" / ("steps_quick.png" if args.quick else "steps.png"))
     for step in serial.timings:

@@ -1,4 +1,4 @@
-"""Closed-loop identification: SSARX against MOESP, N4SID and SIPPY's PARSIM-K (seed Sec. 2.5).
+"""Closed-loop identification: SSARX and SSEST against MOESP, N4SID and SIPPY's PARSIM-K (seed Sec. 2.5).
 
 The unit: a second-order plant in innovations form, ``x+ = A x + B u + K e``, ``y = C x + e``,
 poles 0.9 and 0.7, DC gain 6, white noise e (std 0.3) entering before the feedback. A PI
@@ -10,7 +10,9 @@ For N = 10^3, 10^4, 10^5 samples, ``--runs`` Monte Carlo runs (100; ``--quick`` 
 order 2 with the horizon (past = future) 10, 15, 20: the predictor poles have modulus 0.8, so a
 past of p leaves a truncation bias of order 0.8^p, and the past grows with N:
 :func:`plantwise.identify.ssarx`, MOESP and N4SID
-(:func:`plantwise.identify.subspace_id`, small-factor B, D), and SIPPY's PARSIM-K
+(:func:`plantwise.identify.subspace_id`, small-factor B, D), :func:`plantwise.identify.ssest`
+started from the SSARX estimate (prediction error on the innovations form, consistent in closed
+loop when the noise model is in the class), and SIPPY's PARSIM-K
 (``sippy_unipi``, the same f = p, when it is installed: a peer for the comparison, not a dependency).
 Errors: the largest distance of the sorted estimated poles from the true ones, and the relative
 error of the DC gain; medians over the runs.
@@ -26,7 +28,7 @@ Writes ``pole_errors.png`` and ``closed_loop.json`` under ``examples/output/clos
 ``--output``).
 
 Last line printed: one JSON object with ``runs``, ``cl_pole_err_1e3``, ``cl_pole_err_1e5`` (SSARX's
-median pole errors), ``moesp_pole_err_1e5``, ``n4sid_pole_err_1e5``, ``parsimk_pole_err_1e5`` (null
+median pole errors), ``moesp_pole_err_1e5``, ``n4sid_pole_err_1e5``, ``ssest_pole_err_1e5``, ``parsimk_pole_err_1e5`` (null
 without SIPPY), ``cl_dc_err_1e5``, ``moesp_dc_err_1e5``, ``header_pole`` and
 ``header_gain_ratio_err`` (SSARX on the controlled plant's main header), ``header_pole_moesp``,
 ``header_gain_ratio_err_moesp``, ``house_header`` (method -> pole and gain-ratio error of h1's
@@ -49,7 +51,8 @@ import numpy as np
 
 from plantwise.data import IOData
 from plantwise.errors import PlantwiseWarning
-from plantwise.identify import moesp, n4sid, ssarx
+from plantwise.errors import ConvergenceError
+from plantwise.identify import moesp, n4sid, ssarx, ssest
 from plantwise.models import StateSpace
 from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure
 
@@ -94,6 +97,15 @@ def errors(Am: np.ndarray, model: StateSpace | None) -> tuple[float, float]:
     return pole_error, abs(dc - DC_GAIN) / DC_GAIN
 
 
+def ssarx_then_ssest(data: IOData, horizon: int):
+    """SSEST from the SSARX estimate; a non-converged run keeps its best iterate (never worse than the start)."""
+    start = ssarx(data, 2, horizon=horizon)
+    try:
+        return ssest(data, 2, initial=start)
+    except ConvergenceError as exc:
+        return exc.best
+
+
 def parsim_k(data: IOData, horizon: int) -> tuple[np.ndarray, StateSpace] | None:
     try:
         import sippy_unipi
@@ -136,6 +148,7 @@ def main() -> None:
         "ssarx": lambda d, i: ssarx(d, 2, horizon=i),
         "moesp": lambda d, i: moesp(d, 2, horizon=i, input_estimate="moesp"),
         "n4sid": lambda d, i: n4sid(d, 2, horizon=i, input_estimate="moesp"),
+        "ssest": ssarx_then_ssest,
     }
     results = {name: {N: [] for N in SIZES} for name in [*methods, "parsimk"]}
     seconds = {name: 0.0 for name in results}
@@ -197,6 +210,7 @@ def main() -> None:
         "cl_pole_err_1e5": pole("ssarx", 100_000),
         "moesp_pole_err_1e5": pole("moesp", 100_000),
         "n4sid_pole_err_1e5": pole("n4sid", 100_000),
+        "ssest_pole_err_1e5": pole("ssest", 100_000),
         "parsimk_pole_err_1e5": pole("parsimk", 100_000),
         "cl_dc_err_1e5": dc("ssarx", 100_000),
         "moesp_dc_err_1e5": dc("moesp", 100_000),
