@@ -40,6 +40,7 @@ nav:
       - Subspace identification at plant scale: subspace.md
       - Subspace identification on DaISy: subspace_daisy.md
       - "Prediction-error methods: OE, ARMAX, BJ": pem.md
+      - Merging models of one unit: merging.md
       - Uncertainty of interconnected models: uncertainty.md
       - Subspace identification with priors (P4SID): p4sid.md
       - Grey-box identification: greybox.md

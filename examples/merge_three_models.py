@@ -3,19 +3,34 @@
 The system B(s)/A(s) = w1^2 w2^2 / ((s^2 + 2 xi1 w1 s + w1^2)(s^2 + 2 xi2 w2 s + w2^2)),
 w1 = 2, w2 = 5, xi1 = 0.3, xi2 = 0.1, sampled with ZOH at Ts = 0.2 s, is identified from
 three 300-sample experiments whose inputs are concentrated around the first resonance,
-the second resonance and at low frequency (SNR 30 dB, equation-error noise), as ARX models
-of orders 2, 3 and 1. They are merged into order 4 with equivalent data (time domain) and,
-for comparison, in the frequency domain; the reference is an ARX(4) fitted to the pooled
-raw data of all three experiments. Monte Carlo over ``--runs`` repetitions.
+the second resonance and at low frequency (SNR 30 dB), as ARX models of orders 2, 3 and 1
+(each records its input's spectrum in its provenance). They are merged into order 4 by
+band-limited equivalent data (:func:`plantwise.combine.merge`, the default across structures),
+with Steiglitz-McBride re-fitting, and in the frequency domain; the references are an ARX(4)
+fitted to the pooled raw data of all three experiments and the merge's floor
+(``MergeResult.floor``: the infinite-length merge at the recorded spectra). Bands:
+wide (+-0.5 / +-1 rad/s around the resonances, below 0.5), +-15 % of the centres
+(1.7-2.3 / 4.25-5.75, below 0.3) and narrow (+-0.1, below 0.15); noise in the equation
+(ARX) or at the output. Monte Carlo over ``--runs`` repetitions.
+
+The narrow +-0.1 case cannot do much better than its floor, whatever the merge: a 60 s record
+resolves 2 pi / 60 = 0.105 rad/s, so each source carries about one complex gain near its
+centre frequency, and four such gains cannot pin down an eighth-order ARX(4) between them.
 
 Writes ``merge_three_models.png`` and ``merge_three_models.json`` under
 ``examples/output/merge_three_models/``.
 
-Last line printed: one JSON object with ``runs`` and, for narrow bands with equation-error noise,
-``frac_runs_better_than_each`` (runs where the merged model beats every source),
-``median_ratio_to_pooled`` (frequency-response error of the merged model / of the pooled ARX(4)),
-``median_ratio_fd_to_pooled`` (the same for the frequency-domain merge), ``band_coverage_median``,
-and ``same_structure_max_diff`` (merge against the weighted mean of parameters, one structure).
+Last line printed: one JSON object with ``runs``; ``wide_frac_better``, ``rel15_frac_better`` and
+``narrow_oe_frac_better`` (runs where the merged model beats every source: wide and +-15 % bands
+with equation error, narrow bands with output error) and ``wide_ratio_to_pooled``,
+``rel15_ratio_to_pooled``, ``narrow_oe_ratio_to_pooled`` (median frequency-response error of the
+merged model over the pooled ARX(4)'s); ``narrow_ratio_to_floor`` (narrow, equation error: median
+of the merged error over the floor's); ``band_coverage_median`` (the lowest, over those four cases,
+of the median fraction of frequencies where the 95 % band of the chi-square-scaled merged model
+covers the true magnitude), ``band_width_ratio_median`` (the highest, over the cases, of the median
+RMS band half-width over the RMS actual magnitude error); ``same_structure_max_diff`` (merge against
+the weighted mean of parameters, one structure); ``table`` (every case, with the Steiglitz-McBride
+and frequency-domain merges and the floor).
 
 Usage: ``python examples/merge_three_models.py [--quick] [--runs N] [--length L] [--output DIR]``.
 """
@@ -38,7 +53,10 @@ from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figur
 
 TS = 0.2
 W1, W2, XI1, XI2 = 2.0, 5.0, 0.3, 0.1
-BANDS = {"narrow": [(1.9, 2.1), (4.9, 5.1), (0.0, 0.15)], "wide": [(1.5, 2.5), (4.0, 6.0), (0.0, 0.5)]}
+BANDS = {"narrow": [(1.9, 2.1), (4.9, 5.1), (0.0, 0.15)], "wide": [(1.5, 2.5), (4.0, 6.0), (0.0, 0.5)],
+         "rel15": [(1.7, 2.3), (4.25, 5.75), (0.0, 0.3)]}
+CASES = {"wide": ("wide", "equation"), "rel15": ("rel15", "equation"), "narrow_oe": ("narrow", "output"),
+         "narrow": ("narrow", "equation"), "wide_oe": ("wide", "output")}
 ORDERS = (2, 3, 1)
 LENGTH = 50  # equivalent-data length of the seed's example
 
@@ -79,6 +97,18 @@ def fr_error(model: ARX, true: ARX, omega: np.ndarray) -> float:
     return relative_error(model.freqresp(omega).response[:, 0, 0], true.freqresp(omega).response[:, 0, 0])
 
 
+def _band_figures(model: ARX, g0: np.ndarray, omega: np.ndarray) -> tuple[float, float]:
+    """Coverage of |g0| by the 95 % magnitude band, and RMS half-width over RMS magnitude error."""
+    resp = model.freqresp(omega)
+    lo, hi = resp.magnitude_band(0.95)
+    lo, hi = lo[:, 0, 0], hi[:, 0, 0]
+    mag0 = np.abs(g0)
+    coverage = float(np.mean((mag0 >= lo) & (mag0 <= hi)))
+    error = np.abs(resp.magnitude[:, 0, 0] - mag0)
+    width = float(np.sqrt(np.mean(((hi - lo) / 2) ** 2)) / max(np.sqrt(np.mean(error**2)), 1e-300))
+    return coverage, width
+
+
 def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int = LENGTH) -> dict:
     rng = np.random.default_rng(seed)
     true = true_system()
@@ -88,17 +118,15 @@ def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int =
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)
         result = merge(models, structure=(4, 4, 1), length=length, rng=seed)
-    merged = result.model
+        refitted = merge(models, structure=(4, 4, 1), length=length, rng=seed, steiglitz_mcbride=True)
     g0 = true.freqresp(omega).response[:, 0, 0]
     fd_err = relative_error(merge_frequency(models, omega).response[:, 0, 0], g0)
-    scaled = result.scaled_model().freqresp(omega)
-    lo, hi = scaled.magnitude_band(0.95)
-    mag0 = np.abs(g0)
-    coverage = float(np.mean((mag0 >= lo[:, 0, 0]) & (mag0 <= hi[:, 0, 0])))
-    errs = [fr_error(m, true, omega) for m in models]
+    coverage, width = _band_figures(result.scaled_model(), g0, omega)
     return {
-        "merged": fr_error(merged, true, omega), "sources": errs, "pooled": fr_error(pooled, true, omega),
-        "fd": fd_err, "coverage": coverage, "scale": result.consistency.scale,
+        "merged": fr_error(result.model, true, omega), "sm": fr_error(refitted.model, true, omega),
+        "sm_passes": refitted.passes, "floor": fr_error(result.floor, true, omega),
+        "sources": [fr_error(m, true, omega) for m in models], "pooled": fr_error(pooled, true, omega),
+        "fd": fd_err, "coverage": coverage, "width": width, "scale": result.consistency.scale,
     }
 
 
@@ -141,14 +169,23 @@ def figure(seed: int, folder: Path, omega: np.ndarray) -> Path:
 
 def summarize(runs: list[dict]) -> dict:
     merged = np.array([r["merged"] for r in runs])
+    sm = np.array([r["sm"] for r in runs])
     sources = np.array([r["sources"] for r in runs])
     pooled = np.array([r["pooled"] for r in runs])
+    floor = np.array([r["floor"] for r in runs])
     fd = np.array([r["fd"] for r in runs])
     return {
-        "frac_runs_better_than_each": float(np.mean(np.all(merged[:, None] < sources, axis=1))),
-        "median_ratio_to_pooled": float(np.median(merged / pooled)),
-        "median_ratio_fd_to_pooled": float(np.median(fd / pooled)),
+        "frac_better": float(np.mean(np.all(merged[:, None] < sources, axis=1))),
+        "ratio_to_pooled": float(np.median(merged / pooled)),
+        "ratio_to_floor": float(np.median(merged / floor)),
+        "floor_ratio_to_pooled": float(np.median(floor / pooled)),
+        "sm_frac_better": float(np.mean(np.all(sm[:, None] < sources, axis=1))),
+        "sm_ratio_to_pooled": float(np.median(sm / pooled)),
+        "sm_passes_median": float(np.median([r["sm_passes"] for r in runs])),
+        "fd_ratio_to_pooled": float(np.median(fd / pooled)),
         "band_coverage_median": float(np.median([r["coverage"] for r in runs])),
+        "band_width_ratio_median": float(np.median([r["width"] for r in runs])),
+        "scale_median": float(np.median([r["scale"] for r in runs])),
         "median_merged_error": float(np.median(merged)),
         "median_pooled_error": float(np.median(pooled)),
     }
@@ -163,25 +200,30 @@ def main(argv: list[str] | None = None) -> dict:
 
     omega = np.linspace(0.01, np.pi / TS, 400)
     table = {}
-    for bands in ("narrow", "wide"):
-        for noise in ("equation", "output"):
-            results = [one_run(seed, BANDS[bands], noise, omega, args.length) for seed in range(runs)]
-            table[f"{bands}/{noise}"] = summarize(results)
-    print(f"{'case':<18}{'better than each':>18}{'merged/pooled':>15}{'fd/pooled':>11}{'coverage':>10}")
+    for case, (bands, noise) in CASES.items():
+        table[case] = summarize([one_run(seed, BANDS[bands], noise, omega, args.length) for seed in range(runs)])
+    columns = ("frac_better", "ratio_to_pooled", "ratio_to_floor", "floor_ratio_to_pooled", "sm_frac_better",
+               "sm_ratio_to_pooled", "fd_ratio_to_pooled", "band_coverage_median", "band_width_ratio_median")
+    print(f"{'case':<11}" + "".join(f"{c:>24}" for c in columns))
     for case, row in table.items():
-        print(f"{case:<18}{row['frac_runs_better_than_each']:>18.2f}{row['median_ratio_to_pooled']:>15.2f}"
-              f"{row['median_ratio_fd_to_pooled']:>11.2f}{row['band_coverage_median']:>10.2f}")
+        print(f"{case:<11}" + "".join(f"{row[c]:>24.3f}" for c in columns))
     path = figure(0, args.output, omega)
-    head = table["narrow/equation"]
+    required = ("wide", "rel15", "narrow_oe", "narrow")
     summary = {
         "runs": runs,
-        "frac_runs_better_than_each": head["frac_runs_better_than_each"],
-        "median_ratio_to_pooled": head["median_ratio_to_pooled"],
-        "median_ratio_fd_to_pooled": head["median_ratio_fd_to_pooled"],
-        "band_coverage_median": head["band_coverage_median"],
+        "wide_frac_better": table["wide"]["frac_better"],
+        "wide_ratio_to_pooled": table["wide"]["ratio_to_pooled"],
+        "rel15_frac_better": table["rel15"]["frac_better"],
+        "rel15_ratio_to_pooled": table["rel15"]["ratio_to_pooled"],
+        "narrow_oe_frac_better": table["narrow_oe"]["frac_better"],
+        "narrow_oe_ratio_to_pooled": table["narrow_oe"]["ratio_to_pooled"],
+        "narrow_ratio_to_floor": table["narrow"]["ratio_to_floor"],
+        "band_coverage_median": min(table[c]["band_coverage_median"] for c in required),
+        "band_width_ratio_median": max(table[c]["band_width_ratio_median"] for c in required),
         "same_structure_max_diff": same_structure_check(123),
+        "table": table,
     }
-    (args.output / "merge_three_models.json").write_text(json.dumps({"summary": summary, "table": table}, indent=2))
+    (args.output / "merge_three_models.json").write_text(json.dumps(summary, indent=2))
     print(f"figure: {path}")
     print_headline(summary)
     return summary

@@ -123,6 +123,8 @@ def test_models_without_covariance_or_of_other_types_are_refused():
     with pytest.raises(ModelError, match="covariance"):
         merge([TRUE, _estimate(53)])
     with pytest.raises(ModelError, match="ARX and FIR"):
+        merge([_estimate(54).to_statespace(), _estimate(55)], method="segments")
+    with pytest.raises(ModelError, match="give the target structure"):
         merge([_estimate(54).to_statespace(), _estimate(55)])
 
 

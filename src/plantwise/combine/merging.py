@@ -39,6 +39,7 @@ __all__ = [
     "Consistency",
     "MergeResult",
     "merge",
+    "merge_floor",
     "merge_parameters",
     "merge_frequency",
     "merge_outputs",
@@ -177,7 +178,8 @@ def equivalent_data(
     method: str = "spectral",
     n_frequencies: int = 32,
     exact: bool = True,
-) -> EquivalentData:
+    spectrum: Any = None,
+) -> EquivalentData | Any:
     """Equivalent data of an ARX/FIR model: Z^T Z = P^-1, Z theta_hat = b (seed Sec. 2.2).
 
     Parameters
@@ -192,7 +194,10 @@ def equivalent_data(
         span lets the data be re-ordered into structures with longer lags.
     rng : Generator or int
         Source of the orthonormal factor and the multisine phases.
-    method : {"spectral", "segments"}
+    method : {"spectral", "segments", "band"}
+        ``"band"``: band-limited records (:func:`plantwise.combine.band.band_data`, which this
+        returns: sinusoids inside the recorded excitation band, the model's steady-state
+        responses, powers fitted to the noise-free blocks of P^-1; any LTI source).
         ``"segments"``: one short noise-free segment per row of Z = Q R (P^-1 = R^T R), exact but
         with arbitrary spectral content. ``"spectral"`` (default): first a multisine record
         through the model, its input powers on a frequency grid fitted by non-negative least
@@ -204,12 +209,15 @@ def equivalent_data(
         With ``method="spectral"``: add the segments so that Z^T Z = P^-1 to rounding (default);
         False keeps only the record, scaled to match P^-1 in least squares, and reports the
         mismatch in ``gram_error`` (its spectrum stays realistic all through).
+    spectrum : ExcitationSpectrum or dict, optional
+        With ``method="band"``: the excitation of the model's data (default its provenance's).
 
     Returns
     -------
-    EquivalentData
+    EquivalentData or BandData
         The segments (and, for ``"spectral"``, the record), the regressor Z and right-hand side b
-        in the model's own structure, and the relative errors of Z^T Z = P^-1 and Z theta_hat = b.
+        in the model's own structure, and the relative errors of Z^T Z = P^-1 and Z theta_hat = b;
+        for ``"band"`` the :class:`plantwise.combine.band.BandData`.
 
     Raises
     ------
@@ -218,9 +226,13 @@ def equivalent_data(
     NumericalError
         P is singular, or the construction misses Z^T Z = P^-1 by more than 1e-8.
     """
+    if method == "band":
+        from plantwise.combine.band import band_data
+
+        return band_data(model, spectrum)
     model = _check_model(model)
     if method not in ("spectral", "segments"):
-        raise ModelError(f"method must be 'spectral' or 'segments'; got {method!r}.")
+        raise ModelError(f"method must be 'spectral', 'segments' or 'band'; got {method!r}.")
     if method == "segments" and not exact:
         raise ModelError("segments are exact by construction; exact=False applies to method='spectral'.")
     d = model.n_params
@@ -289,8 +301,10 @@ class Consistency:
     statistic : float
         Weighted residual sum of the stacked equivalent data at the merged estimate,
         ~ chi^2(dof) if the sources describe one system.
-    dof : int
-        Degrees of freedom: the sources' parameters minus the target's.
+    dof : float
+        Degrees of freedom: the sources' parameters minus the target's for exact equivalent data;
+        with band-limited data the effective degrees of freedom of the residual's distribution
+        under the sources' covariances (``statistic`` is then scaled to match chi^2(dof)).
     p_value : float
         Upper tail probability of ``statistic``.
     level : float
@@ -298,7 +312,7 @@ class Consistency:
     """
 
     statistic: float
-    dof: int
+    dof: float
     p_value: float
     level: float
 
@@ -313,7 +327,7 @@ class Consistency:
 
 @dataclass(frozen=True)
 class MergeResult:
-    """The merged model and the consistency test.
+    """The merged model, the consistency test and what the sources could give at best.
 
     Attributes
     ----------
@@ -321,10 +335,22 @@ class MergeResult:
         The merged model, covariance s^2 P with s^2 = 1, provenance listing the sources.
     consistency : Consistency
         Chi-square test of the sources' agreement.
+    floor : ARX, FIR or None
+        The floor: the target fitted to infinite-length records of every source at its
+        recorded spectrum times its samples, weighted 1/s_i^2 (:func:`merge_floor`); None
+        when a source has no spectrum.
+    floor_gap : float or None
+        RMS over frequency of the merged response minus the floor's, relative to the floor's
+        RMS: how far the merge is from what the sources allow.
+    passes : int
+        Steiglitz-McBride passes taken (0 without re-fitting).
     """
 
     model: ARX
     consistency: Consistency
+    floor: ARX | None = None
+    floor_gap: float | None = None
+    passes: int = 0
 
     def scaled_model(self) -> ARX:
         """The merged model with its covariance scaled by the consistency factor."""
@@ -333,94 +359,306 @@ class MergeResult:
                                  noise_variance=1.0, provenance=m.provenance)
 
 
-def _common(models: Sequence[Any]) -> list[ARX]:
-    models = [_check_model(m) for m in models]
+def _common(models: Sequence[Any], arx_only: bool = True) -> list[Any]:
+    if arx_only:
+        models = [_check_model(m) for m in models]
     if len(models) < 2:
         raise ModelError("merge needs at least two models.")
+    for k, mdl in enumerate(models):
+        if not hasattr(mdl, "freqresp") or not getattr(mdl, "Ts", None):
+            raise ModelError(f"source {k} ({type(mdl).__name__}) is not a discrete-time LTI model.")
     ts = {m.Ts for m in models}
     if len(ts) > 1:
         raise ModelError(f"the models have different sample times {sorted(ts)}; resample them to one Ts first.")
     if len({m.n_inputs for m in models}) > 1:
         raise ModelError("the models have different numbers of inputs; merge models of the same unit only.")
-    return models
+    return list(models)
+
+
+def _weights(models: Sequence[Any], weights: Sequence[float] | None) -> list[float]:
+    if weights is not None:
+        w = [float(x) for x in weights]
+        if len(w) != len(models) or not all(np.isfinite(x) and x > 0 for x in w):
+            raise ModelError(f"weights must be {len(models)} finite positive numbers; got {weights!r}.")
+        return w
+    out = []
+    for k, mdl in enumerate(models):
+        s2 = getattr(mdl, "noise_variance", None)
+        if s2 is None or not np.isfinite(s2) or s2 <= 0:
+            raise ModelError(
+                f"source {k} has noise variance {s2!r}: its weight 1/s^2 is undefined; pass weights= for every source."
+            )
+        out.append(1.0 / float(s2))
+    return out
+
+
+def _target(structure: tuple[int, Any, Any] | None, first: Any, m: int) -> tuple[int, list[int], list[int]]:
+    if structure is None:
+        if not isinstance(first, ARX):
+            raise ModelError("give the target structure (na, nb, nk) when the first source is not ARX/FIR.")
+        return first.na, list(first.nb), list(first.nk)
+    if len(structure) != 3:
+        raise ModelError(f"structure must be (na, nb, nk); got {structure!r}.")
+    return (check_order(structure[0], "na", 0), list(check_orders_per_input(structure[1], m, "nb", 0)),
+            list(check_orders_per_input(structure[2], m, "nk", 0)))
+
+
+def _solve(rows: list[np.ndarray], rhs: list[np.ndarray], d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    Z, b = np.vstack(rows), np.concatenate(rhs)
+    gram = Z.T @ Z
+    if d and np.linalg.matrix_rank(gram) < d:
+        raise NumericalError(
+            "the equivalent data do not determine the target structure (rank-deficient regressor); "
+            "choose a target closer to the sources or fewer parameters, or check that the sources' "
+            "excitation bands cover what the target needs."
+        )
+    theta = linalg.solve(gram, Z.T @ b, assume_a="pos") if d else np.zeros(0)
+    return theta, Z @ theta - b, gram
+
+
+def _arx(theta: np.ndarray, na: int, nb: Sequence[int], nk: Sequence[int], cov: np.ndarray, first: Any,
+         provenance: Provenance | None) -> ARX:
+    splits = np.cumsum([na, *nb])
+    b_polys = [theta[splits[j]: splits[j + 1]] for j in range(len(nb))]
+    kwargs = dict(nk=list(nk), Ts=first.Ts, noise_variance=1.0, covariance=(cov + cov.T) / 2,
+                  input_names=first.input_names, output_names=first.output_names, provenance=provenance)
+    return FIR(b=b_polys, **kwargs) if na == 0 else ARX(a=np.r_[1.0, theta[:na]], b=b_polys, **kwargs)
+
+
+def _refit(band: list[tuple[float, Any]], fixed: tuple[list[np.ndarray], list[np.ndarray]], na: int,
+           nb: Sequence[int], nk: Sequence[int], passes: int, a_filter: np.ndarray | None = None
+           ) -> _Fit:
+    """Least squares on the stacked rows; then up to ``passes`` Steiglitz-McBride passes (band rows filtered by 1/A)."""
+    d = na + sum(nb)
+    taken = 0
+    while True:
+        rows, rhs = list(fixed[0]), list(fixed[1])
+        for weight, data in band:
+            Z_t, b_t = data.rows(na, nb, nk, a_filter)
+            rows.append(np.sqrt(weight) * Z_t)
+            rhs.append(np.sqrt(weight) * b_t)
+        theta, residual, gram = _solve(rows, rhs, d)
+        fit = _Fit(theta, residual, gram, np.vstack(rows), taken, a_filter)
+        if taken >= passes or na == 0 or not band:
+            return fit
+        new_a = np.r_[1.0, theta[:na]]
+        if np.any(np.abs(np.roots(new_a)) >= 1.0):
+            return fit  # an unstable A cannot filter; keep the last fit
+        if a_filter is not None and np.max(np.abs(new_a - a_filter)) <= 1e-10 * np.max(np.abs(new_a)):
+            return fit
+        a_filter = new_a
+        taken += 1
+
+
+@dataclass(frozen=True)
+class _Fit:
+    theta: np.ndarray
+    residual: np.ndarray
+    gram: np.ndarray
+    Z: np.ndarray  # the weighted rows, fixed sources first, then band sources in order
+    passes: int
+    a_filter: np.ndarray | None
+
+
+def _propagated(fit: _Fit, fixed_models: list[tuple[float, Any, np.ndarray]], band_models: list[tuple[float, Any, Any]],
+                na: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The merged covariance and the residuals' covariance, propagated from the sources' covariances.
+
+    The merged theta solves ``N theta = Z^T W b``; to first order ``d theta = N^-1 Z^T W d(b - Z theta)``,
+    with the residual's sensitivity to each source's parameters (band rows: through G; exact rows:
+    ``b = Z theta_i``). None when a band source has no covariance (its rows then count as data).
+    """
+    from plantwise.combine.band import residual_sensitivity, response_jacobian
+
+    blocks = []  # per source: sqrt(w) d(residual)/d theta_i and s_i^2 P_i
+    for weight, model, Z_t in fixed_models:
+        blocks.append((np.sqrt(weight) * Z_t, model.covariance))
+    a = np.r_[1.0, fit.theta[:na]]
+    for weight, model, data in band_models:
+        J = response_jacobian(model, data)
+        if J is None:
+            return None
+        blocks.append((np.sqrt(weight) * residual_sensitivity(data, J, a, fit.a_filter), model.covariance))
+    E = linalg.block_diag(*[S for S, _ in blocks])
+    Sigma = linalg.block_diag(*[C for _, C in blocks])
+    N_inv = linalg.inv(fit.gram)
+    D = N_inv @ fit.Z.T @ E  # d theta / d (all source parameters)
+    cov = D @ Sigma @ D.T
+    R = E - fit.Z @ D  # d (weighted residual) / d (source parameters)
+    return (cov + cov.T) / 2, R @ Sigma @ R.T
+
+
+def merge_floor(models: Sequence[Any], structure: tuple[int, Any, Any] | None = None,
+                spectra: Sequence[Any] | None = None, weights: Sequence[float] | None = None) -> ARX | None:
+    """The floor of a merge: the target fitted to every source's records at its recorded spectrum times N_i.
+
+    Parameters
+    ----------
+    models : sequence of models
+        The sources (ARX, FIR, OE, BJ, ARMAX or StateSpace), as for :func:`merge`.
+    structure : (na, nb, nk), optional
+        The target ARX/FIR structure (default the first source's).
+    spectra : sequence of ExcitationSpectrum or None, optional
+        Per source, its excitation (default the one in its provenance).
+    weights : sequence of float, optional
+        Per source, instead of 1 / s_i^2.
+
+    Returns
+    -------
+    ARX, FIR or None
+        The infinite-length, information-weighted merge (its covariance is the inverse of the
+        stacked information); None when a source has no spectrum.
+
+    Notes
+    -----
+    Seed Sec. 2.2. With a source's own spectrum and its N samples, the records carry what an
+    infinitely long experiment of that spectrum through the source would: no merge of these
+    sources into this structure can do better in expectation.
+    """
+    from plantwise.combine.band import floor_data
+
+    models = _common(models, arx_only=False)
+    spectra = [None] * len(models) if spectra is None else list(spectra)
+    na, nb, nk = _target(structure, models[0], models[0].n_inputs)
+    band = []
+    for weight, model, spectrum in zip(_weights(models, weights), models, spectra):
+        data = floor_data(model, spectrum)
+        if data is None:
+            return None
+        band.append((weight, data))
+    fit = _refit(band, ([], []), na, nb, nk, 0)
+    return _arx(fit.theta, na, nb, nk, linalg.pinv(fit.gram), models[0],
+                Provenance(method="merge_floor", options={"structure": [na, list(nb), list(nk)]}))
+
+
+def _floor_gap(merged: ARX, floor: ARX) -> float:
+    omega = np.pi / merged.Ts * (np.arange(256) + 0.5) / 256
+    g, g0 = merged.freqresp(omega).response, floor.freqresp(omega).response
+    return float(np.sqrt(np.mean(np.abs(g - g0) ** 2)) / max(np.sqrt(np.mean(np.abs(g0) ** 2)), 1e-300))
 
 
 def merge(
-    models: Sequence[ARX],
+    models: Sequence[Any],
     structure: tuple[int, Any, Any] | None = None,
     length: int = 50,
     level: float = 0.01,
     strict: bool = False,
     rng: np.random.Generator | int = 0,
     method: str = "auto",
+    *,
+    spectra: Sequence[Any] | None = None,
+    weights: Sequence[float] | None = None,
+    steiglitz_mcbride: int | bool = 0,
 ) -> MergeResult:
-    """Merge ARX/FIR models of one unit by equivalent data and weighted least squares.
+    """Merge models of one unit by equivalent data and weighted least squares (seed Sec. 2.2).
 
     Parameters
     ----------
-    models : sequence of ARX or FIR
-        Models with covariance, same sample time and inputs; orders and delays may differ.
+    models : sequence of models
+        Sources with the same sample time and inputs: ARX/FIR with covariance (orders and
+        delays may differ), or, with band-limited data, OE, BJ, ARMAX and state-space models.
     structure : (na, nb, nk), optional
-        Target structure; default: the first model's.
+        Target ARX/FIR structure; default: the first model's.
     length : int
-        Equivalent-data rows per model.
+        Equivalent-data rows per model (exact and segment constructions).
     level : float
         Significance level of the consistency test.
     strict : bool
         Raise ModelError when the test rejects; otherwise warn.
-    method : {"auto", "spectral", "spectral-approximate", "segments"}
-        Construction of the equivalent data (:func:`equivalent_data`). "auto" (default): exact
-        spectral data for a source whose structure is the target's (so the merge of identical
-        structures is the inverse-covariance weighted mean), the approximate spectral record
-        (``exact=False``) for the others, whose realistic spectrum re-orders well into a new
-        structure.
+    method : {"auto", "band", "spectral", "spectral-approximate", "segments"}
+        Construction of the equivalent data. "auto" (default): the exact spectral construction
+        (:func:`equivalent_data`) for a source whose structure is the target's, so the merge of
+        identical structures is the inverse-covariance weighted mean; band-limited records
+        (:func:`plantwise.combine.band.band_data`: sinusoids inside the source's recorded
+        excitation band, its steady-state responses, powers fitted to the noise-free blocks of
+        P^-1) for the others. "band": band-limited records for every source.
+    spectra : sequence of ExcitationSpectrum or None, optional
+        Per source, its excitation; default the one in its provenance. A source without one
+        falls back to the band estimated from P^-1, with a warning.
+    weights : sequence of float, optional
+        Per-source weights replacing 1 / s_i^2.
+    steiglitz_mcbride : int or bool
+        Re-fit the target up to this many times (True: 10) with the band records filtered by
+        1 / A of the last fit (Steiglitz & McBride 1965), which moves the ARX fit toward the
+        output-error fit of the sources' responses; the passes taken are in ``passes``.
 
     Returns
     -------
     MergeResult
         ``model``: ARX (FIR when na = 0) with covariance (s^2 = 1) and provenance listing the
-        sources and their weights 1/s_i^2.
+        sources, their weights and constructions; ``floor`` and ``floor_gap`` (the floor
+        diagnostic, :func:`merge_floor`); ``passes``.
+
+    Raises
+    ------
+    ModelError
+        Fewer than two sources, different sample times or inputs, a zero or undefined noise
+        variance without ``weights``, a non-ARX source with a construction other than "band"
+        or without a spectrum, or a rejected consistency test with ``strict``.
+    NumericalError
+        The equivalent data do not determine the target (e.g. bands that do not cover what it
+        needs), or a source's covariance is singular.
     """
-    models = _common(models)
-    if method not in ("auto", "spectral", "spectral-approximate", "segments"):
-        raise ModelError(f"method must be 'auto', 'spectral', 'spectral-approximate' or 'segments'; got {method!r}.")
+    from plantwise.combine.band import band_data
+
+    if method not in ("auto", "band", "spectral", "spectral-approximate", "segments"):
+        raise ModelError(
+            f"method must be 'auto', 'band', 'spectral', 'spectral-approximate' or 'segments'; got {method!r}.")
+    models = _common(models, arx_only=method in ("spectral", "spectral-approximate", "segments"))
+    passes = 10 if steiglitz_mcbride is True else check_order(int(steiglitz_mcbride), "steiglitz_mcbride", 0)
+    spectra = [None] * len(models) if spectra is None else list(spectra)
+    if len(spectra) != len(models):
+        raise ModelError(f"spectra must have one entry per source ({len(models)}); got {len(spectra)}.")
     first = models[0]
     m = first.n_inputs
-    if structure is None:
-        na, nb, nk = first.na, first.nb, first.nk
-    else:
-        na = check_order(structure[0], "na", 0)
-        nb = check_orders_per_input(structure[1], m, "nb", 0)
-        nk = check_orders_per_input(structure[2], m, "nk", 0)
+    na, nb, nk = _target(structure, first, m)
     target_lag = _lags(na, nb, nk)
     gen = check_rng(rng)
-    rows, rhs, sources = [], [], []
-    for model in models:
-        span = max(target_lag, _lags(model.na, model.nb, model.nk))
-        same = (model.na, model.nb, model.nk) == (na, nb, nk)
-        kind = "spectral" if method in ("auto", "spectral-approximate") else method
-        exact = method in ("spectral", "segments") or (method == "auto" and same)
-        eq = equivalent_data(model, max(length, model.n_params), span, rng=gen, method=kind, exact=exact)
-        weight = 1.0 / model.noise_variance
-        Z_t, b_t = eq.rows(na, nb, nk)
-        rows.append(np.sqrt(weight) * Z_t)
-        rhs.append(np.sqrt(weight) * b_t)
-        sources.append({"structure": model.structure, "na": model.na, "nb": list(model.nb), "nk": list(model.nk),
-                        "weight": weight, "gram_error": eq.gram_error,
-                        "data_fingerprint": None if model.provenance is None else model.provenance.data_fingerprint})
-    Z = np.vstack(rows)
-    b = np.concatenate(rhs)
+    fixed: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
+    band, sources, fixed_models, band_models = [], [], [], []
+    for model, weight, spectrum in zip(models, _weights(models, weights), spectra):
+        is_arx = isinstance(model, ARX)
+        same = is_arx and (model.na, tuple(model.nb), tuple(model.nk)) == (na, tuple(nb), tuple(nk))
+        kind = "band" if method == "band" or (method == "auto" and not same) else method
+        info: dict[str, Any] = {"structure": getattr(model, "structure", type(model).__name__), "weight": weight,
+                                "construction": kind,
+                                "data_fingerprint": getattr(model.provenance, "data_fingerprint", None)
+                                if getattr(model, "provenance", None) is not None else None}
+        if is_arx:
+            info.update(na=model.na, nb=list(model.nb), nk=list(model.nk))
+        if kind == "band":
+            data = band_data(_check_model(model) if is_arx else model, spectrum)
+            band.append((weight, data))
+            band_models.append((weight, model, data))
+            info.update(spectrum=data.spectrum_source, frequencies=int(data.omega.size))
+        else:
+            _check_model(model)
+            span = max(target_lag, _lags(model.na, model.nb, model.nk))
+            exact = method in ("spectral", "segments") or method == "auto"
+            eq = equivalent_data(model, max(length, model.n_params), span, rng=gen,
+                                 method="segments" if kind == "segments" else "spectral", exact=exact)
+            Z_t, b_t = eq.rows(na, nb, nk)
+            fixed[0].append(np.sqrt(weight) * Z_t)
+            fixed[1].append(np.sqrt(weight) * b_t)
+            fixed_models.append((weight, model, Z_t))
+            info["gram_error"] = eq.gram_error
+        sources.append(info)
     d = na + sum(nb)
-    gram = Z.T @ Z
-    if np.linalg.matrix_rank(gram) < d:
-        raise NumericalError(
-            "the equivalent data do not determine the target structure (rank-deficient regressor); "
-            "choose a target closer to the sources or fewer parameters."
-        )
-    theta = linalg.solve(gram, Z.T @ b, assume_a="pos")
-    residual = Z @ theta - b
-    statistic = float(residual @ residual)
-    dof = sum(mdl.n_params for mdl in models) - d
+    fit = _refit(band, fixed, na, nb, nk, passes)
+    theta, taken = fit.theta, fit.passes
+    statistic = float(fit.residual @ fit.residual)
+    propagated = _propagated(fit, fixed_models, band_models, na)
+    if propagated is None:  # band rows of sources without covariance count as data
+        cov = linalg.inv(fit.gram)
+        dof = float(sum(mdl.n_params for mdl in models if hasattr(mdl, "n_params")) - d)
+    else:
+        # The residual is Gaussian with covariance M under the sources' uncertainty: statistic ~ c chi^2(nu)
+        # with c, nu matching its first two moments (Satterthwaite), exactly chi^2(sum d_i - d) for
+        # exact equivalent data.
+        cov, M = propagated
+        trace, trace2 = float(np.trace(M)), float(np.sum(M * M))
+        c = trace2 / trace if trace > 0 else 1.0
+        statistic, dof = statistic / c, (trace * trace / trace2 if trace2 > 0 else 0.0)
     p_value = float(stats.chi2.sf(statistic, dof)) if dof > 0 else 1.0
     consistency = Consistency(statistic, dof, p_value, level)
     if not consistency.consistent:
@@ -430,16 +668,12 @@ def merge(
         if strict:
             raise ModelError(message)
         warnings.warn(message, PlantwiseWarning, stacklevel=2)
-    cov = linalg.inv(gram)
-    provenance = Provenance(method="merge", options={"structure": [na, list(nb), list(nk)], "length": length},
+    provenance = Provenance(method="merge", options={"structure": [na, list(nb), list(nk)], "length": length,
+                                                     "method": method, "steiglitz_mcbride": taken},
                             sources=tuple(sources))
-    a = np.r_[1.0, theta[:na]]
-    splits = np.cumsum([na, *nb])
-    b_polys = [theta[splits[j]: splits[j + 1]] for j in range(m)]
-    kwargs = dict(nk=nk, Ts=first.Ts, noise_variance=1.0, covariance=(cov + cov.T) / 2,
-                  input_names=first.input_names, output_names=first.output_names, provenance=provenance)
-    merged = FIR(b=b_polys, **kwargs) if na == 0 else ARX(a=a, b=b_polys, **kwargs)
-    return MergeResult(merged, consistency)
+    merged = _arx(theta, na, nb, nk, cov, first, provenance)
+    floor = merge_floor(models, (na, nb, nk), spectra, weights) if band else None
+    return MergeResult(merged, consistency, floor, None if floor is None else _floor_gap(merged, floor), taken)
 
 
 def merge_parameters(models: Sequence[ARX]) -> tuple[np.ndarray, np.ndarray]:

@@ -5,6 +5,8 @@
   :mod:`plantwise.data.files` (one Parquet reader, shared with :class:`ParquetSource`);
 - :class:`SignalLayout`: the input and output channels of a data set, used by IOData and
   every source;
+- :func:`excitation_spectrum` (:mod:`plantwise.data.spectrum`): the input spectrum and bands
+  that every estimate records in its provenance, for merging;
 - chunk sources (:mod:`plantwise.data.sources`) implementing the chunk protocol of
   :mod:`plantwise.linalg.chunks` (:class:`ExperimentSource`, :class:`ChunkSource`,
   :class:`Chunk`), and :func:`as_chunk_source`, which turns user data into one.
@@ -13,6 +15,7 @@
 from plantwise.data.daisy import load_daisy
 from plantwise.data.iodata import IOData, Trend, as_iodata, merge_experiments
 from plantwise.data.signals import idinput
+from plantwise.data.spectrum import ExcitationSpectrum, excitation_spectrum
 from plantwise.data.sources import (
     ArraySource,
     HDF5Source,
@@ -24,7 +27,7 @@ from plantwise.data.sources import (
 from plantwise.linalg.chunks import Chunk, ChunkSource, ExperimentSource, SignalLayout
 
 __all__ = [
-    "IOData", "Trend", "SignalLayout", "merge_experiments", "as_iodata", "idinput", "load_daisy",
+    "IOData", "Trend", "SignalLayout", "merge_experiments", "as_iodata", "idinput", "load_daisy", "ExcitationSpectrum", "excitation_spectrum",
     "as_chunk_source", "ChunkSource", "ExperimentSource", "Chunk",
     "ArraySource", "ParquetSource", "HDF5Source", "ZarrSource", "StreamSource",
 ]

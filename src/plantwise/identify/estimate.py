@@ -142,6 +142,16 @@ def state_space_figures(data: Any, model: Any, K: Any = None, execution: Any = N
     return {"n_samples": count, "loss": loss, "fit_percent": float(np.mean(fits)), "n_outputs": l}
 
 
+def _excitation(data: Any) -> dict[str, Any] | None:
+    """The input spectrum of in-memory estimation data (none for time series and chunk sources)."""
+    from plantwise.data import IOData
+    from plantwise.data.spectrum import excitation_spectrum
+
+    if not isinstance(data, IOData) or data.n_inputs == 0:
+        return None
+    return excitation_spectrum([exp.u for exp in data.experiments], data.Ts or 1.0).to_dict()
+
+
 def _fingerprint(data: Any) -> str | None:
     fingerprint = getattr(data, "fingerprint", None)
     return fingerprint() if callable(fingerprint) else None
@@ -233,7 +243,7 @@ def make_estimate(
     provenance = Provenance(
         method=method, options=json_safe(dict(options)), data_fingerprint=_fingerprint(data), n_samples=n,
         loss=float(loss), fit_percent=float(fit_percent), fpe=fpe, aic=aic,
-        sources=tuple(json_safe(dict(s)) for s in sources),
+        sources=tuple(json_safe(dict(s)) for s in sources), excitation=_excitation(data),
     )
     if isinstance(covariance, tuple):
         covariance = ParameterCovariance(*covariance)

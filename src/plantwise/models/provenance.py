@@ -32,6 +32,9 @@ class Provenance:
         with the definitions of Ljung (1999), Sec. 16.4.
     sources : tuple of dict
         For combined models (merging), the models that went in and their weights.
+    excitation : dict or None
+        The input spectrum of the estimation data
+        (:meth:`plantwise.data.spectrum.ExcitationSpectrum.to_dict`), which merging reads.
     """
 
     method: str
@@ -43,6 +46,7 @@ class Provenance:
     fpe: float = float("nan")
     aic: float = float("nan")
     sources: tuple[dict[str, Any], ...] = ()
+    excitation: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-safe dictionary."""
