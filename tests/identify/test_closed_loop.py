@@ -108,3 +108,21 @@ def test_ssarx_chooses_the_order_from_the_canonical_correlations():
 def test_ssarx_rejects_bad_options(kwargs, fragment):
     with pytest.raises(ModelError, match=fragment):
         ssarx(closed_loop(500, 7), 2, **kwargs)
+
+
+def test_ssarx_keeps_an_integrating_unit_with_small_noise_under_control():
+    # A house header of the demo plant under pressure control: p+ = p + k (SF - F) + e, e of std
+    # 0.004 beside flows of std 80. A VARX over the whole window is ill-determined along the unit's
+    # own equation and put the pole at 0.984 (gain ratio -1.065); with its lag chosen by AIC SSARX
+    # finds the integrator.
+    from plantwise.workflows.steam_network import closed_loop_record, network_spec, steam_network
+    from plantwise.workflows.steps import boundary_datasets
+
+    spec = network_spec(houses=10, seed=0)
+    data = boundary_datasets(steam_network(spec), closed_loop_record(spec, 30_000, seed=7), ["h1_header"])["h1_header"]
+    with warnings.catch_warnings():  # the controller ties the past flows together; A on the unit circle
+        warnings.simplefilter("ignore", PlantwiseWarning)
+        fit = ssarx(data, 1, horizon=10, feedthrough=False)
+    g = fit.model.freqresp(np.array([0.01])).response[0, 0]
+    assert abs(fit.model.poles()[0] - 1.0) < 0.003
+    assert float((g[0] / g[1]).real) == pytest.approx(-1.0, abs=0.01)

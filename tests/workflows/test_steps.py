@@ -266,3 +266,21 @@ def test_parquet_and_csv_files_of_one_experiment_read_the_same(demo1, tmp_path):
         # CSV keeps 17 significant digits, so the two agree to the last bit of float64
         np.testing.assert_array_equal(a.u, b.u)
         np.testing.assert_array_equal(a.y, b.y)
+
+
+def test_noise_model_of_an_integrating_unit_keeps_the_estimators_innovations_form():
+    # p+ = 1.0003 p + u + e: simulated over 20,000 samples its output error grows by e^6, so K
+    # cannot be fitted to it; the estimator's own (K, Sigma) is kept. A stable model gets the fit.
+    from plantwise.models import StateSpace
+    from plantwise.workflows.steps import noise_model
+
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal((20_000, 1))
+    drifting = StateSpace([[1.0003]], [[1.0]], [[1.0]], [[0.0]], Ts=1.0)
+    y = drifting.simulate(u) + 0.1 * rng.standard_normal((20_000, 1))
+    own = (np.array([[0.9]]), np.array([[0.01]]))
+    K, Sigma = noise_model(drifting, [IOData(y, u)], own)
+    assert K is own[0] and Sigma is own[1]
+    stable = StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], Ts=1.0)
+    K, Sigma = noise_model(stable, [IOData(stable.simulate(u) + 0.1 * rng.standard_normal((20_000, 1)), u)], own)
+    assert abs(K[0, 0]) < 0.05 and Sigma[0, 0] == pytest.approx(0.01, rel=0.05)

@@ -62,6 +62,30 @@ def _lstsq_rows(target: np.ndarray, regressors: np.ndarray) -> np.ndarray:
     return linalg.lstsq(regressors.T, target.T, cond=_RANK_TOL)[0].T
 
 
+def _varx(y_i: np.ndarray, past: np.ndarray, u_i: np.ndarray | None, i: int, q: int, n_samples: int
+          ) -> tuple[int, np.ndarray]:
+    """The VARX of y(t) on z(t-1..t-p) (and u(t)) for the p in 1..i of least AIC; its lag p and coefficients.
+
+    Coefficients are ordered as the window: z(t-p) .. z(t-1), then u(t). AIC rather than BIC, as
+    Chiuso (2007) advises for the predictor's order: the truncation bias of a short VARX costs more
+    than the variance of a long one (on the PI loop of ``examples/closed_loop.py``, 30 runs, median
+    pole errors 0.129 / 0.027 at N = 10^3 / 10^4 with AIC, 0.132 / 0.034 with BIC, 0.138 / 0.029
+    with the full window).
+    """
+    l = y_i.shape[0]
+    best = None
+    for p in range(1, i + 1):
+        window = past[(i - p) * q:]
+        regressors = window if u_i is None else np.vstack([window, u_i])
+        theta = _lstsq_rows(y_i, regressors)
+        resid = y_i - theta @ regressors
+        sign, logdet = np.linalg.slogdet((resid @ resid.T) / n_samples)
+        aic = n_samples * (logdet if sign > 0 else -np.inf) + 2.0 * l * regressors.shape[0]
+        if best is None or aic < best[0]:
+            best = (aic, p, theta)
+    return best[1], best[2]
+
+
 @register_estimator("ssarx", structure="order n (None: from the canonical correlations)",
                     data_forms=("iodata", "arrays", "chunks"))
 def ssarx(
@@ -126,8 +150,12 @@ def ssarx(
     The order criterion can over-estimate by one in closed loop with slowly varying set
     points: the VARX errors times the (predictable) future inputs leave a correlation of
     the corrected future with the past (on the PI loop of ``examples/closed_loop.py`` at
-    N = 5 10^4 the third canonical correlation is 0.085, against 0.031 in open loop);
-    give the order, or ``order_criterion="gap"``.
+    N = 5 10^4 the third canonical correlation is 0.07-0.09, against 0.031 in open loop);
+    give the order, or ``order_criterion="gap"``. The VARX's lag is chosen by AIC up to the
+    horizon: on units whose noise is small beside their inputs' variation (the demo's
+    controlled headers) the full-window VARX is ill-determined along the unit's own equation,
+    and its Markov parameters' errors, times the future inputs, biased the integrating pole
+    of a house header to 0.98 at 3 10^4 samples (1.0003 with the chosen lag).
 
     Examples
     --------
@@ -166,10 +194,14 @@ def ssarx(
     q = m + l
     past = L[: i * q]  # z(t-i .. t-1) for the sample t of block row i
     u_i, y_i = rows.take("u", i, i + 1), rows.take("y", i, i + 1)
-    # 1. VARX: y(t) on the past window (and u(t)): the predictor's Markov parameters.
-    theta = _lstsq_rows(y_i, np.vstack([past, u_i]) if feedthrough else past)
-    D_varx = theta[:, i * q:] if feedthrough else np.zeros((l, m))
-    markov = [theta[:, (i - k) * q:(i - k + 1) * q] for k in range(1, i + 1)]  # lag k: C Abar^(k-1) [Bbar K]
+    # 1. VARX: y(t) on the past window (and u(t)): the predictor's Markov parameters, up to the lag
+    # that Akaike's criterion chooses (lags beyond it are zero): with small noise,
+    # long VARX fits are ill-determined along the unit's own equation, and their Markov parameters'
+    # errors, times the future inputs, would swamp the corrected future.
+    lags, theta = _varx(y_i, past, u_i if feedthrough else None, i, q, j)
+    D_varx = theta[:, lags * q:] if feedthrough else np.zeros((l, m))
+    markov = [theta[:, (lags - k) * q:(lags - k + 1) * q] if k <= lags else np.zeros((l, q))
+              for k in range(1, i + 1)]  # lag k: C Abar^(k-1) [Bbar K]
     # 2. Future outputs with the future z inside the window removed.
     corrected = []
     for h in range(i):

@@ -302,11 +302,15 @@ class UnitResult:
         return int(model.n_states)
 
 
-def _one(settings: UnitSettings, data: IOData) -> tuple[Any, np.ndarray | None]:
+def _one(settings: UnitSettings, data: IOData) -> tuple[Any, np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+    """The unit's model from one data set, its singular values, and the estimator's own (K, Sigma) if any."""
     estimate = ESTIMATORS[settings.estimator](data, settings.structure(), **settings.estimator_options())
     # a cascade enters the plant as its realization from u to (y1, y2), with the unit's names
     model = estimate.model.realization() if isinstance(estimate.model, CascadeModel) else estimate.model
-    return model, estimate.diagnostics.get("singular_values")
+    noise = estimate.noise
+    own = None if noise.K is None or noise.covariance is None or model is not estimate.model else (
+        np.asarray(noise.K), np.asarray(noise.covariance))
+    return model, estimate.diagnostics.get("singular_values"), own
 
 
 def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IOData]) -> UnitResult:
@@ -336,11 +340,11 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
     """
     if not experiments:
         raise DataError(f"unit {name!r}: no experiment to identify it from.")
-    individual, svs = {}, None
+    individual, svs, own = {}, None, None
     for k, data in enumerate(experiments):
         label = data.name or f"experiment{k + 1}"
         try:
-            individual[label], svs = _one(settings, data)
+            individual[label], svs, own = _one(settings, data)
         except PlantwiseError as exc:
             raise located(exc, f"unit {name!r} ({settings.method}), experiment {label!r}") from exc
     models = list(individual.values())
@@ -351,8 +355,8 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
         elif settings.method == "arx":
             model, consistency = merge_estimates(models)
         else:
-            model, svs = _one(settings, IOData.merge(*experiments, name="+".join(individual)))
-        noise = noise_model(model, experiments)
+            model, svs, own = _one(settings, IOData.merge(*experiments, name="+".join(individual)))
+        noise = noise_model(model, experiments, own)
     except PlantwiseError as exc:
         raise located(exc, f"unit {name!r} ({settings.method}), experiments {'+'.join(individual)}") from exc
     return UnitResult(name, settings, model, individual, svs, consistency, noise=noise,
@@ -380,14 +384,17 @@ def residual_tests(model: Any, noise: tuple[np.ndarray, np.ndarray], experiments
     return out
 
 
-def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, np.ndarray]:
+def noise_model(model: Any, experiments: Sequence[IOData],
+                own: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Innovations form (K, Sigma) of a unit model, in the coordinates of its realization in a plant.
 
     ARX: its own, exactly (A(q) y = B(q) u + e has K from the observer form and
     Sigma = s^2). A state-space model from subspace or P4SID: with A, B, C, D fixed,
     K minimizes the one-step prediction errors of the output error on the estimation
     experiments (a prediction-error estimate of the noise model, Ljung 1999, Sec. 7.2),
-    Sigma their sample covariance.
+    Sigma their sample covariance. A model with a pole on or outside the unit circle (an
+    estimated integrator, say at 1.0003) has output errors that grow without bound: it keeps
+    the estimator's own innovations form ``own`` (SSARX, N4SID: K and Sigma of the estimate).
 
     Parameters
     ----------
@@ -395,6 +402,8 @@ def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, 
         The unit's model in the plant.
     experiments : sequence of IOData
         The unit's boundary data.
+    own : (K, Sigma), optional
+        The estimator's innovations form, used when the model is not asymptotically stable.
 
     Returns
     -------
@@ -404,6 +413,8 @@ def noise_model(model: Any, experiments: Sequence[IOData]) -> tuple[np.ndarray, 
     if isinstance(model, PolynomialModel):
         K = np.asarray(model.to_statespace(noise=True).B)[:, -1:]
         return K, np.array([[model.noise_variance]])
+    if own is not None and model.n_states and np.max(np.abs(model.poles())) >= 1.0:
+        return own
     return prediction_error_gain(model.A, model.C, [data.y - model.simulate(data.u) for data in experiments])
 
 
