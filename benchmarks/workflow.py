@@ -1,14 +1,12 @@
 """Time the plant-wide workflow on the steam network, serial against a local Dask cluster, side by side.
 
 The plant is ``--houses`` (10; ``--quick`` 3) boiler houses of the demo
-(:mod:`plantwise.workflows.steam_network`, 5 submodels each plus the main header), with two
-estimation experiments of ``--samples`` (20,000; ``--quick`` 3,000) samples, a held-out
-validation experiment and a monitoring segment. ``--closed-loop`` takes the demo under pressure
-control instead: one record of routine closed-loop operation of ``10 --samples`` samples, every
-unit identified by SSARX (``write_demo(closed_loop=True)``). Not yet the default: at 10 houses
-and 3,000 samples the house headers' SSARX models validate at 8-57 % and detection alarms on all
-of them, and at 20,000 samples the calibration of h7_header's residuals fails (a covariance that
-is not positive definite), while 3 and 5 houses are sound. In one process the
+(:mod:`plantwise.workflows.steam_network`, 5 submodels each plus the main header) under
+pressure control: one estimation record of routine closed-loop operation of ``10 --samples``
+samples (``--samples`` 20,000; ``--quick`` 3,000), every unit identified by SSARX
+(``write_demo(closed_loop=True)``), a held-out validation experiment and a monitoring segment.
+``--open-loop`` takes the open-loop demo instead (a step test and a routine experiment of
+``--samples`` samples each, the units' own estimators). In one process the
 workflow runs three times: serially, with a two-worker ``LocalCluster`` (units
 and configurations as Dask tasks), and serially again with the model store of the
 first run (every unit reused). Measured: the seconds of each step, the speed-up of
@@ -27,7 +25,7 @@ rerun took from the store), ``median_fit`` and ``total_serial_s``.
 Usage::
 
     python benchmarks/workflow.py --quick
-    python benchmarks/workflow.py --quick --closed-loop
+    python benchmarks/workflow.py --quick --open-loop
     python benchmarks/workflow.py --output benchmarks/results
 """
 
@@ -67,7 +65,7 @@ def main() -> None:
     parser = ScriptParser(__doc__, __file__, quick="3 houses, 3,000 samples")
     parser.add_argument("--houses", type=int, default=None)
     parser.add_argument("--samples", type=int, default=None)
-    parser.add_argument("--closed-loop", action="store_true", help="the demo under pressure control (one record)")
+    parser.add_argument("--open-loop", action="store_true", help="the open-loop demo (two experiments)")
     args = parser.parse_args()
     houses = args.houses or (3 if args.quick else 10)
     samples = args.samples or (3000 if args.quick else 20000)
@@ -76,7 +74,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        paths = write_demo(root / "data", houses=houses, n_samples=samples, closed_loop=args.closed_loop)
+        paths = write_demo(root / "data", houses=houses, n_samples=samples, closed_loop=not args.open_loop)
         serial = _run(paths, root / "serial")
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
                 Client(cluster) as client:
@@ -94,7 +92,7 @@ def main() -> None:
         "dask_reduce_s": parallel.timings["reduce"],
         "dask_reduce_speedup": serial.timings["reduce"] / parallel.timings["reduce"],
         "same_models": same,
-        "closed_loop": args.closed_loop,
+        "closed_loop": not args.open_loop,
         "rerun_identify_s": rerun.timings["identify"],
         "rerun_reused": rerun.summary()["reused"],
         "median_fit": serial.summary()["median_fit"],
@@ -120,7 +118,7 @@ def main() -> None:
             ax.bar(x + (k - 1) * 0.27, [run.timings[s] for s in steps], 0.27, label=label)
         ax.set_xticks(x, steps)
         ax.set_ylabel("seconds")
-        mode = f"closed loop, {10 * samples} samples" if args.closed_loop else f"{samples} samples per experiment"
+        mode = f"closed loop, {10 * samples} samples" if not args.open_loop else f"{samples} samples per experiment"
         ax.set_title(f"steam network, {summary['submodels']} submodels, {mode}")
         ax.legend()
         save_figure(fig, args.output / "workflow" / ("steps_quick.png" if args.quick else "steps.png"))

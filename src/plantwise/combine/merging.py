@@ -672,7 +672,10 @@ def merge(
                                                      "method": method, "steiglitz_mcbride": taken},
                             sources=tuple(sources))
     merged = _arx(theta, na, nb, nk, cov, first, provenance)
-    floor = merge_floor(models, (na, nb, nk), spectra, weights) if band else None
+    try:
+        floor = merge_floor(models, (na, nb, nk), spectra, weights)
+    except NumericalError:  # the recorded bands alone do not determine the target (exact data did)
+        floor = None
     return MergeResult(merged, consistency, floor, None if floor is None else _floor_gap(merged, floor), taken)
 
 

@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from plantwise.combine import merge_floor
+from plantwise.errors import PlantwiseError
 from plantwise.identify import ESTIMATORS
 from plantwise.models import StateSpace
 from plantwise.models.polynomial import PolynomialModel
@@ -283,18 +285,43 @@ def _connections(run: RunResult, pages: UnitPages) -> dict[str, list[dict[str, A
     return rows
 
 
+def _merge_floor(u: Any) -> Any:
+    """The floor of a merged unit (plantwise.combine.merge_floor), or None."""
+    if u.consistency is None or len(u.individual) < 2 or not isinstance(u.model, PolynomialModel):
+        return None
+    try:
+        return merge_floor(list(u.individual.values()), (u.model.na, list(u.model.nb), list(u.model.nk)))
+    except PlantwiseError:
+        return None
+
+
 def _frequency_charts(page: Report, name: str, u: Any) -> None:
     models = {f"{name} (plant model)": u.model}
     if len(u.individual) > 1:
         models.update({f"@ {e}": m for e, m in u.individual.items()})
+    floor = _merge_floor(u)
+    if floor is not None:
+        models["floor of the merge"] = floor
     w = figures.frequency_grid(list(models.values()), _BODE_POINTS)
-    responses = {label: (m, m.freqresp(w).response) for label, m in models.items()}
+    responses = {label: (m, m.freqresp(w)) for label, m in models.items()}
     for j, inp in enumerate(u.model.input_names):
         for i, out in enumerate(u.model.output_names):
-            series = {label: (w, np.abs(r[:, m.output_names.index(out), m.input_names.index(inp)]))
-                      for label, (m, r) in responses.items() if inp in m.input_names and out in m.output_names}
+            series = {}
+            for label, (m, r) in responses.items():
+                if inp not in m.input_names or out not in m.output_names:
+                    continue
+                io = (slice(None), m.output_names.index(out), m.input_names.index(inp))
+                series[label] = (w, np.abs(r.response[io]))
+                if r.covariance is not None and label != "floor of the merge":
+                    lo, hi = r.magnitude_band(0.95)
+                    series[f"{label}, 95 % upper"] = (w, hi[io])
+                    series[f"{label}, 95 % lower"] = (w, np.maximum(lo[io], 1e-300))
             page.chart(line_chart(series, title=f"{inp} \u2192 {out}", xlabel="\u03c9 [rad/s]", ylabel="|G|",
-                                  xlog=True, ylog=True), caption=f"Magnitude of the frequency response {inp} -> {out}")
+                                  xlog=True, ylog=True),
+                       caption=f"Magnitude of the frequency response {inp} -> {out}"
+                               + (" with 95 % bands; the floor is what the experiments' models can give at best "
+                                  "(the merge at their recorded spectra, infinitely long)" if floor is not None
+                                  else " with 95 % bands where the model has a covariance"))
 
 
 def _residual_section(page: Report, name: str, u: Any) -> None:

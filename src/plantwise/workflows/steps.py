@@ -437,7 +437,8 @@ def merge_estimates(models: Sequence[PolynomialModel]) -> tuple[PolynomialModel,
     model : PolynomialModel
         The merged model.
     consistency : dict
-        ``statistic``, ``dof``, ``p_value``, ``consistent`` of the chi-square test.
+        ``statistic``, ``dof``, ``p_value``, ``consistent`` of the chi-square test, and
+        ``floor_gap`` (:attr:`plantwise.combine.MergeResult.floor_gap`; None without spectra).
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlantwiseWarning)  # the test result is kept and reported
@@ -447,7 +448,8 @@ def merge_estimates(models: Sequence[PolynomialModel]) -> tuple[PolynomialModel,
     model = merged.model.with_parameters(merged.model.parameters, covariance=merged.model.covariance / s2,
                                          noise_variance=s2, provenance=merged.model.provenance)
     c = merged.consistency
-    return model, {"statistic": c.statistic, "dof": c.dof, "p_value": c.p_value, "consistent": c.consistent}
+    return model, {"statistic": c.statistic, "dof": c.dof, "p_value": c.p_value, "consistent": c.consistent,
+                   "floor_gap": merged.floor_gap}
 
 
 def assemble(plant: Plant, units: Mapping[str, UnitResult]) -> Plant:
