@@ -116,3 +116,31 @@ def test_zero_noise_variance_needs_weights_and_bands_that_miss_the_target_are_re
         merge([model, model], structure=(6, [6], [1]))
     with pytest.raises(ModelError, match="weights must be"):
         merge([model, model], weights=[1.0, -1.0])
+
+
+def test_an_output_error_target_recovers_the_system_from_sources_in_its_class():
+    true_oe = OE(b=[[0.8, 0.3]], f=[[1.0, -1.2, 0.5]], nk=1, Ts=TS, noise_variance=1e-4)
+    low, high = (excitation_spectrum(_band_experiment(lo, hi, s, n=2000).u, TS)
+                 for s, (lo, hi) in enumerate([(0.2, 1.0), (1.5, 4.0)]))
+    cov = 1e-6 * np.eye(4)
+    source = true_oe.with_parameters(true_oe.parameters, covariance=cov)
+    result = merge([source, source], structure=([2], [2], [1]), spectra=[low, high], target="oe")
+    assert isinstance(result.model, OE)
+    np.testing.assert_allclose(result.model.parameters, true_oe.parameters, atol=1e-8)
+    assert result.consistency.consistent and result.passes >= 1
+
+
+def test_output_error_merge_covariance_matches_monte_carlo():
+    # an OE(2, 2) estimate and an ARX(2, 2) estimate of one system from experiments in different
+    # bands, merged into OE(2, 2), 100 times: the spread of the merged parameters against the
+    # propagated covariance (variances within 30 %: 100 runs give a 14 % standard error)
+    merged, variances = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlantwiseWarning)
+        for seed in range(100):
+            a = oe(_band_experiment(0.2, 1.5, 2 * seed, n=600, noise=0.1), ([2], [2], [1])).model
+            b = arx(_band_experiment(1.0, 3.5, 2 * seed + 1, n=600, noise=0.1), (2, 2, 1)).model
+            r = merge([a, b], structure=([2], [2], [1]), target="oe")
+            merged.append(r.model.parameters)
+            variances.append(np.diag(r.model.covariance))
+    np.testing.assert_allclose(np.var(np.array(merged), axis=0, ddof=1), np.median(variances, axis=0), rtol=0.3)

@@ -30,7 +30,7 @@ from scipy import linalg, optimize, stats
 
 from plantwise.errors import InsufficientDataError, ModelError, NumericalError, PlantwiseWarning
 from plantwise.linalg.markov import markov_parameters
-from plantwise.models import ARX, FIR, FrequencyResponse, Provenance, StateSpace
+from plantwise.models import ARX, FIR, OE, FrequencyResponse, Provenance, StateSpace
 from plantwise.validation import check_order, check_orders_per_input, check_rng
 
 __all__ = [
@@ -549,6 +549,7 @@ def merge(
     spectra: Sequence[Any] | None = None,
     weights: Sequence[float] | None = None,
     steiglitz_mcbride: int | bool = 0,
+    target: str = "arx",
 ) -> MergeResult:
     """Merge models of one unit by equivalent data and weighted least squares (seed Sec. 2.2).
 
@@ -558,7 +559,8 @@ def merge(
         Sources with the same sample time and inputs: ARX/FIR with covariance (orders and
         delays may differ), or, with band-limited data, OE, BJ, ARMAX and state-space models.
     structure : (na, nb, nk), optional
-        Target ARX/FIR structure; default: the first model's.
+        Target ARX/FIR structure; default: the first model's. With ``target="oe"``:
+        ``(nf, nb, nk)``, per input.
     length : int
         Equivalent-data rows per model (exact and segment constructions).
     level : float
@@ -581,6 +583,11 @@ def merge(
         Re-fit the target up to this many times (True: 10) with the band records filtered by
         1 / A of the last fit (Steiglitz & McBride 1965), which moves the ARX fit toward the
         output-error fit of the sources' responses; the passes taken are in ``passes``.
+    target : {"arx", "oe"}
+        The target's kind. "oe": ``y = sum_j B_j / F_j u_j + e`` fitted to every source's band
+        records (Steiglitz-McBride passes, then Gauss-Newton on the output error, per input),
+        its covariance propagated from the sources'; ``model`` is then an OE (convert it with
+        ``to_statespace()`` for a state-space target) and ``floor`` is None.
 
     Returns
     -------
@@ -604,7 +611,11 @@ def merge(
     if method not in ("auto", "band", "spectral", "spectral-approximate", "segments"):
         raise ModelError(
             f"method must be 'auto', 'band', 'spectral', 'spectral-approximate' or 'segments'; got {method!r}.")
+    if target not in ("arx", "oe"):
+        raise ModelError(f"target must be 'arx' or 'oe'; got {target!r}.")
     models = _common(models, arx_only=method in ("spectral", "spectral-approximate", "segments"))
+    if target == "oe":
+        return _merge_output_error(models, structure, spectra, weights, steiglitz_mcbride, level, strict)
     passes = 10 if steiglitz_mcbride is True else check_order(int(steiglitz_mcbride), "steiglitz_mcbride", 0)
     spectra = [None] * len(models) if spectra is None else list(spectra)
     if len(spectra) != len(models):
@@ -650,24 +661,11 @@ def merge(
     propagated = _propagated(fit, fixed_models, band_models, na)
     if propagated is None:  # band rows of sources without covariance count as data
         cov = linalg.inv(fit.gram)
-        dof = float(sum(mdl.n_params for mdl in models if hasattr(mdl, "n_params")) - d)
+        consistency = _consistency(statistic, None, level, strict,
+                                   float(sum(mdl.n_params for mdl in models if hasattr(mdl, "n_params")) - d))
     else:
-        # The residual is Gaussian with covariance M under the sources' uncertainty: statistic ~ c chi^2(nu)
-        # with c, nu matching its first two moments (Satterthwaite), exactly chi^2(sum d_i - d) for
-        # exact equivalent data.
         cov, M = propagated
-        trace, trace2 = float(np.trace(M)), float(np.sum(M * M))
-        c = trace2 / trace if trace > 0 else 1.0
-        statistic, dof = statistic / c, (trace * trace / trace2 if trace2 > 0 else 0.0)
-    p_value = float(stats.chi2.sf(statistic, dof)) if dof > 0 else 1.0
-    consistency = Consistency(statistic, dof, p_value, level)
-    if not consistency.consistent:
-        message = (f"the models disagree beyond their uncertainty (chi-square {statistic:.3g} on {dof} degrees of "
-                   f"freedom, p = {p_value:.2g}); the merged covariance understates the error: use "
-                   "MergeResult.scaled_model() or check the sources.")
-        if strict:
-            raise ModelError(message)
-        warnings.warn(message, PlantwiseWarning, stacklevel=2)
+        consistency = _consistency(statistic, M, level, strict)
     provenance = Provenance(method="merge", options={"structure": [na, list(nb), list(nk)], "length": length,
                                                      "method": method, "steiglitz_mcbride": taken},
                             sources=tuple(sources))
@@ -677,6 +675,62 @@ def merge(
     except NumericalError:  # the recorded bands alone do not determine the target (exact data did)
         floor = None
     return MergeResult(merged, consistency, floor, None if floor is None else _floor_gap(merged, floor), taken)
+
+
+def _merge_output_error(models: list[Any], structure: Any, spectra: Sequence[Any] | None,
+                        weights: Sequence[float] | None, steiglitz_mcbride: int | bool, level: float,
+                        strict: bool) -> MergeResult:
+    """:func:`merge` into an output-error target (:mod:`plantwise.combine.output_error`)."""
+    from plantwise.combine.band import band_data
+    from plantwise.combine.output_error import fit_output_error
+
+    first = models[0]
+    m = first.n_inputs
+    if structure is None or len(structure) != 3:
+        raise ModelError("an output-error target needs structure=(nf, nb, nk), per input.")
+    nf = list(check_orders_per_input(structure[0], m, "nf", 0))
+    nb = list(check_orders_per_input(structure[1], m, "nb", 1))
+    nk = list(check_orders_per_input(structure[2], m, "nk", 0))
+    spectra = [None] * len(models) if spectra is None else list(spectra)
+    passes = 10 if steiglitz_mcbride in (True, 0, False) else check_order(int(steiglitz_mcbride), "steiglitz_mcbride", 1)
+    band, sources = [], []
+    for model, weight, spectrum in zip(models, _weights(models, weights), spectra):
+        data = band_data(model, spectrum)
+        band.append((weight, data))
+        sources.append({"structure": getattr(model, "structure", type(model).__name__), "weight": weight,
+                        "construction": "band", "spectrum": data.spectrum_source,
+                        "frequencies": int(data.omega.size)})
+    b, f, residual, cov, M, taken = fit_output_error(band, models, nf, nb, nk, passes)
+    consistency = _consistency(float(residual @ residual), M, level, strict)
+    provenance = Provenance(method="merge", options={"structure": [nf, nb, nk], "target": "oe",
+                                                     "steiglitz_mcbride": taken}, sources=tuple(sources))
+    merged = OE(b=b, f=[np.r_[1.0, fj] for fj in f], nk=nk, Ts=first.Ts, noise_variance=1.0, covariance=cov,
+                input_names=first.input_names, output_names=first.output_names, provenance=provenance)
+    return MergeResult(merged, consistency, None, None, taken)
+
+
+def _consistency(statistic: float, M: np.ndarray | None, level: float, strict: bool,
+                 dof: float | None = None) -> Consistency:
+    """The chi-square test of a residual, warned or raised.
+
+    With M, the residual's covariance under the sources' uncertainty, the statistic is referred
+    to c chi^2(nu) with c and nu matching its first two moments (Satterthwaite): exactly
+    chi^2(sum d_i - d) for exact equivalent data. Without, to chi^2(dof).
+    """
+    if M is not None:
+        trace, trace2 = float(np.trace(M)), float(np.sum(M * M))
+        c = trace2 / trace if trace > 0 else 1.0
+        statistic, dof = statistic / c, (trace * trace / trace2 if trace2 > 0 else 0.0)
+    p_value = float(stats.chi2.sf(statistic, dof)) if dof > 0 else 1.0
+    consistency = Consistency(statistic, dof, p_value, level)
+    if not consistency.consistent:
+        message = (f"the models disagree beyond their uncertainty (chi-square {statistic:.3g} on {dof:.3g} degrees "
+                   f"of freedom, p = {p_value:.2g}); the merged covariance understates the error: use "
+                   "MergeResult.scaled_model() or check the sources.")
+        if strict:
+            raise ModelError(message)
+        warnings.warn(message, PlantwiseWarning, stacklevel=3)
+    return consistency
 
 
 def merge_parameters(models: Sequence[ARX]) -> tuple[np.ndarray, np.ndarray]:
