@@ -312,6 +312,16 @@ def document(book: list[BookRow], auto_rows: list[Row], fixed_rows: list[Row], m
         "",
         book_table(book),
         "",
+        "On robot_arm (nearly noise-free) two methods miss the book's row. MOESP and CVA refit B and D "
+        "in predictor form (`input_estimate=\"auto\"`, MATLAB's prediction focus): their one-step errors "
+        "are below the book's, their simulation errors above it; with the robust algorithm's B and D "
+        "(`input_estimate=\"moesp\"` for CVA) CVA reproduces the book's 4.5 / 2.4. The N4SID weighting "
+        "(W1 = W2 = I) keeps the colour of the input in the singular values, which then show no gap at "
+        "the book's order 4 (1, 0.157, 0.044, 0.037, 0.025, 0.012 relative), so its Gamma_i is poor: its A "
+        "is unstable from the state sequences (spectral radius 1.20) and simulates at 32 % from shift "
+        "invariance; MOESP's and SUBID's weighting (W2 = Pi_perp(U_f)) has the gap (1, 0.977, 0.150, "
+        "0.140, 0.0018).",
+        "",
         "## Order by the default criterion",
         "",
         table(auto_rows),

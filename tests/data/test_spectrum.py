@@ -64,3 +64,13 @@ def test_bad_samples_and_malformed_spectra_are_refused():
         excitation_spectrum(np.array([[1.0], [np.nan], [2.0]]))
     with pytest.raises(DataError, match="not an excitation spectrum"):
         ExcitationSpectrum.from_dict({"Ts": 1.0})
+
+
+def test_the_model_store_keeps_the_recorded_spectrum(tmp_path):
+    from plantwise.store import ModelStore
+
+    rng = np.random.default_rng(4)
+    model = arx(IOData(rng.standard_normal(300), rng.standard_normal(300)), (1, 1, 1)).model
+    store = ModelStore(tmp_path / "models.db")
+    store.put("unit", model)
+    assert store.get("unit").provenance.excitation == model.provenance.excitation
