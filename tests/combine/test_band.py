@@ -144,3 +144,16 @@ def test_output_error_merge_covariance_matches_monte_carlo():
             merged.append(r.model.parameters)
             variances.append(np.diag(r.model.covariance))
     np.testing.assert_allclose(np.var(np.array(merged), axis=0, ddof=1), np.median(variances, axis=0), rtol=0.3)
+
+
+def test_bad_lengths_passes_and_singular_covariances_get_clear_errors():
+    model = arx(_band_experiment(0.3, 1.0, 9), (2, 2, 1)).model
+    with pytest.raises(ModelError, match="length must be an integer"):
+        merge([model, model], length=None)
+    with pytest.raises(ModelError, match="steiglitz_mcbride must be >= 0"):
+        merge([model, model], steiglitz_mcbride=-1)
+    singular = model.with_parameters(model.parameters, covariance=np.zeros((4, 4)))
+    from plantwise.combine import merge_parameters
+
+    with pytest.raises(NumericalError, match="singular"):
+        merge_parameters([singular, model])

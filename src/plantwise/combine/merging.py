@@ -616,7 +616,8 @@ def merge(
     models = _common(models, arx_only=method in ("spectral", "spectral-approximate", "segments"))
     if target == "oe":
         return _merge_output_error(models, structure, spectra, weights, steiglitz_mcbride, level, strict)
-    passes = 10 if steiglitz_mcbride is True else check_order(int(steiglitz_mcbride), "steiglitz_mcbride", 0)
+    passes = _passes(steiglitz_mcbride, 0)
+    length = check_order(length, "length", 1)
     spectra = [None] * len(models) if spectra is None else list(spectra)
     if len(spectra) != len(models):
         raise ModelError(f"spectra must have one entry per source ({len(models)}); got {len(spectra)}.")
@@ -692,7 +693,7 @@ def _merge_output_error(models: list[Any], structure: Any, spectra: Sequence[Any
     nb = list(check_orders_per_input(structure[1], m, "nb", 1))
     nk = list(check_orders_per_input(structure[2], m, "nk", 0))
     spectra = [None] * len(models) if spectra is None else list(spectra)
-    passes = 10 if steiglitz_mcbride in (True, 0, False) else check_order(int(steiglitz_mcbride), "steiglitz_mcbride", 1)
+    passes = _passes(steiglitz_mcbride, 10)
     band, sources = [], []
     for model, weight, spectrum in zip(models, _weights(models, weights), spectra):
         data = band_data(model, spectrum)
@@ -707,6 +708,16 @@ def _merge_output_error(models: list[Any], structure: Any, spectra: Sequence[Any
     merged = OE(b=b, f=[np.r_[1.0, fj] for fj in f], nk=nk, Ts=first.Ts, noise_variance=1.0, covariance=cov,
                 input_names=first.input_names, output_names=first.output_names, provenance=provenance)
     return MergeResult(merged, consistency, None, None, taken)
+
+
+def _passes(value: int | bool, off: int) -> int:
+    """Steiglitz-McBride passes: True is 10, False ``off``, else a non-negative integer (0 is ``off``)."""
+    if value is True:
+        return 10
+    if value is False:
+        return off
+    passes = check_order(value, "steiglitz_mcbride", 0)
+    return passes or off
 
 
 def _consistency(statistic: float, M: np.ndarray | None, level: float, strict: bool,
@@ -752,9 +763,15 @@ def merge_parameters(models: Sequence[ARX]) -> tuple[np.ndarray, np.ndarray]:
     ref = models[0]
     if any((mdl.na, mdl.nb, mdl.nk) != (ref.na, ref.nb, ref.nk) for mdl in models):
         raise ModelError("parameter-domain merging needs identical structures; use merge() for different ones.")
-    info = [linalg.inv(mdl.covariance) for mdl in models]
-    total = np.sum(info, axis=0)
-    cov = linalg.inv(total)
+    try:
+        info = [linalg.inv(mdl.covariance) for mdl in models]
+        total = np.sum(info, axis=0)
+        cov = linalg.inv(total)
+    except linalg.LinAlgError:
+        raise NumericalError(
+            "a model's covariance is singular: the weighted mean needs every Sigma_i^-1 (a parameter with zero "
+            "variance cannot be weighted); use merge(), or give the model a positive definite covariance."
+        ) from None
     theta = cov @ np.sum([I @ mdl.parameters for I, mdl in zip(info, models)], axis=0)
     return theta, (cov + cov.T) / 2
 
