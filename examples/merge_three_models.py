@@ -30,7 +30,7 @@ of the median fraction of frequencies where the 95 % band of the chi-square-scal
 covers the true magnitude), ``band_width_ratio_median`` (the highest, over the cases, of the median
 RMS band half-width over the RMS actual magnitude error); ``same_structure_max_diff`` (merge against
 the weighted mean of parameters, one structure); ``table`` (every case, with the Steiglitz-McBride
-and frequency-domain merges and the floor).
+and frequency-domain merges, the floor, and the bands without the chi-square scaling).
 
 Usage: ``python examples/merge_three_models.py [--quick] [--runs N] [--length L] [--output DIR]``.
 """
@@ -122,11 +122,13 @@ def one_run(seed: int, bands: list, noise: str, omega: np.ndarray, length: int =
     g0 = true.freqresp(omega).response[:, 0, 0]
     fd_err = relative_error(merge_frequency(models, omega).response[:, 0, 0], g0)
     coverage, width = _band_figures(result.scaled_model(), g0, omega)
+    raw_coverage, raw_width = _band_figures(result.model, g0, omega)
     return {
         "merged": fr_error(result.model, true, omega), "sm": fr_error(refitted.model, true, omega),
         "sm_passes": refitted.passes, "floor": fr_error(result.floor, true, omega),
         "sources": [fr_error(m, true, omega) for m in models], "pooled": fr_error(pooled, true, omega),
         "fd": fd_err, "coverage": coverage, "width": width, "scale": result.consistency.scale,
+        "raw_coverage": raw_coverage, "raw_width": raw_width,
     }
 
 
@@ -186,6 +188,8 @@ def summarize(runs: list[dict]) -> dict:
         "band_coverage_median": float(np.median([r["coverage"] for r in runs])),
         "band_width_ratio_median": float(np.median([r["width"] for r in runs])),
         "scale_median": float(np.median([r["scale"] for r in runs])),
+        "unscaled_coverage_median": float(np.median([r["raw_coverage"] for r in runs])),
+        "unscaled_width_ratio_median": float(np.median([r["raw_width"] for r in runs])),
         "median_merged_error": float(np.median(merged)),
         "median_pooled_error": float(np.median(pooled)),
     }
