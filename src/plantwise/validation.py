@@ -132,7 +132,13 @@ def check_order(value: Any, name: str, minimum: int = 0) -> int:
 
 def check_orders_per_input(value: Any, n_inputs: int, name: str, minimum: int = 0) -> tuple[int, ...]:
     """Return one order or delay per input from a scalar (broadcast) or a sequence."""
-    values = [value] * n_inputs if np.isscalar(value) else list(value)
+    if np.isscalar(value):
+        values = [value] * n_inputs
+    else:
+        try:
+            values = list(value)
+        except TypeError:
+            raise ModelError(f"{name} must be an integer or one integer per input; got {value!r}.") from None
     if len(values) != n_inputs:
         raise StructureError(f"{name} needs one value per input ({n_inputs} inputs); got {len(values)}.")
     return tuple(check_order(v, f"{name}[{j}]", minimum) for j, v in enumerate(values))

@@ -231,6 +231,10 @@ def _arx_miso(
     phi = np.vstack([b[0] for b in blocks])
     target = np.concatenate([b[1] for b in blocks])
     n_rows, d = phi.shape
+    if d == 0:
+        advice = "give some nb >= 1 (a FIR model needs an input)" if method == "fir" else (
+            "a time series (no inputs) needs na >= 1" if not nb else "give na >= 1 or some nb >= 1")
+        raise StructureError(f"the {method.upper()} structure has no parameters (na={na}, nb={list(nb)}): {advice}.")
     if n_rows <= d:
         raise InsufficientDataError(
             f"{n_rows} equations for {d} parameters (na={na}, nb={list(nb)}, nk={list(nk)}); "

@@ -51,6 +51,7 @@ from plantwise.identify.priors import (
     TimeConstant,
 )
 from plantwise.identify.registry import register_estimator
+from plantwise.identify.subspace import check_finite_gram
 from plantwise.linalg import Execution, as_execution, hankel_gram
 from plantwise.linalg.markov import markov_parameters
 from plantwise.models import StateSpace
@@ -535,6 +536,7 @@ def p4sid(
     if isinstance(data, tuple):
         data = as_iodata(data)
     gram = hankel_gram(as_chunk_source(data), future, execution=execution)
+    check_finite_gram(gram.gram, data)
     m, l = gram.n_inputs, gram.n_outputs
     r = (future - 1) // 2
     limit = min(l * r, m * (future - 1 - r))

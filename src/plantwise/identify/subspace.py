@@ -228,11 +228,14 @@ def _coefficients(data: Any, horizon: int, method: str, execution: Execution) ->
 
     source = as_chunk_source(data)
     m, l = source.n_inputs, source.n_outputs
+    if m == 0:
+        raise DataError("subspace identification here needs inputs; the data are a time series.")
     names = (source.input_names, source.output_names)
     if method == "gram":
         res = hankel_gram(source, horizon, execution=execution)
         j = res.n_columns
         _check_columns(j, horizon, m + l)
+        check_finite_gram(res.gram, data)
         try:
             return linalg.cholesky(res.gram / j, lower=True), j, m, l, *names
         except linalg.LinAlgError:
@@ -244,7 +247,27 @@ def _coefficients(data: Any, horizon: int, method: str, execution: Execution) ->
             )
     R, j = hankel_r_factor(source, horizon, execution=execution)
     _check_columns(j, horizon, m + l)
+    check_finite_gram(R, data)
     return R.T / np.sqrt(j), j, m, l, *names
+
+
+def check_finite_gram(factor: np.ndarray, data: Any) -> None:
+    """NumericalError when the Gram or R factor overflowed, naming the channel and sample if the data are in memory."""
+    if np.all(np.isfinite(factor)):
+        return
+    where = ""
+    if isinstance(data, IOData):
+        peaks = []
+        for k, exp in enumerate(data.experiments):
+            for kind, values, names in (("output", exp.y, exp.output_names), ("input", exp.u, exp.input_names)):
+                if values.size:
+                    t, c = np.unravel_index(int(np.argmax(np.abs(values))), values.shape)
+                    peaks.append((abs(float(values[t, c])), f"{kind} {names[c]!r} at sample {t} of experiment {k}"))
+        where = f" The largest sample is {max(peaks)[0]:.3g}, {max(peaks)[1]}." if peaks else ""
+    raise NumericalError(
+        "the products of the data overflow double precision (the Hankel Gram holds inf or NaN): a sample of "
+        f"magnitude above about 1e150, such as an outlier.{where} Remove or clip it, or scale the signal."
+    )
 
 
 def _check_lengths(lengths: list[int], horizon: int, q: int) -> None:
@@ -553,6 +576,11 @@ def _order(order: int | None, criterion: str | None, s: np.ndarray, canonical: n
     if order is not None:
         return order
     max_order = min(l * i - 1, s.size - 1)
+    if max_order < 1:
+        raise ModelError(
+            f"the order cannot be chosen with horizon {i} and {l} output(s): l * horizon - 1 = {l * i - 1} leaves no "
+            "order to choose from; use a horizon of at least 2, or give the order."
+        )
     criterion = criterion or ("svc" if canonical is not None else "gap")
     if criterion == "svc" and canonical[min(max_order, canonical.size - 1)] > 0.99:
         # No canonical correlation falls off within the admissible orders (horizon short for the

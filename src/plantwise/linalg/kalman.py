@@ -91,7 +91,13 @@ def kalman_gain(
         ) from None
     sigma = C @ P @ C.T + R
     sigma = (sigma + sigma.T) / 2
-    K = np.linalg.solve(sigma, (A @ P @ C.T + S).T).T
+    try:
+        K = np.linalg.solve(sigma, (A @ P @ C.T + S).T).T
+    except np.linalg.LinAlgError:
+        raise NumericalError(
+            "the innovation covariance C P C^T + R is singular: the outputs are linearly dependent (the same "
+            "sensor twice, or one output a multiple of another); drop the redundant outputs."
+        ) from None
     return K, sigma
 
 

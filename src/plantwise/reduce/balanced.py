@@ -53,6 +53,13 @@ _STABLE_ONLY = (
 )
 
 
+def _statespace(model: object, what: str) -> StateSpace:
+    if not isinstance(model, StateSpace):
+        raise ModelError(f"{what} needs a plantwise StateSpace; got {type(model).__name__} "
+                         "(convert a polynomial model with to_statespace()).")
+    return model
+
+
 def require_stable_model(model: StateSpace, what: str = "balanced reduction") -> None:
     """Raise StabilityError naming the offending pole unless ``model`` is strictly stable.
 
@@ -73,6 +80,7 @@ def require_stable_model(model: StateSpace, what: str = "balanced reduction") ->
         By :func:`plantwise.linalg.stability.require_stable`, with the advice to pass
         ``stable_only=True``.
     """
+    model = _statespace(model, what)
     require_stable(model.A, discrete=model.is_discrete, what=what, remedy=_STABLE_ONLY)
 
 
@@ -96,6 +104,7 @@ def gramians(model: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     StabilityError
         If the model is not strictly stable.
     """
+    model = _statespace(model, "computing the Gramians")
     return lyapunov.gramians(model.A, model.B, model.C, discrete=model.is_discrete)
 
 
@@ -308,10 +317,14 @@ def balanced_truncation(
     >>> round(balanced_truncation(g, 1).error_bound, 6)
     0.064657
     """
+    model = _statespace(model, "balanced truncation")
     if method not in ("truncate", "spa"):
         raise ModelError(f"method must be 'truncate' or 'spa'; got {method!r}.")
     if (order is None) == (tol is None):
         raise ModelError("give exactly one of order and tol.")
+    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating))
+                            or not np.isfinite(tol) or tol < 0):
+        raise ModelError(f"tol must be a finite number >= 0 (a bound on the H-infinity error); got {tol!r}.")
     rest = None
     work = model
     if stable_only:
