@@ -24,7 +24,8 @@ from plantwise.errors import (
     StabilityError,
     StructureError,
 )
-from plantwise.identify import arx
+from plantwise.identify import arx, fir, moesp
+from plantwise.reduce import balanced_truncation, gramians
 from plantwise.models import ARX, StateSpace, feedback
 
 RNG = np.random.default_rng(0)
@@ -94,6 +95,19 @@ CASES = {
     "parquet_garbage": (
         lambda tmp: IOData.from_parquet(_csv(tmp, "not parquet")), FileFormatError, "Parquet",
     ),
+    # issue 23: hostile calls that raised something other than a plantwise error
+    "fir_without_coefficients": (lambda tmp: fir((Y, U[:, :1]), ([0], [1])), StructureError, "needs an input"),
+    "arx_without_parameters": (lambda tmp: arx((Y, U[:, :1]), (0, [0], [1])), StructureError, "no parameters"),
+    "arx_orders_none": (lambda tmp: arx((Y, U[:, :1]), (2, None, 1)), ModelError, "one integer per input"),
+    "subspace_time_series": (lambda tmp: moesp(IOData(RNG.standard_normal((600, 1))), 2, horizon=6), DataError,
+                             "time series"),
+    "subspace_order_with_horizon_1": (lambda tmp: moesp((Y, U), None, horizon=1), ModelError,
+                                      "horizon of at least 2"),
+    "subspace_overflow": (lambda tmp: moesp((np.r_[Y[:50], 1e300, Y[51:]], U), 2, horizon=6), NumericalError,
+                          "largest sample is 1e\\+300, output 'y0' at sample 50"),
+    "reduce_not_a_model": (lambda tmp: balanced_truncation(None, 1), ModelError, "needs a plantwise StateSpace"),
+    "gramians_not_a_model": (lambda tmp: gramians("x"), ModelError, "needs a plantwise StateSpace"),
+    "reduce_negative_tol": (lambda tmp: balanced_truncation(STABLE, tol=-1.0), ModelError, "tol must be"),
 }
 
 

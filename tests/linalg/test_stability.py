@@ -88,3 +88,12 @@ def test_statespace_reduction_and_norms_share_the_test():
     assert hinf_norm(integrator) == float("inf")
     nearly = StateSpace([[1.0 - 1e-15]], [[1.0]], [[1.0]], Ts=1.0)
     assert not nearly.is_stable() and hinf_norm(nearly) == float("inf")
+
+
+@pytest.mark.parametrize("A", [[[1e140]], [[5e149, 0.1], [0.0, 0.2]], [[0.5, 1e200], [0.0, 0.3]]])
+def test_eigenvalues_of_extreme_triangular_matrices_are_their_diagonal(A):
+    # scipy.linalg.eigvals (1.17.1) gives 1.49e138 for [[1e140]]; the diagonal is the oracle
+    from plantwise.linalg.stability import eigenvalues
+
+    np.testing.assert_allclose(np.sort(eigenvalues(A).real), np.sort(np.diag(np.asarray(A))), rtol=1e-12)
+    assert is_stable(A, discrete=True) is bool(np.max(np.abs(np.diag(np.asarray(A)))) < 1)

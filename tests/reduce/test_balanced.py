@@ -140,3 +140,27 @@ def test_balanced_truncation_matches_pymor_where_it_is_installed():
             G_ref = np.stack([rom.transfer_function.eval_tf(1j * x) for x in w])
             np.testing.assert_allclose(balanced_truncation(g, r).model.freqresp(w).response, G_ref, rtol=1e-6,
                                        atol=1e-8 * np.max(np.abs(G_ref)))
+
+
+def test_a_model_with_entries_spanning_160_orders_is_reduced_in_balanced_state_coordinates():
+    # x = D x', D = diag(1e80, 1e-80), turns A = [[0.5, 1e160], [0, 0.3]] into [[0.5, 1], [0, 0.3]]:
+    # the Gramians of the original overflow, those of the scaled realization do not, and the Hankel
+    # singular values are the same in both.
+    from plantwise.errors import NumericalError
+
+    original = StateSpace([[0.5, 1e160], [0.0, 0.3]], [[1.0], [1.0]], [[1.0, 0.0]], [[0.0]], Ts=1.0)
+    scaled = StateSpace([[0.5, 1.0], [0.0, 0.3]], [[1e-80], [1e80]], [[1e80, 0.0]], [[0.0]], Ts=1.0)
+    P, Q = gramians(scaled)
+
+    def factor(M):  # M = F F^T by eigh (P Q itself, about 1e320, would overflow)
+        w, V = linalg.eigh(M)
+        return V * np.sqrt(np.maximum(w, 0.0))
+
+    expected = linalg.svd(factor(Q).T @ factor(P), compute_uv=False)
+    np.testing.assert_allclose(hankel_singular_values(original), expected, rtol=1e-8)
+    with pytest.raises(NumericalError, match="exceed double precision"):
+        gramians(original)
+    reduced = balanced_truncation(original, 1).model
+    omega = np.array([0.1, 1.0])
+    np.testing.assert_allclose(reduced.freqresp(omega).response, balanced_truncation(scaled, 1).model.freqresp(
+        omega).response, rtol=1e-8)

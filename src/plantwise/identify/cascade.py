@@ -45,6 +45,7 @@ from plantwise.identify.estimate import make_estimate
 from plantwise.identify.registry import register_estimator
 from plantwise.identify.subspace import moesp
 from plantwise.linalg.regression import fixed_pair_regression
+from plantwise.linalg.stability import eigenvalues
 from plantwise.models import Provenance, StateSpace
 from plantwise.models.estimate import Estimate, NoiseDescription
 from plantwise.validation import check_order
@@ -424,7 +425,7 @@ def _eigen_split(A3: np.ndarray, A1: np.ndarray) -> np.ndarray:
     """Boolean mask over eig(A3): True for the n1 eigenvalues assigned to G1 (nearest eig(A1))."""
     from scipy.optimize import linear_sum_assignment
 
-    e3, e1 = linalg.eigvals(A3), linalg.eigvals(A1)
+    e3, e1 = eigenvalues(A3), eigenvalues(A1)
     rows, _ = linear_sum_assignment(np.abs(e3[:, None] - e1[None, :]))
     mask = np.zeros(e3.size, dtype=bool)
     mask[rows] = True
@@ -445,7 +446,7 @@ def _schur_kernel(A3: np.ndarray, C3: np.ndarray, A1: np.ndarray, n1: int
     n3 = A3.shape[0]
     n2 = n3 - n1
     mask = _eigen_split(A3, A1)
-    e3 = linalg.eigvals(A3)
+    e3 = eigenvalues(A3)
     g1_eigs, g2_eigs = e3[mask], e3[~mask]
 
     def to_top(re: float, im: float) -> bool:
@@ -937,7 +938,7 @@ def refine_cascade(estimate: CascadeEstimate, data: Any, *, noise_variances: Any
 
     def residual(p: np.ndarray) -> np.ndarray:
         h1, h2 = unpack(p)
-        if max(np.max(np.abs(linalg.eigvals(np.asarray(h.A)))) for h in (h1, h2)) >= 1.0:
+        if max(np.max(np.abs(eigenvalues(h.A))) for h in (h1, h2)) >= 1.0:
             return np.full(2 * data.n_samples, 1e3 * np.sqrt(np.sum(data.y**2) / data.n_samples))
         return ((data.y - cascade_realization(h1, h2).simulate(data.u)) * w).reshape(-1)
 

@@ -54,6 +54,7 @@ from plantwise.identify.registry import register_estimator
 from plantwise.identify.subspace import check_finite_gram
 from plantwise.linalg import Execution, as_execution, hankel_gram
 from plantwise.linalg.markov import markov_parameters
+from plantwise.linalg.stability import eigenvalues
 from plantwise.models import StateSpace
 from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.validation import check_order
@@ -385,7 +386,7 @@ def _realize(post: MarkovPosterior, n: int, prior: Sequence[Prior]) -> tuple[np.
     """
     f, l, m = post.mean.shape
     A0, _, C0 = _ho_kalman(post.mean, n)
-    rho = np.max(np.abs(linalg.eigvals(A0)))
+    rho = np.max(np.abs(eigenvalues(A0)))
     if rho >= 1:  # start from a stable model: shrink the spectrum
         A0 = A0 * (0.98 / rho)
     whiteners = [_whitener(c) for c in post.covariance]
@@ -411,7 +412,7 @@ def _realize(post: MarkovPosterior, n: int, prior: Sequence[Prior]) -> tuple[np.
         B, D = _input_matrices(A, C, post, whiteners)
         h = markov_parameters(A, B, C, D, f)
         res = [W @ (h[:, o, :].ravel() - post.mean[:, o, :].ravel()) for o, W in enumerate(whiteners)]
-        top = float(np.max(np.abs(linalg.eigvals(A))))
+        top = float(np.max(np.abs(eigenvalues(A))))
         penalty = _HARD_WEIGHT * (max(0.0, top - hi) + max(0.0, lo - top)) * max(1.0, np.linalg.norm(target))
         return np.concatenate(res + [[penalty]])
 

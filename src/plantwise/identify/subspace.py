@@ -65,6 +65,7 @@ from plantwise.identify.registry import register_estimator
 from plantwise.linalg import Execution, as_execution
 from plantwise.linalg.kalman import kalman_gain, predict_one_step
 from plantwise.linalg.regression import fixed_pair_regression
+from plantwise.linalg.stability import eigenvalues
 from plantwise.models import StateSpace
 from plantwise.models.estimate import Estimate, NoiseDescription, ParameterCovariance
 from plantwise.validation import check_order
@@ -635,7 +636,7 @@ def _estimate(data: Any, rows: _Rows, matrices: tuple[np.ndarray, ...], K: np.nd
             except StabilityError:
                 if input_estimate == "regression":
                     raise
-    radius = float(np.max(np.abs(linalg.eigvals(A)))) if n else 0.0
+    radius = float(np.max(np.abs(eigenvalues(A)))) if n else 0.0
     if not options["stable"] and radius >= 1.0:
         warnings.warn(
             f"the estimated A is unstable (spectral radius {radius:.4g}); "
@@ -771,7 +772,7 @@ def input_regression(
     """
     A, C = np.asarray(A, dtype=float), np.asarray(C, dtype=float)
     A_bar = A if K is None else A - np.asarray(K) @ C
-    if np.max(np.abs(linalg.eigvals(A_bar)), initial=0.0) >= 1.0:
+    if np.max(np.abs(eigenvalues(A_bar)), initial=0.0) >= 1.0:
         what = "A" if K is None else "A - K C"
         raise StabilityError(
             f"{what} is unstable, so the regression on its simulated responses is ill-posed; "

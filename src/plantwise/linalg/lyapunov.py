@@ -512,14 +512,17 @@ def _unstable_message(where: str) -> str:
 def _solve_dense(A: np.ndarray, B: np.ndarray, discrete: bool) -> np.ndarray:
     """P of the Lyapunov equation for an A already known to be strictly stable."""
     # One n x n right-hand side, not two: for thousands of states the memory counts.
-    if discrete:
-        P = la.solve_discrete_lyapunov(A, B @ B.T)
-    else:
-        P = la.solve_continuous_lyapunov(A, (-B) @ B.T)
+    with np.errstate(over="ignore", invalid="ignore"):
+        BBt = B @ B.T
+        try:
+            P = la.solve_discrete_lyapunov(A, BBt) if discrete else la.solve_continuous_lyapunov(A, -BBt)
+        except ValueError:  # SciPy refuses the inf or NaN that an overflow left in an intermediate
+            P = np.full_like(BBt, np.nan)
     if not np.all(np.isfinite(P)):
         raise NumericalError(
-            "the dense Lyapunov solve returned NaN or inf; A is too close to instability "
-            "or badly scaled (balance the state coordinates)."
+            "the dense Lyapunov solve returned NaN or inf: A is too close to instability, or the Gramian's "
+            "entries exceed double precision (entries of A, B, C spanning some 150 orders of magnitude; "
+            "balance the state coordinates, as plantwise.reduce.balanced_truncation does)."
         )
     return (P + P.T) / 2
 

@@ -24,7 +24,6 @@ import numbers
 from typing import Any
 
 import numpy as np
-import scipy.linalg as la
 import scipy.sparse as sp
 
 from plantwise.errors import ModelError, StabilityError
@@ -77,6 +76,17 @@ def stable_poles(poles: Any, scale: float, *, discrete: bool, margin: float = 0.
     return p.real < -margin - STABILITY_TOL * scale
 
 
+def eigenvalues(A: Any) -> np.ndarray:
+    """Eigenvalues of a dense square matrix (complex), by ``numpy.linalg.eigvals``.
+
+    Not ``scipy.linalg.eigvals``: SciPy 1.17.1 returns wrong eigenvalues once entries exceed
+    about 1e138 (``[[1e140]]`` gives 1.49e138; a stable triangular matrix with a 1e200
+    off-diagonal entry gets eigenvalues near 1e-62 instead of its diagonal), while NumPy's
+    LAPACK driver balances and scales the matrix first.
+    """
+    return np.linalg.eigvals(np.asarray(A, dtype=float)).astype(complex)
+
+
 def _poles_and_scale(A: Any) -> tuple[np.ndarray, float]:
     A = _dense(A)
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
@@ -85,7 +95,16 @@ def _poles_and_scale(A: Any) -> tuple[np.ndarray, float]:
         return np.zeros(0, dtype=complex), 0.0
     if not np.all(np.isfinite(A)):
         raise ModelError("A has NaN or inf entries; its stability is undefined.")
-    return la.eigvals(A), float(np.linalg.norm(A, 1))
+    # The scale of the rounding: the norm of the balanced matrix that the QR iteration sees
+    # (LAPACK's gebal: eigenvalues isolated by permutation are its diagonal entries, the rest a
+    # scaled block), not that of A: a 1e200 entry above the diagonal of a triangular matrix
+    # leaves its eigenvalues exact. The largest diagonal entry counts too: a pole next to a much
+    # faster one is within rounding of the boundary.
+    from scipy.linalg import lapack
+
+    balanced, lo, hi, _, _ = lapack.dgebal(A, permute=1, scale=1)
+    block = float(np.linalg.norm(balanced[lo:hi + 1, lo:hi + 1], 1)) if hi >= lo else 0.0
+    return eigenvalues(A), max(block, float(np.max(np.abs(np.diag(balanced)))))
 
 
 def is_stable(A: Any, *, discrete: bool, margin: float = 0.0) -> bool:

@@ -32,10 +32,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from plantwise._optional import import_optional
-from plantwise.linalg import stability as _stability
-from plantwise.linalg.markov import markov_parameters
-from plantwise.models.lti import FrequencyResponse, TimeResponse, as_frequencies, check_n_samples, decay_samples
-from plantwise.models.provenance import Provenance
 from plantwise.errors import (
     AlgebraicLoopError,
     DataError,
@@ -43,6 +39,11 @@ from plantwise.errors import (
     NumericalError,
     StabilityError,
 )
+from plantwise.linalg import stability as _stability
+from plantwise.linalg.markov import markov_parameters
+from plantwise.linalg.stability import eigenvalues
+from plantwise.models.lti import FrequencyResponse, TimeResponse, as_frequencies, check_n_samples, decay_samples
+from plantwise.models.provenance import Provenance
 from plantwise.validation import as_matrix, as_signal, check_names, check_sample_time
 
 __all__ = ["StateSpace", "series", "parallel", "feedback"]
@@ -760,7 +761,7 @@ class StateSpace:
         """
         if self.n_states == 0:
             return np.zeros(0, dtype=complex)
-        return la.eigvals(_dense(self._A)).astype(complex)
+        return eigenvalues(_dense(self._A))
 
     def zeros(self, tol: float | None = None) -> np.ndarray:
         """Invariant zeros: finite values where the system matrix loses rank.
@@ -828,7 +829,7 @@ class StateSpace:
         if n == 0:
             return np.zeros(0, dtype=complex)
         if D.shape[0] == 0:
-            return la.eigvals(A).astype(complex)
+            return eigenvalues(A)
         # Orthogonal W with [C D] W = [0, D_f]: null space of [C D] first.
         _, _, Vh = la.svd(np.hstack([C, D]))
         r = D.shape[0]

@@ -16,6 +16,7 @@ import scipy.sparse.linalg as spla
 from scipy.sparse import csgraph
 
 from plantwise.errors import PlantwiseError
+from plantwise.linalg.stability import eigenvalues
 from plantwise.models import StateSpace
 from plantwise.plant.description import read_plant
 from plantwise.plant.expressions import format_terms
@@ -68,7 +69,7 @@ def stability_text(model: StateSpace) -> str:
     values, how = [], ""
     for block in _diagonal_blocks(model.A):
         if block.shape[0] <= _DENSE_POLES_MAX:
-            poles = la.eigvals(block.toarray() if sp.issparse(block) else block)
+            poles = eigenvalues(block.toarray() if sp.issparse(block) else block)
             values.append(np.max(np.abs(poles)) if model.is_discrete else np.max(poles.real))
         elif model.is_discrete:
             radius = _arpack_radius(block)

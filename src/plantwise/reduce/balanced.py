@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg
+from scipy.linalg import lapack
 
 from plantwise.errors import ModelError
 from plantwise.linalg import lyapunov
@@ -129,6 +130,25 @@ def balance_factors(Lc: np.ndarray, Lo: np.ndarray) -> tuple[np.ndarray, np.ndar
     return s, Lc @ Vt.T * scale, Lo @ U * scale
 
 
+def _state_scaled(model: StateSpace) -> tuple[StateSpace, np.ndarray]:
+    """The model in state coordinates x = D x' balanced by LAPACK's gebal (A' = D^-1 A D), and d = diag(D).
+
+    Hankel singular values and the reduced model do not depend on the coordinates; the Gramians
+    of a model whose entries span 200 orders of magnitude overflow in the original ones.
+    """
+    A = _dense(model.A)
+    if A.shape[0] == 0:
+        return model, np.ones(0)
+    _, _, _, d, _ = lapack.dgebal(A, permute=0, scale=1)
+    d = np.asarray(d, dtype=float)
+    if np.all(d == 1.0):
+        return model, d
+    scaled = StateSpace(A * d[None, :] / d[:, None], _dense(model.B) / d[:, None], _dense(model.C) * d[None, :],
+                        _dense(model.D), Ts=model.Ts, input_names=model.input_names, output_names=model.output_names,
+                        name=model.name)
+    return scaled, d
+
+
 def hankel_singular_values(model: StateSpace) -> np.ndarray:
     """Hankel singular values sigma_i = sqrt(eig(P Q)) of a strictly stable model.
 
@@ -147,7 +167,8 @@ def hankel_singular_values(model: StateSpace) -> np.ndarray:
     StabilityError
         If the model is not strictly stable.
     """
-    return balancing_projections(*gramians(model))[0]
+    model = _statespace(model, "computing the Hankel singular values")
+    return balancing_projections(*gramians(_state_scaled(model)[0]))[0]
 
 
 def project(model: StateSpace, T: np.ndarray, W: np.ndarray, name: str | None = None) -> StateSpace:
@@ -331,6 +352,7 @@ def balanced_truncation(
         work, rest = stable_part(model)
     n_rest = 0 if rest is None else rest.n_states
     require_stable_model(work)
+    work, d = _state_scaled(work)
     hsv, T, W = balancing_projections(*gramians(work))
     if order is not None:
         order = check_order(order, "order", 0)
@@ -349,4 +371,5 @@ def balanced_truncation(
         reduced = reduced.parallel(rest) if reduced.n_states else rest
         reduced = StateSpace(*(_dense(M) for M in (reduced.A, reduced.B, reduced.C, reduced.D)), Ts=model.Ts,
                              input_names=model.input_names, output_names=model.output_names, name=model.name)
-    return ReductionResult(reduced, hsv, error_bound(hsv, r), T[:, :r], W[:, :r])
+    # the bases in the original state coordinates: x = D x', so T = D T' and W = D^-1 W'
+    return ReductionResult(reduced, hsv, error_bound(hsv, r), d[:, None] * T[:, :r], W[:, :r] / d[:, None])
