@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from plantwise.combine import equivalent_data
 from plantwise.data import IOData
 from plantwise.errors import (
     AlgebraicLoopError,
@@ -35,6 +36,7 @@ U_NAN = U.copy()
 U_NAN[17, 1] = np.nan
 STABLE = StateSpace([[0.5, 0.1], [0.0, 0.3]], [[1.0, 0.0], [0.0, 1.0]], [[1.0, 1.0]], Ts=1.0)
 MODEL = ARX(a=[1.0, -0.5], b=[[1.0], [0.5]], nk=1)
+_MERGEABLE = MODEL.with_parameters(MODEL.parameters, covariance=np.eye(3))
 
 
 def _csv(tmp: Path, text: str) -> Path:
@@ -108,6 +110,10 @@ CASES = {
     "reduce_not_a_model": (lambda tmp: balanced_truncation(None, 1), ModelError, "needs a plantwise StateSpace"),
     "gramians_not_a_model": (lambda tmp: gramians("x"), ModelError, "needs a plantwise StateSpace"),
     "reduce_negative_tol": (lambda tmp: balanced_truncation(STABLE, tol=-1.0), ModelError, "tol must be"),
+    "simulate_x0_text": (lambda tmp: STABLE.simulate(U, x0=["x", "y"]), DataError, "x0 must be 2 numbers"),
+    "step_too_long": (lambda tmp: STABLE.step(2**62), ModelError, "GiB of memory"),
+    "arx_impulse_too_long": (lambda tmp: MODEL.impulse(2**62), ModelError, "GiB of memory"),
+    "equivalent_data_span_too_long": (lambda tmp: equivalent_data(_MERGEABLE, span=2**62), ModelError, "GiB"),
 }
 
 

@@ -176,3 +176,24 @@ def check_covariance(cov: Any, name: str, size: int | None = None, tol: float = 
             "a covariance must be PSD."
         )
     return sym
+
+
+def physical_memory() -> int:
+    """Bytes of physical memory of this machine (0 where the platform does not say)."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return 0
+
+
+def check_array_size(shape: tuple[int, ...], what: str, itemsize: int = 8) -> None:
+    """ModelError when an array of ``shape`` would not fit in this machine's memory, with the estimate."""
+    need = float(np.prod([float(x) for x in shape])) * itemsize
+    have = physical_memory()
+    if have and need > have:
+        raise ModelError(
+            f"{what} would need an array of shape {tuple(int(x) for x in shape)}, {need / 2**30:.3g} GiB, more than "
+            f"this machine's {have / 2**30:.3g} GiB of memory; ask for fewer samples."
+        )

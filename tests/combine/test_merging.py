@@ -50,7 +50,7 @@ def test_consistency_statistic_is_the_weighted_parameter_distance_for_same_struc
     theta = result.model.parameters
     expected = sum((theta - m.parameters) @ np.linalg.solve(m.covariance, theta - m.parameters) for m in models)
     assert result.consistency.statistic == pytest.approx(expected, rel=1e-8)
-    assert result.consistency.dof == models[0].n_params
+    assert result.consistency.dof == pytest.approx(models[0].n_params, rel=1e-9)
 
 
 def test_models_of_one_system_pass_the_consistency_test_at_the_expected_rate():

@@ -31,7 +31,7 @@ from scipy import linalg, optimize, stats
 from plantwise.errors import InsufficientDataError, ModelError, NumericalError, PlantwiseWarning
 from plantwise.linalg.markov import markov_parameters
 from plantwise.models import ARX, FIR, OE, FrequencyResponse, Provenance, StateSpace
-from plantwise.validation import check_order, check_orders_per_input, check_rng
+from plantwise.validation import check_array_size, check_order, check_orders_per_input, check_rng
 
 __all__ = [
     "EquivalentData",
@@ -244,6 +244,8 @@ def equivalent_data(
         )
     lag = _lags(model.na, model.nb, model.nk)
     span = lag if span is None else check_order(span, "span", lag)
+    m = model.n_inputs
+    check_array_size((max(length, d), span + 1, m + 1), f"equivalent data of span {span} and length {length}")
     P = model.normalized_covariance
     try:
         P_inv = linalg.inv(P)
@@ -264,7 +266,6 @@ def equivalent_data(
         Z_seg = linalg.qr(gen.standard_normal((rows, d)), mode="economic")[0] @ _psd_sqrt(rest)
     else:
         Z_seg = np.zeros((0, d))
-    m = model.n_inputs
     y = np.zeros((rows, span + 1))
     u = np.zeros((rows, span + 1, m))
     t = span
@@ -462,7 +463,7 @@ class _Fit:
 
 def _propagated(fit: _Fit, fixed_models: list[tuple[float, Any, np.ndarray]], band_models: list[tuple[float, Any, Any]],
                 na: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """The merged covariance and the residuals' covariance, propagated from the sources' covariances.
+    """The merged covariance and Sigma R^T R (for the test), propagated from the sources' covariances.
 
     The merged theta solves ``N theta = Z^T W b``; to first order ``d theta = N^-1 Z^T W d(b - Z theta)``,
     with the residual's sensitivity to each source's parameters (band rows: through G; exact rows:
@@ -485,7 +486,9 @@ def _propagated(fit: _Fit, fixed_models: list[tuple[float, Any, np.ndarray]], ba
     D = N_inv @ fit.Z.T @ E  # d theta / d (all source parameters)
     cov = D @ Sigma @ D.T
     R = E - fit.Z @ D  # d (weighted residual) / d (source parameters)
-    return (cov + cov.T) / 2, R @ Sigma @ R.T
+    # The residual's covariance is R Sigma R^T (rows x rows); its trace and Frobenius norm are those
+    # of Sigma R^T R (parameters x parameters), which is all the test needs.
+    return (cov + cov.T) / 2, Sigma @ (R.T @ R)
 
 
 def merge_floor(models: Sequence[Any], structure: tuple[int, Any, Any] | None = None,
@@ -724,12 +727,13 @@ def _consistency(statistic: float, M: np.ndarray | None, level: float, strict: b
                  dof: float | None = None) -> Consistency:
     """The chi-square test of a residual, warned or raised.
 
-    With M, the residual's covariance under the sources' uncertainty, the statistic is referred
-    to c chi^2(nu) with c and nu matching its first two moments (Satterthwaite): exactly
-    chi^2(sum d_i - d) for exact equivalent data. Without, to chi^2(dof).
+    With M = Sigma R^T R, whose powers have the traces of those of the residual's covariance
+    R Sigma R^T under the sources' uncertainty, the statistic is referred to c chi^2(nu) with c
+    and nu matching its first two moments (Satterthwaite): exactly chi^2(sum d_i - d) for exact
+    equivalent data. Without, to chi^2(dof).
     """
     if M is not None:
-        trace, trace2 = float(np.trace(M)), float(np.sum(M * M))
+        trace, trace2 = float(np.trace(M)), float(np.trace(M @ M))
         c = trace2 / trace if trace > 0 else 1.0
         statistic, dof = statistic / c, (trace * trace / trace2 if trace2 > 0 else 0.0)
     p_value = float(stats.chi2.sf(statistic, dof)) if dof > 0 else 1.0

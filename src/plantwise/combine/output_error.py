@@ -98,8 +98,8 @@ def _fit_input(parts: list[tuple[float, BandData]], nf: int, nb: int, nk: int, p
 def fit_output_error(band: Sequence[tuple[float, BandData]], models: Sequence[Any], nf: Sequence[int],
                      nb: Sequence[int], nk: Sequence[int], passes: int
                      ) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray, np.ndarray, int]:
-    """B_j, F_j per input, the residual, the propagated covariance (getpvec order), the residual's
-    covariance and the Steiglitz-McBride passes.
+    """B_j, F_j per input, the residual, the propagated covariance (getpvec order), Sigma R^T R (for the
+    chi-square test, as in :func:`plantwise.combine.merging.merge`) and the Steiglitz-McBride passes.
 
     Raises
     ------
@@ -155,7 +155,7 @@ def fit_output_error(band: Sequence[tuple[float, BandData]], models: Sequence[An
     cov = D @ Sigma @ D.T
     R = E - J @ D  # the residual's sensitivity to the sources' parameters, at the fit
     residual = np.concatenate([_source_residual(w, dt, b_out, f_out, nk) for w, dt in band])
-    return b_out, f_out, residual, (cov + cov.T) / 2, R @ Sigma @ R.T, taken
+    return b_out, f_out, residual, (cov + cov.T) / 2, Sigma @ (R.T @ R), taken
 
 
 def _source_residual(weight: float, data: BandData, b: Sequence[np.ndarray], f: Sequence[np.ndarray],

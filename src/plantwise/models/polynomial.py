@@ -30,6 +30,7 @@ from plantwise.models.provenance import Provenance
 from plantwise.models.statespace import StateSpace
 from plantwise.validation import (
     as_signal,
+    check_array_size,
     check_covariance,
     check_names,
     check_order,
@@ -667,6 +668,8 @@ class PolynomialModel:
         n_samples = check_n_samples(n_samples)
         poles = self.poles()
         N = n_samples if n_samples is not None else decay_samples(poles, poles.size)
+        check_array_size((N, 2 * self.n_params + 4, max(self.n_inputs, 1)),
+                         f"the {'impulse' if pulse else 'step'} response of {N} samples")
         u = np.zeros(N) if pulse else np.ones(N)
         u[0] = 1.0
         y = np.empty((N, 1, self.n_inputs))

@@ -44,7 +44,7 @@ from plantwise.linalg.markov import markov_parameters
 from plantwise.linalg.stability import eigenvalues
 from plantwise.models.lti import FrequencyResponse, TimeResponse, as_frequencies, check_n_samples, decay_samples
 from plantwise.models.provenance import Provenance
-from plantwise.validation import as_matrix, as_signal, check_names, check_sample_time
+from plantwise.validation import as_matrix, as_signal, check_array_size, check_names, check_sample_time
 
 __all__ = ["StateSpace", "series", "parallel", "feedback"]
 
@@ -506,7 +506,10 @@ class StateSpace:
         if x0 is None:
             x_init = np.zeros(n)
         else:
-            x_init = np.array(x0, dtype=float).reshape(-1)
+            try:
+                x_init = np.array(x0, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise DataError(f"x0 must be {n} numbers (the initial state); got {x0!r}.") from None
             if x_init.shape != (n,):
                 raise DataError(
                     f"x0 has {x_init.size} entries, but the model has {n} states."
@@ -599,6 +602,7 @@ class StateSpace:
                 )
             Ts = self._Ts
             N = n_samples if n_samples is not None else self._default_n_samples()
+            check_array_size((N, self.n_outputs, max(self.n_inputs, 1)), f"the {kind} response of {N} samples")
             times = np.arange(N) * Ts
             A, B, C, D = self._A, self._B, self._C, self._D
             scale = 1.0 / Ts if unit_area else 1.0
