@@ -110,7 +110,7 @@ CASES = {
     "reduce_not_a_model": (lambda tmp: balanced_truncation(None, 1), ModelError, "needs a plantwise StateSpace"),
     "gramians_not_a_model": (lambda tmp: gramians("x"), ModelError, "needs a plantwise StateSpace"),
     "reduce_negative_tol": (lambda tmp: balanced_truncation(STABLE, tol=-1.0), ModelError, "tol must be"),
-    "simulate_x0_text": (lambda tmp: STABLE.simulate(U, x0=["x", "y"]), DataError, "x0 must be 2 numbers"),
+    "simulate_x0_text": (lambda tmp: STABLE.simulate(U, x0=["x", "y"]), DataError, "x0 must be 2 real numbers"),
     "step_too_long": (lambda tmp: STABLE.step(2**62), ModelError, "GiB of memory"),
     "arx_impulse_too_long": (lambda tmp: MODEL.impulse(2**62), ModelError, "GiB of memory"),
     "equivalent_data_span_too_long": (lambda tmp: equivalent_data(_MERGEABLE, span=2**62), ModelError, "GiB"),

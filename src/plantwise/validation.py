@@ -69,6 +69,8 @@ def as_matrix(
     error: type[Exception] = ModelError,
 ) -> np.ndarray:
     """Return ``x`` as a finite 2-D float array; ``None`` entries of ``shape`` are free."""
+    if np.iscomplexobj(x):
+        raise error(f"{name} must be real-valued; got complex entries.")
     try:
         arr = np.array(x, dtype=float, copy=True)
     except (TypeError, ValueError) as exc:
@@ -165,8 +167,8 @@ def check_covariance(cov: Any, name: str, size: int | None = None, tol: float = 
     arr = as_matrix(cov, name, (size, size), error=DataError)
     if arr.shape[0] != arr.shape[1]:
         raise DataError(f"{name} must be square; got shape {arr.shape}.")
-    scale = max(float(np.max(np.abs(arr))), np.finfo(float).tiny)
-    if np.max(np.abs(arr - arr.T)) > tol * scale:
+    scale = max(float(np.max(np.abs(arr), initial=0.0)), np.finfo(float).tiny)
+    if np.max(np.abs(arr - arr.T), initial=0.0) > tol * scale:
         raise NumericalError(f"{name} is not symmetric; pass (C + C.T) / 2 if that is intended.")
     sym = (arr + arr.T) / 2
     eig_min = float(np.linalg.eigvalsh(sym)[0]) if sym.size else 0.0
@@ -188,12 +190,12 @@ def physical_memory() -> int:
         return 0
 
 
-def check_array_size(shape: tuple[int, ...], what: str, itemsize: int = 8) -> None:
-    """ModelError when an array of ``shape`` would not fit in this machine's memory, with the estimate."""
-    need = float(np.prod([float(x) for x in shape])) * itemsize
+def check_array_size(shape: tuple[int, ...], what: str, itemsize: int = 8, copies: int = 4) -> None:
+    """ModelError when ``copies`` arrays of ``shape`` (a computation's working set) would not fit in memory."""
+    need = float(np.prod([float(x) for x in shape])) * itemsize * copies
     have = physical_memory()
     if have and need > have:
         raise ModelError(
-            f"{what} would need an array of shape {tuple(int(x) for x in shape)}, {need / 2**30:.3g} GiB, more than "
-            f"this machine's {have / 2**30:.3g} GiB of memory; ask for fewer samples."
+            f"{what} would need arrays of shape {tuple(int(x) for x in shape)}, about {need / 2**30:.3g} GiB, more "
+            f"than this machine's {have / 2**30:.3g} GiB of memory; ask for fewer samples."
         )

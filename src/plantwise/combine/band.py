@@ -29,7 +29,7 @@ import numpy as np
 from scipy import optimize
 
 from plantwise.data.spectrum import ExcitationSpectrum
-from plantwise.errors import ModelError, PlantwiseWarning
+from plantwise.errors import ModelError, NumericalError, PlantwiseWarning
 from plantwise.models import ARX
 
 __all__ = ["BandData", "band_data", "band_rows", "source_spectrum", "response_jacobian", "residual_sensitivity"]
@@ -141,7 +141,13 @@ def _fitted_powers(model: Any, omega: np.ndarray, inputs: np.ndarray, G: np.ndar
     """Non-negative powers whose Gram matches the input-input and output-input blocks of the ARX source's P^-1."""
     na, nb, nk = model.na, list(model.nb), list(model.nk)
     d = na + sum(nb)
-    P_inv = np.linalg.inv(model.normalized_covariance)
+    try:
+        P_inv = np.linalg.inv(model.normalized_covariance)
+    except np.linalg.LinAlgError:
+        raise NumericalError(
+            "the source's normalized covariance P is singular: band-limited data are fitted to P^-1 (a model with "
+            "an unidentifiable parameter cannot be merged)."
+        ) from None
     unit = np.ones(omega.size)
     rows, _ = band_rows(omega, inputs, 2.0 * unit, G, model.Ts, model.n_inputs, na, nb, nk)
     K = omega.size

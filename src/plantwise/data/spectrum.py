@@ -15,6 +15,7 @@ import numpy as np
 from scipy import signal
 
 from plantwise.errors import DataError
+from plantwise.validation import check_sample_time
 
 __all__ = ["ExcitationSpectrum", "excitation_spectrum"]
 
@@ -153,11 +154,23 @@ def excitation_spectrum(u: Any, Ts: float = 1.0) -> ExcitationSpectrum:
     DataError
         No samples, or non-finite ones.
     """
-    experiments = [np.asarray(x, dtype=float) for x in (u if isinstance(u, (list, tuple)) else [u])]
-    experiments = [x.reshape(len(x), -1) for x in experiments if len(x) >= 2]
+    Ts = check_sample_time(Ts)
+    raw = u if isinstance(u, (list, tuple)) and u and not np.isscalar(u[0]) and np.ndim(u[0]) >= 1 else [u]
+    experiments = []
+    for x in raw:
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise DataError(f"input samples must be real numbers; got {type(x).__name__}.") from None
+        if x.ndim not in (1, 2):
+            raise DataError(f"input samples must be an array of shape (N, m); got shape {x.shape}.")
+        experiments.append(x[:, None] if x.ndim == 1 else x)
+    experiments = [x for x in experiments if len(x) >= 2]
     if not experiments or not all(np.all(np.isfinite(x)) for x in experiments):
         raise DataError("an excitation spectrum needs finite input samples (at least 2 per experiment).")
     m = experiments[0].shape[1]
+    if m == 0 or any(x.shape[1] != m for x in experiments):
+        raise DataError("an excitation spectrum needs at least one input, the same number in every experiment.")
     nperseg = min(max(len(x) for x in experiments), _SEGMENT)
     nfft = max(4 * nperseg, 1024)
     fine = np.zeros((m, nfft // 2 + 1))

@@ -29,7 +29,14 @@ import numpy as np
 from scipy import linalg, signal
 
 from plantwise.data import IOData, as_iodata
-from plantwise.errors import ConvergenceError, ExcitationError, InsufficientDataError, ModelError, StructureError
+from plantwise.errors import (
+    ConvergenceError,
+    ExcitationError,
+    InsufficientDataError,
+    ModelError,
+    NumericalError,
+    StructureError,
+)
 from plantwise.identify.arx import _output_index, arx
 from plantwise.identify.estimate import make_estimate, state_space_figures
 from plantwise.identify.greybox import _responses
@@ -121,6 +128,11 @@ def _levenberg_marquardt(structure: _Structure, theta: np.ndarray, experiments: 
     for iteration in range(1, max_iterations + 1):
         g = J.T @ eps
         H = J.T @ J
+        if not (np.isfinite(loss) and np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
+            raise NumericalError(
+                "the prediction errors or their gradient overflow double precision (samples of magnitude above "
+                "about 1e150, or a start far from the data); scale the signals or remove the outliers."
+            )
         scale = np.maximum(np.diag(H), np.finfo(float).tiny)
         improved = False
         while damping < 1e12:
@@ -270,6 +282,8 @@ def _orders(orders: Any, names: Sequence[str], what: str) -> tuple[Any, ...]:
         if missing:
             raise StructureError(f"{what} orders need {list(names)}; missing {missing}.")
         return tuple(orders.get(n, 1) for n in names)
+    if not isinstance(orders, (tuple, list)):
+        raise StructureError(f"{what} orders are a tuple ({', '.join(names)}) or a mapping of those; got {orders!r}.")
     orders = tuple(orders)
     if len(orders) not in (len(names) - 1, len(names)):
         raise StructureError(f"{what} orders are ({', '.join(names)}); got {orders!r}.")

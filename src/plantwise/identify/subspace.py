@@ -544,6 +544,7 @@ def subspace_id(
     if weighting != "cva":
         W1_inv = None
     U, s, _ = linalg.svd(weighted, full_matrices=False)
+    _require_dynamics(s, Yf)
     n = _order(order, order_criterion, s, canonical, j, m, l, i)
     Gamma = U[:, :n] * np.sqrt(s[:n])
     if W1_inv is not None:
@@ -569,6 +570,17 @@ def subspace_id(
     options.update(order=n, order_criterion=order_criterion)
     return _estimate(data, rows, (A, B, C, D), K, noise, input_estimate, options, (input_names, output_names),
                      {"singular_values": s, "observability": Gamma, "canonical_correlations": canonical}, O)
+
+
+def _require_dynamics(s: np.ndarray, Yf: np.ndarray) -> None:
+    """ExcitationError when the weighted projection is zero next to the future outputs (nothing to identify)."""
+    if not s.size or not np.all(np.isfinite(s)) or s[0] <= _RANK_TOL * max(float(np.linalg.norm(Yf)),
+                                                                           np.finfo(float).tiny):
+        raise ExcitationError(
+            "the past explains nothing of the future outputs beyond the future inputs: there are no dynamics to "
+            "identify in these data (constant, static or vanishingly small signals, or inputs without excitation); "
+            "detrend, scale and excite the inputs."
+        )
 
 
 def _order(order: int | None, criterion: str | None, s: np.ndarray, canonical: np.ndarray | None, j: int, m: int,
@@ -603,6 +615,7 @@ def _subid(data: Any, rows: _Rows, order: int | None, order_criterion: str | Non
     weighted = robust.oblique_perp(Yf, np.vstack([rows.take("u", 0, i), rows.take("y", 0, i)]),
                                    rows.take("u", i, 2 * i))
     U, s, _ = linalg.svd(weighted, full_matrices=False)
+    _require_dynamics(s, Yf)
     canonical = None
     if order is None and order_criterion != "gap":
         canonical = robust.canonical_correlations(Yf, rows.take("u", i, 2 * i), weighted)

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 from scipy import linalg, optimize
 
-from plantwise.errors import NumericalError
+from plantwise.errors import ModelError, NumericalError
+from plantwise.validation import as_matrix
 
 __all__ = ["kalman_gain", "predictor", "simulate", "predict_one_step", "innovations", "prediction_error_gain"]
 
@@ -75,10 +76,13 @@ def kalman_gain(
     >>> round(float(K[0, 0]), 4), round(float(Sigma[0, 0]), 4)
     (0.5377, 2.4839)
     """
-    A, C = np.atleast_2d(np.asarray(A, dtype=float)), np.atleast_2d(np.asarray(C, dtype=float))
-    n, l = A.shape[0], C.shape[0]
-    Q, R = np.atleast_2d(np.asarray(Q, dtype=float)), np.atleast_2d(np.asarray(R, dtype=float))
-    S = np.zeros((n, l)) if S is None else np.asarray(S, dtype=float).reshape(n, l)
+    A = _matrix(A, "A")
+    n = A.shape[0]
+    C = _matrix(C, "C", (None, n))
+    l = C.shape[0]
+    Q, R = _matrix(Q, "Q", (n, n)), _matrix(R, "R", (l, l))
+    S = np.zeros((n, l)) if S is None else _matrix(np.reshape(_matrix(S, "S"), (n, l)) if np.size(S) == n * l
+                                                   else S, "S", (n, l))
     Q, R = (Q + Q.T) / 2, (R + R.T) / 2
     if n == 0:
         return np.zeros((0, l)), R.copy()
@@ -99,6 +103,15 @@ def kalman_gain(
             "sensor twice, or one output a multiple of another); drop the redundant outputs."
         ) from None
     return K, sigma
+
+
+def _matrix(x: Any, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    """A finite 2-D float matrix (a vector or scalar as one row), else ModelError."""
+    try:
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be a numeric matrix; got {type(x).__name__}.") from None
+    return as_matrix(x, name, shape)
 
 
 def predictor(A: Any, B: Any, C: Any, D: Any, K: Any) -> tuple[np.ndarray, ...]:

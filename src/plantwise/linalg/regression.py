@@ -18,6 +18,7 @@ same regression with some rows of B fixed at zero and weighted outputs.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 from scipy import linalg
 
-from plantwise.errors import DataError
+from plantwise.errors import DataError, PlantwiseWarning
 from plantwise.linalg.kalman import simulate
 
 __all__ = ["FixedPairRegression", "fixed_pair_regression"]
@@ -158,13 +159,21 @@ def fixed_pair_regression(
     criterion = target - phi @ theta
     cov = None
     if covariance:
-        W = np.linalg.cholesky(np.linalg.inv(np.cov(criterion, rowvar=False).reshape(l, l))).T
-        phi_w = np.einsum("kl,nlp->nkp", W, phi).reshape(-1, p)
-        target_w = np.einsum("kl,nl->nk", W, target).reshape(-1)
-        theta = linalg.lstsq(phi_w, target_w)[0]
-        n_bd = len(rows) * m + (l * m if feedthrough else 0)
-        cov = np.linalg.inv(phi_w.T @ phi_w)[:n_bd, :n_bd]
-        criterion = target_w - phi_w @ theta
+        try:
+            W = np.linalg.cholesky(np.linalg.inv(np.cov(criterion, rowvar=False).reshape(l, l))).T
+            phi_w = np.einsum("kl,nlp->nkp", W, phi).reshape(-1, p)
+            target_w = np.einsum("kl,nl->nk", W, target).reshape(-1)
+            theta_w = linalg.lstsq(phi_w, target_w)[0]
+            n_bd = len(rows) * m + (l * m if feedthrough else 0)
+            cov = np.linalg.inv(phi_w.T @ phi_w)[:n_bd, :n_bd]
+        except np.linalg.LinAlgError:
+            warnings.warn(
+                "the B, D regression has no covariance: its residuals are (nearly) singular across outputs or its "
+                "regressor is rank deficient (a perfect fit, or outputs that repeat one another).",
+                PlantwiseWarning, stacklevel=3,
+            )
+        else:
+            theta, criterion = theta_w, target_w - phi_w @ theta_w
     B = np.zeros((n, m))
     B[rows, :] = theta[: len(rows) * m].reshape(m, len(rows)).T
     offset = len(rows) * m

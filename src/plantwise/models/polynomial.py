@@ -77,8 +77,15 @@ def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / spread))
 
 
+def _numbers(values: Any, name: str) -> np.ndarray:
+    try:
+        return np.atleast_1d(np.asarray(values, dtype=float)).ravel()
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be an array of real coefficients; got {values!r}.") from None
+
+
 def _monic(values: Any, name: str) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float)).ravel()
+    arr = _numbers(values, name)
     if arr.size == 0 or arr[0] != 1.0:
         raise ModelError(f"{name} must be monic: a coefficient array starting with 1; got {arr.tolist()}.")
     if not np.all(np.isfinite(arr)):
@@ -87,7 +94,7 @@ def _monic(values: Any, name: str) -> np.ndarray:
 
 
 def _coefficients(values: Any, name: str) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float)).ravel()
+    arr = _numbers(values, name)
     if not np.all(np.isfinite(arr)):
         raise ModelError(f"{name} contains NaN or inf.")
     return arr
@@ -180,7 +187,10 @@ class PolynomialModel:
         self._f = tuple(_monic(fj, f"F[{j}]") for j, fj in enumerate(f))
         self._nk = check_orders_per_input(nk, m, "nk", 0)
         self._Ts = check_sample_time(Ts)
-        s2 = float(noise_variance)
+        try:
+            s2 = float(noise_variance)
+        except (TypeError, ValueError):
+            s2 = float("nan")
         if not np.isfinite(s2) or s2 < 0:
             raise ModelError(f"noise_variance must be a finite number >= 0; got {noise_variance!r}.")
         self._s2 = s2
@@ -507,6 +517,8 @@ class PolynomialModel:
             raise DataError("simulate one experiment at a time: iterate over data.experiments.")
         u_arr = experiments[0][1]
         y = np.zeros(u_arr.shape[0])
+        if y.size == 0:
+            return y
         for j in range(self.n_inputs):
             num, den = self.transfer_function(j)
             y += signal.lfilter(num, den, u_arr[:, j])

@@ -507,9 +507,11 @@ class StateSpace:
             x_init = np.zeros(n)
         else:
             try:
+                if np.iscomplexobj(x0):
+                    raise TypeError
                 x_init = np.array(x0, dtype=float).reshape(-1)
             except (TypeError, ValueError):
-                raise DataError(f"x0 must be {n} numbers (the initial state); got {x0!r}.") from None
+                raise DataError(f"x0 must be {n} real numbers (the initial state); got {x0!r}.") from None
             if x_init.shape != (n,):
                 raise DataError(
                     f"x0 has {x_init.size} entries, but the model has {n} states."
@@ -594,6 +596,9 @@ class StateSpace:
         self, kind: str, n_samples: int | None, t: Any, unit_area: bool
     ) -> TimeResponse:
         n_samples = check_n_samples(n_samples)
+        if n_samples is not None:
+            check_array_size((n_samples, self.n_outputs, max(self.n_inputs, 1)),
+                             f"the {kind} response of {n_samples} samples")
         if self.is_discrete:
             if t is not None:
                 raise ModelError(
@@ -602,7 +607,6 @@ class StateSpace:
                 )
             Ts = self._Ts
             N = n_samples if n_samples is not None else self._default_n_samples()
-            check_array_size((N, self.n_outputs, max(self.n_inputs, 1)), f"the {kind} response of {N} samples")
             times = np.arange(N) * Ts
             A, B, C, D = self._A, self._B, self._C, self._D
             scale = 1.0 / Ts if unit_area else 1.0
