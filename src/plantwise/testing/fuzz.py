@@ -1,7 +1,7 @@
 """Hostile calls of the public API: random shapes, dtypes, NaN/inf, extreme magnitudes, absurd sizes, wrong types.
 
 A call either returns an answer that passes its check or raises a :class:`plantwise.errors.PlantwiseError`,
-in bounded time. :func:`run_calls` draws ``n`` calls from :data:`TARGETS` and counts, per module, the
+in bounded time. :func:`run_calls` draws ``n`` calls from :func:`targets` and counts, per module, the
 package errors, the other exceptions (with where they were raised), the calls that ran past the time
 limit and the answers that failed their check. Used by ``benchmarks/fuzz_api.py`` (a seeded driver) and
 ``tests/test_fuzz.py`` (hypothesis).
@@ -22,7 +22,7 @@ import numpy as np
 
 from plantwise.errors import PlantwiseError
 
-__all__ = ["Hostile", "Target", "TARGETS", "FuzzReport", "call_once", "run_calls"]
+__all__ = ["Hostile", "Target", "targets", "FuzzReport", "call_once", "run_calls"]
 
 _SIZES = (0, 1, 2, 3, 7, 40, 300)
 _INTS = (-1, 0, 1, 2, 3, 5, 12, 2**31, 2**62, None, 2.5, "3", True, float("nan"))
@@ -313,6 +313,13 @@ def _targets() -> list[Target]:
 TARGETS: list[Target] = []
 
 
+def targets() -> list[Target]:
+    """The targets (built on first use: they import most of plantwise)."""
+    if not TARGETS:
+        TARGETS.extend(_targets())
+    return TARGETS
+
+
 class _Timeout(BaseException):
     pass
 
@@ -367,12 +374,10 @@ def call_once(target: Target, seed: int, time_limit: float = 10.0) -> tuple[str,
 
 def run_calls(n: int, seed: int = 0, time_limit: float = 10.0) -> FuzzReport:
     """``n`` hostile calls, targets in turn, seeds from ``seed`` on."""
-    if not TARGETS:
-        TARGETS.extend(_targets())
     report = FuzzReport()
     keys = {"package": "package_errors", "other": "other_exceptions", "timeout": "timeouts", "wrong": "wrong_answers"}
     for k in range(n):
-        target = TARGETS[k % len(TARGETS)]
+        target = targets()[k % len(TARGETS)]
         kind, where = call_once(target, seed + k, time_limit)
         report.calls[target.module] += 1
         if kind in keys:
