@@ -127,3 +127,13 @@ def test_bad_input_raises_plantwise_error_with_advice(case, tmp_path):
     assert len(str(info.value)) > 20, "messages must say what was wrong, not just name it"
     for old, arr in zip(before, (U, Y, U_NAN)):
         np.testing.assert_array_equal(arr, old)
+
+
+@pytest.mark.parametrize(("text", "fragment"), [
+    ("t,U,y,U\n0,1,2,5\n1,0,3,6\n2,1,1,7\n", "column 'U' appears twice, at columns 2 and 4"),
+    ("t;u;y\n0;1;2\n1;0;3\n", "separated by ;"),
+    ("t, u, y\n0, 1, 2\n1, 0, 3\n", "spaces after its commas"),
+])
+def test_csv_headers_that_pandas_would_misread_are_refused_with_a_hint(tmp_path, text, fragment):
+    with pytest.raises(FileFormatError, match=fragment):
+        IOData.from_csv(_csv(tmp_path, text), outputs=["y"], inputs=["U" if "U" in text else "u"], time_column="t")

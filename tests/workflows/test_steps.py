@@ -284,3 +284,21 @@ def test_noise_model_of_an_integrating_unit_keeps_the_estimators_innovations_for
     stable = StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], Ts=1.0)
     K, Sigma = noise_model(stable, [IOData(stable.simulate(u) + 0.1 * rng.standard_normal((20_000, 1)), u)], own)
     assert abs(K[0, 0]) < 0.05 and Sigma[0, 0] == pytest.approx(0.01, rel=0.05)
+
+
+def test_an_experiment_file_with_swapped_rows_or_a_repeated_column_is_refused_where_it_happens(demo1, tmp_path):
+    from plantwise.errors import FileFormatError
+
+    plant = read_plant(demo1["plant"])
+    frame = pd.read_csv(demo1["step_test"])
+    swapped = frame.copy()
+    swapped.iloc[[10, 11]] = swapped.iloc[[11, 10]].to_numpy()
+    swapped.to_csv(tmp_path / "swapped.csv", index=False)
+    with pytest.raises(DataError, match=r"swapped.csv, line 13: the time column goes from 11 to 10 s .* out of order"):
+        read_experiment(tmp_path / "swapped.csv", plant)
+    text = (tmp_path / "swapped.csv").read_text().splitlines()
+    first = text[0].split(",")
+    text[0] = ",".join(first[:-1] + [first[1]])  # the last column renamed after the second
+    (tmp_path / "repeated.csv").write_text("\n".join(text) + "\n")
+    with pytest.raises(FileFormatError, match=f"column '{first[1]}' appears twice, at columns 2 and {len(first)}"):
+        read_experiment(tmp_path / "repeated.csv", plant)

@@ -33,6 +33,7 @@ __all__ = [
     "FileData",
     "ParquetReader",
     "read_csv",
+    "check_csv_header",
     "read_parquet",
     "write_csv",
     "write_parquet",
@@ -211,6 +212,42 @@ class ParquetReader:
         return out
 
 
+def check_csv_header(path: Path) -> None:
+    """FileFormatError for a header that pandas would read wrongly or silently rename.
+
+    Duplicate names (pandas renames the second ``U`` to ``U.1`` and the data under it would be
+    ignored), names with spaces around them, and a header that is one field holding ``;`` or tabs
+    (another delimiter).
+    """
+    import csv
+
+    with open(path, newline="", encoding="utf-8", errors="replace") as handle:
+        first = handle.readline()
+    names = next(csv.reader([first]), [])
+    positions: dict[str, list[int]] = {}
+    for k, name in enumerate(names, start=1):
+        positions.setdefault(name.strip(), []).append(k)
+    repeated = {name: where for name, where in positions.items() if len(where) > 1}
+    if repeated:
+        name, where = next(iter(repeated.items()))
+        raise FileFormatError(
+            f"{path}, line 1: column {name!r} appears twice, at columns {where[0]} and {where[1]}; "
+            "give every column its own name."
+        )
+    if len(names) == 1 and any(sep in first for sep in (";", "\t")):
+        sep = ";" if ";" in first else "tab"
+        raise FileFormatError(
+            f"{path}, line 1: the header is one field {names[0]!r}: the file seems to be separated by {sep}, "
+            "but plantwise reads comma-separated files; save it with commas."
+        )
+    padded = [name for name in names if name != name.strip()]
+    if padded:
+        raise FileFormatError(
+            f"{path}, line 1: column names with spaces around them ({padded[:3]}): the header probably has "
+            "spaces after its commas; remove them."
+        )
+
+
 def _wanted_columns(
     path: Path, available: Sequence[Any], outputs: Names, inputs: Names, Ts: float | None, time_column: str | None
 ) -> list[Any]:
@@ -379,6 +416,7 @@ def read_csv(
         raise FileFormatError(f"{path}: the file is empty; expected a CSV header row.") from None
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError, OSError) as exc:
         raise FileFormatError(f"{path}: not a readable CSV file ({exc}).") from None
+    check_csv_header(path)
     wanted = _wanted_columns(path, header, outputs, inputs, Ts, time_column)
     try:
         # The pyarrow parser, unlike pandas' C parser with usecols, refuses rows

@@ -27,6 +27,7 @@ import pandas as pd
 
 from plantwise.combine import delta_method, merge
 from plantwise.data import IOData
+from plantwise.data.files import check_csv_header
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
 from plantwise.errors import (
@@ -111,7 +112,11 @@ def read_experiment(path: str | Path, plant: Plant) -> IOData:
     if suffix not in (".csv", ".parquet", ".pq"):
         raise FileFormatError(f"{path}: data files must be .csv or .parquet; got {suffix or 'no suffix'!r}.")
     try:
+        if suffix == ".csv":
+            check_csv_header(path)
         frame = pd.read_csv(path) if suffix == ".csv" else pd.read_parquet(path)
+    except FileFormatError:
+        raise
     except FileNotFoundError:
         raise FileFormatError(f"{path}: no such data file.") from None
     except Exception as exc:  # pandas/pyarrow raise many types for a malformed file
@@ -132,7 +137,13 @@ def read_experiment(path: str | Path, plant: Plant) -> IOData:
     if TIME_COLUMN in frame.columns and len(frame) > 1:
         step = np.diff(frame[TIME_COLUMN].to_numpy(dtype=float))
         if Ts is not None and not np.allclose(step, Ts, rtol=1e-6, atol=1e-9):
-            raise DataError(f"{path}: the time column steps by {np.median(step):g} s, the plant's Ts is {Ts:g} s.")
+            backwards = np.flatnonzero(step <= 0)  # out of order first: a swap also leaves a step of 2 Ts
+            k = int(backwards[0] if backwards.size else np.flatnonzero(~np.isclose(step, Ts, rtol=1e-6, atol=1e-9))[0])
+            times = frame[TIME_COLUMN].to_numpy(dtype=float)
+            cause = "the rows are out of order" if step[k] <= 0 else "a gap or a different sample time"
+            raise DataError(
+                f"{path}, line {k + 3}: the time column goes from {times[k]:g} to {times[k + 1]:g} s (step "
+                f"{step[k]:g} s) where the plant's Ts is {Ts:g} s: {cause}.")
     n_in = len(plant.inputs)
     return IOData(values[:, n_in:], values[:, :n_in], Ts=Ts if Ts is not None else 1.0,
                   output_names=needed[n_in:], input_names=needed[:n_in], name=path.stem)
