@@ -35,6 +35,10 @@ def main() -> None:
     except PlantwiseError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
+    except OSError as exc:  # a folder that cannot be written, a disk that is full: the file, not a traceback
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        click.echo(f"error: {where}{exc.strerror or exc}", err=True)
+        sys.exit(2)
     except (KeyboardInterrupt, click.exceptions.Abort):
         click.echo("interrupted: what was stored is complete; rerun to continue from there.", err=True)
         sys.exit(130)

@@ -208,3 +208,12 @@ def test_demo_closed_loop_identifies_from_one_controlled_record(tmp_path):
     assert not (tmp_path / "d" / "data" / "routine.csv").exists()
     assert summary["submodels"] == 6
     assert "ssarx" in result.stdout
+
+
+def test_an_output_folder_that_cannot_be_created_is_one_error_line_naming_it(tmp_path):
+    proc = _main("demo", "--quick", "--houses", 1, "--samples", 300, "--output", "/proc/plantwise/demo",
+                 "--no-progress", cwd=tmp_path)
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert proc.returncode == 2, proc.stderr
+    assert len(errors) == 1 and errors[0].startswith("error: /proc/plantwise"), proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
