@@ -41,3 +41,15 @@ def test_seeds_that_escaped_before_now_give_package_errors_or_answers(index):
     target = TARGETS[index % len(TARGETS)]
     kind, where = fuzz.call_once(target, index)
     assert kind in ("ok", "package"), where
+
+
+@pytest.mark.parametrize("index", [
+    27410,  # subid on outputs of 1e-300: NaN in the state-sequence regression
+    36765,  # merge into a target of 2^31 lags: ran past 10 s
+    69434,  # armax with nc = 2^62: numpy "array is too big"
+    74997,  # n4sid on outputs of 1e-300: NaN in the B, D step
+])
+def test_seeds_of_the_first_full_run_now_give_package_errors(index):
+    target = TARGETS[index % len(TARGETS)]
+    kind, where = fuzz.call_once(target, index)
+    assert kind in ("ok", "package"), where

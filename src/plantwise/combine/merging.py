@@ -627,6 +627,7 @@ def merge(
     first = models[0]
     m = first.n_inputs
     na, nb, nk = _target(structure, first, m)
+    check_array_size((na + sum(nb) + 1, na + sum(nb) + 1), f"a target of {na + sum(nb)} parameters")
     target_lag = _lags(na, nb, nk)
     gen = check_rng(rng)
     fixed: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])

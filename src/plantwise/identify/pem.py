@@ -290,6 +290,16 @@ def _orders(orders: Any, names: Sequence[str], what: str) -> tuple[Any, ...]:
     return orders if len(orders) == len(names) else (*orders, 1)
 
 
+def _orders_fit(data: IOData, what: str, n_params: int, lag: int) -> None:
+    """InsufficientDataError when the orders outgrow the data (before anything of that size is built)."""
+    shortest = min(exp.n_samples for exp in data.experiments)
+    if n_params >= data.n_samples or lag >= shortest:
+        raise InsufficientDataError(
+            f"the {what} orders ({n_params} parameters, lags up to {lag}) do not fit {data.n_samples} samples "
+            f"(shortest experiment {shortest}); use lower orders or more data."
+        )
+
+
 def _arx_start(data: IOData, output: str | int | None, na: int, nb: tuple[int, ...],
                nk: tuple[int, ...]) -> PolynomialModel:
     fit = arx(data, (na, list(nb), list(nk)), output=output if output is not None else 0)
@@ -326,6 +336,7 @@ def oe(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None 
     m = data.n_inputs
     nb, nf = check_orders_per_input(nb, m, "nb", 1), check_orders_per_input(nf, m, "nf", 0)
     nk = check_orders_per_input(nk, m, "nk", 0)
+    _orders_fit(data, "OE", sum(nb) + sum(nf), max([0, *nf, *[b + k for b, k in zip(nb, nk)]]))
     f_start, b_start = [], []
     for j in range(m):  # each input's F from an ARX fit of its own order on the full data
         start = _arx_start(data, output, nf[j], nb, nk)
@@ -366,6 +377,7 @@ def armax(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | No
     m = data.n_inputs
     na, nc = check_order(na, "na", 0), check_order(nc, "nc", 0)
     nb, nk = check_orders_per_input(nb, m, "nb", 1), check_orders_per_input(nk, m, "nk", 0)
+    _orders_fit(data, "ARMAX", na + nc + sum(nb), max([na, nc, *[b + k for b, k in zip(nb, nk)]]))
     start = _arx_start(data, output, na, nb, nk)
     initial = ARMAX(a=start.a, b=start.b, c=np.r_[1.0, np.zeros(nc)], nk=nk, Ts=data.Ts,
                     input_names=data.input_names)
@@ -400,6 +412,7 @@ def bj(data: IOData | tuple[Any, Any], orders: Any, *, output: str | int | None 
     data = as_iodata(data)
     nb, nc, nd, nf, nk = _orders(orders, ("nb", "nc", "nd", "nf", "nk"), "BJ")
     nc, nd = check_order(nc, "nc", 0), check_order(nd, "nd", 0)
+    _orders_fit(data, "BJ", nc + nd, max(nc, nd))
     start = oe(data, (nb, nf, nk), output=output, **{k: v for k, v in options.items() if k != "starts"}).model
     initial = PolynomialModel(b=start.b, f=start.f, c=np.r_[1.0, np.zeros(nc)], d=np.r_[1.0, np.zeros(nd)],
                               nk=start.nk, Ts=data.Ts, input_names=data.input_names)

@@ -71,6 +71,16 @@ def _pinv(M: np.ndarray) -> np.ndarray:
     return linalg.pinv(M, rtol=_RANK_TOL)
 
 
+def _require_finite(horizon: int, *arrays: np.ndarray) -> None:
+    """ExcitationError when the state-sequence steps overflowed (states the data do not determine)."""
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        raise ExcitationError(
+            f"the state-sequence regression overflows (an A whose powers up to {horizon} or a pseudo-inverse of "
+            "Gamma beyond double precision): the states are not determined by these data (outputs that vanish "
+            "or do not respond to the inputs); scale the signals, excite the inputs, or lower the order."
+        )
+
+
 def oblique_perp(Yf: np.ndarray, Wp: np.ndarray, Uf: np.ndarray) -> np.ndarray:
     """``O_i Pi_perp(U_f)`` with ``O_i = Y_f /_{U_f} W_p``, by rank-revealing pseudo-inverses.
 
@@ -154,7 +164,9 @@ def robust_combined(rows: object, Gamma: np.ndarray, feedthrough: bool, stochast
     A, C = sol[:n, :n], sol[n:, :n]
     residuals = lhs - sol @ rhs
     # Gamma from A and C, then B and D from the part of the fit explained by U_f (book eq. 4.62).
-    Gamma = _observability(A, C, i)
+    with np.errstate(over="ignore", invalid="ignore"):
+        Gamma = _observability(A, C, i)
+    _require_finite(i, sol, Gamma)
     lhs, rhs, G_inv, Gm_inv = regression(Gamma)
     P = (lhs - np.vstack([A, C]) @ rhs[:n]) @ inputs.T
     Q = Uf @ inputs.T
@@ -174,6 +186,7 @@ def robust_combined(rows: object, Gamma: np.ndarray, feedthrough: bool, stochast
         free[:l] = False
     theta = np.zeros((n + l) * m)
     mask = free.reshape(-1, order="F")
+    _require_finite(i, design, P)
     theta[mask] = linalg.lstsq(design[:, mask], P.reshape(-1, order="F"))[0]
     DB = theta.reshape((n + l, m), order="F")
     D, B = DB[:l], DB[l:]
