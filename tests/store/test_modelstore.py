@@ -122,8 +122,55 @@ def test_export_to_a_missing_folder_raises_store_error(store, tmp_path):
 def test_a_file_that_is_not_a_database_raises_store_error(tmp_path):
     path = tmp_path / "models.db"
     path.write_bytes(b"this is a CSV file, not SQLite\n" * 200)
-    with pytest.raises(StoreError, match="not a valid SQLite database"):
+    with pytest.raises(StoreError, match="is not an SQLite database .* nothing was changed"):
         ModelStore(path)
+    assert path.read_bytes() == b"this is a CSV file, not SQLite\n" * 200
+
+
+def _digest(folder):
+    import hashlib
+
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+def test_a_foreign_database_is_refused_and_left_as_it_was(tmp_path):
+    import sqlite3
+
+    path = tmp_path / "app.db"
+    with sqlite3.connect(path) as conn:
+        conn.execute("CREATE TABLE customers (id INTEGER PRIMARY KEY, name TEXT)")
+        conn.execute("INSERT INTO customers VALUES (1, 'a')")
+    before = _digest(tmp_path)
+    for kwargs in ({}, {"create": False}, {"read_only": True}):
+        with pytest.raises(StoreError, match=r"another application \(tables \['customers'\]\); nothing was changed"):
+            ModelStore(path, **kwargs)
+    assert _digest(tmp_path) == before  # no WAL switch, no plantwise tables, no -wal/-shm files
+
+
+def test_reading_needs_no_write_access_and_writing_read_only_is_refused(tmp_path, monkeypatch):
+    import os
+
+    path = tmp_path / "store" / "models.db"
+    path.parent.mkdir()
+    with ModelStore(path) as s:
+        s.put("unit", _arx(-0.5), note="first")
+    before = _digest(path.parent)
+    # A folder without write access (as root, file modes do not stop writes: the check is os.access).
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if mode == os.W_OK else real_access(p, mode, **kw))
+    with ModelStore(path, read_only=True) as s:
+        assert s.get("unit").parameters.tolist() == _arx(-0.5).parameters.tolist()
+        with pytest.raises(StoreError, match="opened read-only; cannot store a version"):
+            s.put("unit", _arx(-0.6))
+    assert _digest(path.parent) == before  # no -wal or -shm file, the database unchanged
+
+
+def test_an_empty_file_is_refused_for_reading_and_left_empty(tmp_path):
+    path = tmp_path / "empty.db"
+    path.write_bytes(b"")
+    with pytest.raises(StoreError, match="holds no plantwise model store"):
+        ModelStore(path, read_only=True)
+    assert path.read_bytes() == b"" and _digest(tmp_path) == {"empty.db": _digest(tmp_path)["empty.db"]}
 
 
 def test_a_damaged_database_raises_store_error_not_a_driver_error(tmp_path):
@@ -160,7 +207,7 @@ def test_opening_without_create_refuses_missing_files_and_stores(tmp_path):
         ModelStore(tmp_path / "typo.db", create=False)
     assert not (tmp_path / "typo.db").exists()
     sqlite3.connect(tmp_path / "other.db").execute("CREATE TABLE readings (t REAL)").connection.close()
-    with pytest.raises(StoreError, match="holds no plantwise model store"):
+    with pytest.raises(StoreError, match="database of another application"):
         ModelStore(tmp_path / "other.db", create=False)
     with pytest.raises(StoreError, match="folder .* does not exist"):
         ModelStore(tmp_path / "missing" / "m.db")
@@ -179,7 +226,7 @@ def test_a_store_of_another_schema_version_is_refused(tmp_path):
 def test_a_database_with_foreign_tables_of_the_stores_names_is_refused(tmp_path):
     path = tmp_path / "m.db"
     sqlite3.connect(path).execute("CREATE TABLE plantwise_models (x INTEGER)").connection.close()
-    with pytest.raises(StoreError, match="do not belong to a plantwise model store"):
+    with pytest.raises(StoreError, match=r"another application \(tables \['plantwise_models'\]\)"):
         ModelStore(path)
 
 

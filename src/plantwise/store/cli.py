@@ -1,7 +1,7 @@
 """The ``plantwise store`` command group: list, show, diff and export stored models.
 
-Every command opens the store read-only (``create=False``): a mistyped file
-name is an error, not a new empty store. Store errors are
+Every command opens the store read-only (``read_only=True``): a mistyped file
+name is an error, not a new empty store, and a store without write access can be read. Store errors are
 :class:`~plantwise.errors.StoreError`, which ``plantwise``'s entry point prints
 as one line.
 """
@@ -28,7 +28,7 @@ def store() -> None:
 @click.option("--name", default=None, help="List the versions of this model instead of all names.")
 def ls(db: str, name: str | None) -> None:
     """List model names with their latest and active versions (or the versions of --name)."""
-    models = ModelStore(db, create=False)
+    models = ModelStore(db, read_only=True)
     if name is not None:
         click.echo(f"{'version':>7}  {'created (UTC)':<19}  {'kind':<10}  {'method':<8}  {'fit %':>7}  note")
         for v in models.versions(name):
@@ -50,7 +50,7 @@ def ls(db: str, name: str | None) -> None:
 @click.option("--version", "version", type=int, default=None, help="Version to show (default: active, else latest).")
 def show(db: str, name: str, version: int | None) -> None:
     """Summarize one stored version: kind, provenance, note and parameters."""
-    models = ModelStore(db, create=False)
+    models = ModelStore(db, read_only=True)
     info = models.info(name, version)
     doc = models.document(name, info.version)
     click.echo(f"{name} v{info.version}{' (active)' if info.active else ''}, stored {info.created}")
@@ -70,7 +70,7 @@ def show(db: str, name: str, version: int | None) -> None:
 @click.argument("v2", type=int)
 def diff(db: str, name: str, v1: int, v2: int) -> None:
     """List the changes from version V1 to version V2 of NAME, one per line."""
-    click.echo(str(ModelStore(db, create=False).diff(name, v1, v2)))
+    click.echo(str(ModelStore(db, read_only=True).diff(name, v1, v2)))
 
 
 @store.command()
@@ -80,7 +80,7 @@ def diff(db: str, name: str, v1: int, v2: int) -> None:
 @click.option("--version", "version", type=int, default=None, help="Version to export (default: active, else latest).")
 def export(db: str, name: str, out: str, version: int | None) -> None:
     """Write the JSON document of one version of NAME to OUT."""
-    models = ModelStore(db, create=False)
+    models = ModelStore(db, read_only=True)
     version = models.info(name, version).version
     path = models.export(name, version, out)
     click.echo(f"wrote {name} v{version} to {path}")

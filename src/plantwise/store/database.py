@@ -90,10 +90,51 @@ def translate_errors(url: str, action: str) -> Iterator[None]:
         raise StoreError(f"model store {url}: cannot {action}: {reason}{hint}.") from exc
 
 
-def open_engine(url: str, timeout: float) -> Engine:
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def inspect_sqlite_file(path: Any, url: str) -> None:
+    """Refuse, without writing to it, a file that is not SQLite or holds another application's tables.
+
+    Read with the sqlite3 module as an immutable file (``immutable=1``): nothing about the file changes,
+    not its journal mode nor its header. An empty file is a new database.
+
+    Raises
+    ------
+    StoreError
+        Not an SQLite file, or tables but no plantwise store among them.
+    """
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file() or path.stat().st_size == 0:
+        return
+    with open(path, "rb") as handle:
+        magic = handle.read(len(_SQLITE_MAGIC))
+    if magic != _SQLITE_MAGIC:
+        raise StoreError(f"model store {url}: {path} is not an SQLite database (another format, or damaged); "
+                         "nothing was changed. Give a new file name for the store.")
+    try:
+        conn = sqlite3.connect(f"file:{path}?immutable=1", uri=True)  # no -wal or -shm file either
+        try:
+            tables = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        return  # a database being written right now, or in a read-only folder: the engine will say
+    if tables and info.name not in tables:
+        raise StoreError(
+            f"model store {url}: {path} is a database of another application (tables {sorted(tables)[:5]}); "
+            "nothing was changed. A plantwise store needs its own file."
+        )
+
+
+def open_engine(url: str, timeout: float, read_only: bool = False) -> Engine:
     """Create the engine; for SQLite add WAL, the busy timeout and explicit BEGIN.
 
-    ``url`` must be a valid SQLAlchemy URL.
+    ``url`` must be a valid SQLAlchemy URL. ``read_only`` opens an SQLite file with
+    ``mode=ro`` (``immutable=1`` in a folder that cannot be written, where SQLite could not
+    create its shared-memory file) and leaves its journal mode alone.
 
     Raises
     ------
@@ -102,6 +143,21 @@ def open_engine(url: str, timeout: float) -> Engine:
     """
     parsed = sa.make_url(url)
     sqlite = parsed.get_backend_name() == "sqlite"
+    if sqlite and read_only and parsed.database not in (None, "", ":memory:"):
+        import os
+        from pathlib import Path
+
+        path = Path(parsed.database)
+        flag = "mode=ro" if os.access(path.parent, os.W_OK) else "immutable=1"
+
+        def connect() -> sqlite3.Connection:
+            conn = sqlite3.connect(f"file:{path}?{flag}", uri=True, timeout=timeout)
+            conn.isolation_level = None
+            return conn
+
+        engine = sa.create_engine("sqlite://", creator=connect)
+        event.listen(engine, "begin", _sqlite_begin)
+        return engine
     try:
         engine = sa.create_engine(url, connect_args={"timeout": timeout} if sqlite else {})
     except (ImportError, sa.exc.NoSuchModuleError) as exc:

@@ -78,6 +78,13 @@ class ModelStore:
         or store raises :class:`StoreError` (for read-only use, e.g. the CLI).
     timeout : float, default 30.0
         Seconds an SQLite writer waits for another one to finish.
+    read_only : bool, default False
+        Open for reading only (implies ``create=False``): an SQLite file is opened with
+        ``mode=ro`` and its journal mode is left alone, so a store in a folder or file without
+        write access can be read; writes raise :class:`StoreError`.
+
+    Before anything is opened, an existing SQLite file that is not SQLite, or that holds
+    another application's tables and no plantwise store, is refused without being changed.
 
     Raises
     ------
@@ -119,13 +126,23 @@ class ModelStore:
     """
 
     def __init__(
-        self, url: str | os.PathLike[str] = "models.db", *, create: bool = True, timeout: float = 30.0
+        self, url: str | os.PathLike[str] = "models.db", *, create: bool = True, timeout: float = 30.0,
+        read_only: bool = False,
     ) -> None:
+        create = create and not read_only
         full_url = _as_url(url, create)
         # Messages and repr show the URL without its password.
         self._url = sa.make_url(full_url).render_as_string(hide_password=True)
-        self._engine = db.open_engine(full_url, timeout)
+        self._read_only = bool(read_only)
+        parsed = sa.make_url(full_url)
+        if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
+            db.inspect_sqlite_file(parsed.database, self._url)
+        self._engine = db.open_engine(full_url, timeout, read_only=self._read_only)
         db.prepare(self._engine, self._url, create)
+
+    def _require_writable(self, action: str) -> None:
+        if self._read_only:
+            raise StoreError(f"model store {self._url} was opened read-only; cannot {action}.")
 
     @property
     def url(self) -> str:
@@ -170,6 +187,7 @@ class ModelStore:
             or does not load back, or the database refuses the write.
         """
         name = _check_name(name)
+        self._require_writable(f"store a version of {name!r}")
         if not isinstance(note, str):
             raise StoreError(f"note must be a string; got {type(note).__name__}.")
         doc = to_document(model)
@@ -218,6 +236,7 @@ class ModelStore:
             No such name or version.
         """
         _check_version(version)
+        self._require_writable(f"tag {name!r} v{version} active")
         with db.translate_errors(self._url, f"tag {name!r} v{version} active"), db.write(self._engine) as conn:
             self._row(conn, name, version)
             conn.execute(sa.delete(db.active).where(db.active.c.name == name))

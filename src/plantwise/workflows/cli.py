@@ -276,7 +276,7 @@ def _stored_plant(plant_file: Path, store: str) -> tuple[Any, Any, dict[str, Any
 
     plant = read_plant(plant_file)
     settings = read_settings(plant_file, plant)
-    models = ModelStore(store, create=False)
+    models = ModelStore(store, read_only=True)
     missing = [n for n in settings.identification if n not in models.names()]
     if missing:
         raise StoreError(f"the store {models.url} has no model for {missing[:6]}; run plantwise identify first.")
@@ -390,7 +390,7 @@ def design(unit: str, input_name: str, store: str, samples: int, gamma: float, l
     from plantwise.design import FIRSpectrum, arx_information, design_input
     from plantwise.store import ModelStore
 
-    model = ModelStore(store, create=False).get(unit)
+    model = ModelStore(store, read_only=True).get(unit)
     if not isinstance(model, PolynomialModel) or model.structure not in ("arx", "fir"):
         raise DataError(f"{unit} is a {type(model).__name__}; input design needs an ARX model.")
     if input_name not in model.input_names:
