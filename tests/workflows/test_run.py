@@ -258,3 +258,20 @@ def test_unknown_calibration_experiment_is_refused_before_anything_is_written(fa
     with pytest.raises(DataError, match="detection.calibration = 'quiet_night'"):
         _run(fast_demo, tmp_path)
     assert not (tmp_path / "models.db").exists() and not (tmp_path / "out").exists()
+
+
+def test_a_damaged_stored_model_is_reported_and_its_unit_identified_again(fast_demo, tmp_path):
+    import sqlite3
+
+    from plantwise.errors import PlantwiseWarning
+
+    first = _run(fast_demo, tmp_path)
+    version = first.units["main"].store_version
+    with sqlite3.connect(tmp_path / "models.db") as conn:
+        conn.execute("UPDATE plantwise_models SET document = '{\"structure\": ' WHERE name = 'main' AND version = ?",
+                     (version,))
+    conn.close()
+    with pytest.warns(PlantwiseWarning, match="unit 'main': its stored models could not be read back .* damaged"):
+        second = _run(fast_demo, tmp_path)
+    assert [n for n, u in second.units.items() if not u.reused] == ["main"]
+    assert second.units["main"].store_version == version + 1

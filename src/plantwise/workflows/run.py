@@ -25,6 +25,7 @@ import json
 import platform
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +35,7 @@ import numpy as np
 
 from plantwise._files import atomic_write
 from plantwise.data import IOData
-from plantwise.errors import DataError, StoreError
+from plantwise.errors import DataError, PlantwiseWarning, StoreError
 from plantwise.linalg.chunks import progress_bar
 from plantwise.plant import Plant, read_plant
 from plantwise.store import ModelStore
@@ -323,7 +324,9 @@ def _reuse(store: ModelStore | None, record: _Record, name: str, key: str, setti
             return None
         model = store.get(name, versions[0])
         individual = {exp: store.get(f"{name}@{exp}", v) for exp, v in versions[1].items()}
-    except StoreError:
+    except StoreError as exc:
+        warnings.warn(f"unit {name!r}: its stored models could not be read back ({exc}); identifying it again "
+                      "and storing new versions.", PlantwiseWarning, stacklevel=2)
         return None
     cached = record.figures(name, key)
     if cached is not None:
