@@ -217,3 +217,15 @@ def test_an_output_folder_that_cannot_be_created_is_one_error_line_naming_it(tmp
     assert proc.returncode == 2, proc.stderr
     assert len(errors) == 1 and errors[0].startswith("error: /proc/plantwise"), proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
+
+
+def test_identify_again_on_the_same_data_and_settings_reuses_the_stored_versions(pipeline):
+    from plantwise.store import ModelStore
+
+    paths, store = pipeline["paths"], pipeline["store"]
+    _, first = pipeline["identify"]
+    before = {n: [v.version for v in ModelStore(store, read_only=True).versions(n)] for n in first["models"]}
+    _, again = _invoke("identify", paths["plant"], paths["step_test"], paths["routine"], "--store", store)
+    assert again["reused"] == again["units"] == len(first["models"])
+    assert {n: r["version"] for n, r in again["models"].items()} == {n: r["version"] for n, r in first["models"].items()}
+    assert {n: [v.version for v in ModelStore(store, read_only=True).versions(n)] for n in first["models"]} == before

@@ -197,7 +197,7 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
     """
     from plantwise.plant import read_plant
     from plantwise.store import ModelStore
-    from plantwise.workflows.run import store_unit, unit_key
+    from plantwise.workflows.run import store_unit, stored_versions, unit_key
     from plantwise.workflows.settings import methods as known_methods
     from plantwise.workflows.settings import read_settings
     from plantwise.workflows.steps import boundary_datasets, identify_unit, read_experiment
@@ -216,7 +216,12 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
     chosen = [n for n in (list(units) or list(settings.identification))
               if not methods or settings.identification[n].method in methods]
     boundary = [boundary_datasets(plant, d, chosen) for d in experiments]
-    todo = {n: [per_unit[n] for per_unit in boundary] for n in chosen}
+    local = {n: [per_unit[n] for per_unit in boundary] for n in chosen}
+    keys = {n: unit_key(n, settings.identification[n], local[n]) for n in chosen}
+    # As run does: a unit stored under the same key (settings and data fingerprints) is not identified again.
+    reused = {n: found[0] for n in chosen
+              if (found := stored_versions(models, n, keys[n], [d.name for d in local[n]])) is not None}
+    todo = {n: data for n, data in local.items() if n not in reused}
     with _dask(parallel, scheduler) as client:
         if client is None:
             results = {n: identify_unit(n, settings.identification[n], local) for n, local in todo.items()}
@@ -226,13 +231,20 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
             results = {n: f.result() for n, f in futures.items()}
     rows = {}
     click.echo(f"{'unit':<16} {'method':<9} {'experiments':>11} {'states':>6} {'merge p':>8}  stored")
+    for name, version in reused.items():
+        click.echo(f"{name:<16} {settings.identification[name].method:<9} {len(local[name]):>11} {'':>6} {'':>8}  "
+                   f"v{version} (reused)")
+        rows[name] = {"method": settings.identification[name].method, "version": version, "merge_p_value": None,
+                      "reused": True}
     for name, result in results.items():
-        store_unit(models, result, unit_key(name, result.settings, todo[name]))
+        store_unit(models, result, keys[name])
         p = None if result.consistency is None else result.consistency["p_value"]
         click.echo(f"{name:<16} {result.settings.method:<9} {len(result.individual):>11} {result.n_states:>6} "
                    f"{'' if p is None else f'{p:.3f}':>8}  v{result.store_version}")
-        rows[name] = {"method": result.settings.method, "version": result.store_version, "merge_p_value": p}
-    click.echo(_json({"units": len(results), "store": models.url, "models": rows}))
+        rows[name] = {"method": result.settings.method, "version": result.store_version, "merge_p_value": p,
+                      "reused": False}
+    click.echo(_json({"units": len(results) + len(reused), "reused": len(reused), "store": models.url,
+                      "models": rows}))
 
 
 @click.command("merge")

@@ -294,9 +294,12 @@ class _Record:
         _write_json(self.path, {"version": _RECORD_VERSION, "units": self.units})
 
 
-def _stored_versions(store: ModelStore, name: str, key: str, experiments: Sequence[str]
-                     ) -> tuple[int, dict[str, int]] | None:
-    """Latest versions of ``name`` and of every ``name@experiment`` stored under ``key``, or None."""
+def stored_versions(store: ModelStore, name: str, key: str, experiments: Sequence[str]
+                    ) -> tuple[int, dict[str, int]] | None:
+    """Latest versions of ``name`` and of every ``name@experiment`` stored under ``key`` (:func:`unit_key`), or None.
+
+    What ``run`` and ``identify`` reuse instead of identifying the unit again.
+    """
     prefix = f"plantwise run {key}: "
     names = set(store.names())
     wanted = {exp: f"{prefix}experiment {exp}" for exp in experiments}
@@ -319,7 +322,7 @@ def _reuse(store: ModelStore | None, record: _Record, name: str, key: str, setti
     if store is None:
         return None
     try:
-        versions = _stored_versions(store, name, key, [d.name for d in local])
+        versions = stored_versions(store, name, key, [d.name for d in local])
         if versions is None:
             return None
         model = store.get(name, versions[0])
