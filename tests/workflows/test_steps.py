@@ -302,3 +302,12 @@ def test_an_experiment_file_with_swapped_rows_or_a_repeated_column_is_refused_wh
     (tmp_path / "repeated.csv").write_text("\n".join(text) + "\n")
     with pytest.raises(FileFormatError, match=f"column '{first[1]}' appears twice, at columns 2 and {len(first)}"):
         read_experiment(tmp_path / "repeated.csv", plant)
+
+
+def test_an_experiment_file_with_a_header_only_is_refused_naming_it(demo1, tmp_path):
+    from plantwise.errors import FileFormatError
+
+    head = demo1["step_test"].read_text().splitlines()[0]
+    (tmp_path / "header.csv").write_text(head + "\n")
+    with pytest.raises(FileFormatError, match="header.csv: the file has a header but no data rows"):
+        read_experiment(tmp_path / "header.csv", read_plant(demo1["plant"]))

@@ -121,6 +121,8 @@ def read_experiment(path: str | Path, plant: Plant) -> IOData:
         raise FileFormatError(f"{path}: no such data file.") from None
     except Exception as exc:  # pandas/pyarrow raise many types for a malformed file
         raise FileFormatError(f"{path}: cannot read it as {suffix[1:]}: {str(exc).splitlines()[0]}") from None
+    if frame.empty:
+        raise FileFormatError(f"{path}: the file has a header but no data rows.")
     needed = measured_signals(plant)
     missing = [c for c in needed if c not in frame.columns]
     if missing:
