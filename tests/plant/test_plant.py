@@ -343,3 +343,13 @@ def test_bad_changes_raise_clear_errors(action, error, fragment):
     plant = boiler_house(Ts=1.0)
     with pytest.raises(error, match=fragment):
         action(plant)
+
+
+@pytest.mark.parametrize("name", ["Fé", "débit", "x.y", "2x"])
+def test_signal_and_unit_names_outside_ascii_identifiers_are_refused_by_the_rule_they_break(name):
+    from plantwise.plant.plant import _check_external_name, _check_unit_name
+
+    with pytest.raises(StructureError, match="ASCII letters, digits and '_'"):
+        _check_external_name(name, "external input")
+    with pytest.raises(StructureError, match="ASCII letters, digits and '_'"):
+        _check_unit_name(name)

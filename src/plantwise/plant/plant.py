@@ -25,7 +25,7 @@ from plantwise.validation import check_sample_time
 
 __all__ = ["Plant", "Submodel"]
 
-_NAME = re.compile(r"^[A-Za-z_]\w*$")
+_NAME = re.compile(r"^[A-Za-z_]\w*$", re.ASCII)
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class Submodel:
 def _check_unit_name(name: str, what: str = "submodel name") -> str:
     if not isinstance(name, str) or not _NAME.match(name):
         raise StructureError(
-            f"{what} {name!r} is not valid: use letters, digits and '_', starting with a "
+            f"{what} {name!r} is not valid: use ASCII letters, digits and '_', starting with a "
             "letter or '_' (a '.' separates a unit from its signals)."
         )
     return name
@@ -99,7 +99,10 @@ def _check_unit_name(name: str, what: str = "submodel name") -> str:
 
 def _check_external_name(name: str, what: str) -> str:
     if not isinstance(name, str) or not _NAME.match(name):
-        raise StructureError(f"{what} {name!r} is not valid: external signals are plain names without '.'.")
+        raise StructureError(
+            f"{what} {name!r} is not valid: external signals are plain names of ASCII letters, digits and '_', "
+            "starting with a letter or '_' (no '.', which separates a unit from its signals)."
+        )
     return name
 
 
