@@ -311,3 +311,17 @@ def test_an_experiment_file_with_a_header_only_is_refused_naming_it(demo1, tmp_p
     (tmp_path / "header.csv").write_text(head + "\n")
     with pytest.raises(FileFormatError, match="header.csv: the file has a header but no data rows"):
         read_experiment(tmp_path / "header.csv", read_plant(demo1["plant"]))
+
+
+def test_a_unit_input_left_out_of_the_connections_is_blamed_on_the_description_not_the_data(demo1, tmp_path):
+    from plantwise.errors import StructureError
+    from support.workflow_demo import copy_demo
+
+    paths = copy_demo(demo1, tmp_path / "data")
+    text = paths["plant"].read_text(encoding="utf-8")
+    edited = text.replace('"h1_boiler1.FF" = "FF_h1b1"\n', "")
+    assert edited != text
+    paths["plant"].write_text(edited, encoding="utf-8")
+    plant = read_plant(paths["plant"])
+    with pytest.raises(StructureError, match="unit 'h1_boiler1': its input 'FF' is connected to nothing"):
+        boundary_datasets(plant, read_experiment(paths["step_test"], plant))

@@ -31,7 +31,7 @@ from plantwise.data.files import check_csv_header
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
 from plantwise.errors import (
-    DataError, FileFormatError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError, located,
+    DataError, FileFormatError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError, StructureError, located,
 )
 from plantwise.identify import ESTIMATORS, CascadeModel, ResidualAnalysis, compare, resid
 from plantwise.linalg.chunks import progress_bar
@@ -211,6 +211,8 @@ def boundary_datasets(plant: Plant, data: IOData, units: Sequence[str] | None = 
     ------
     DataError
         The experiment lacks a signal a unit's inputs or outputs are formed from (named with the unit).
+    StructureError
+        A unit's input is connected to nothing (and no column of its name is in the experiment).
     """
     conn = plant.interconnection(unconnected="external")
     signals = _signals(data)
@@ -225,6 +227,12 @@ def boundary_datasets(plant: Plant, data: IOData, units: Sequence[str] | None = 
             used = np.unique(block.indices)  # the columns (signals) these CSR rows touch
             needed = [names[k] for k in used]
             missing = [name for name in needed if name not in signals]
+            loose = [name for name in missing if name in {sub.signal(i) for i in sub.inputs}]
+            if loose:  # an input connected to nothing reads as an external signal of its own name
+                raise StructureError(
+                    f"unit {unit!r}: its input {loose[0].split('.', 1)[1]!r} is connected to nothing in the plant "
+                    f"description's [connections] (and experiment {data.name!r} has no column {loose[0]!r}); "
+                    f'connect it, e.g. "{loose[0]}" = "<external input or unit.signal>".')
             if missing:
                 raise DataError(f"unit {unit!r}: experiment {data.name!r} lacks signals {missing[:8]} "
                                 "that its inputs are formed from.")
