@@ -32,7 +32,8 @@ from plantwise.data.spectrum import ExcitationSpectrum
 from plantwise.errors import ModelError, NumericalError, PlantwiseWarning
 from plantwise.models import ARX
 
-__all__ = ["BandData", "band_data", "band_rows", "source_spectrum", "response_jacobian", "residual_sensitivity"]
+__all__ = ["BandData", "band_data", "band_rows", "floor_data", "q_inverse", "source_spectrum", "response_jacobian",
+           "residual_sensitivity"]
 
 _FALLBACK_GRID = 64
 
@@ -77,17 +78,15 @@ class BandData:
         return band_rows(self.omega, self.inputs, self.power, self.response, self.Ts, self.n_inputs, na, nb, nk,
                          a_filter)
 
-    def information(self) -> float:
-        """Sum of the powers: a size of the information the records carry."""
-        return float(self.power.sum())
 
 
-def _z(omega: np.ndarray, Ts: float) -> np.ndarray:
+def q_inverse(omega: np.ndarray, Ts: float) -> np.ndarray:
+    """``q^-1`` on the unit circle, ``exp(-i omega Ts)``, at each frequency (rad/s)."""
     return np.exp(-1j * omega * Ts)
 
 
 def _poly(coefficients: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """``sum_k c_k z^k`` for each z (z = exp(-i omega Ts): powers of q^-1)."""
+    """``sum_k c_k z^k`` for each z (z = :func:`q_inverse`: powers of q^-1)."""
     return np.polynomial.polynomial.polyval(z, coefficients)
 
 
@@ -95,7 +94,7 @@ def band_rows(omega: np.ndarray, inputs: np.ndarray, power: np.ndarray, response
               n_inputs: int, na: int, nb: Sequence[int], nk: Sequence[int], a_filter: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
     """Two least-squares rows per sinusoid (cosine and sine parts) of the ARX structure (na, nb, nk)."""
-    z = _z(omega, Ts)
+    z = q_inverse(omega, Ts)
     scale = 1.0 if a_filter is None else 1.0 / _poly(np.asarray(a_filter, dtype=float), z)
     G = response * scale
     cols = [-response * z**k * scale for k in range(1, na + 1)]
@@ -161,8 +160,20 @@ def _fitted_powers(model: Any, omega: np.ndarray, inputs: np.ndarray, G: np.ndar
     return optimize.nnls(design / norm, target / norm, maxiter=50 * K)[0]
 
 
-def band_data(model: Any, spectrum: ExcitationSpectrum | dict[str, Any] | None = None,
-              n_samples: int | None = None) -> BandData:
+def _records(model: Any, found: ExcitationSpectrum | None, origin: str, fitted: bool) -> BandData:
+    """Sinusoids on the band grid with the source's responses: powers fitted to P^-1 or the recorded ones."""
+    m, Ts = model.n_inputs, float(model.Ts)
+    omega, inputs = _grid(found, m, Ts)
+    G = _responses(model, omega, inputs)
+    if fitted:
+        power = _fitted_powers(model, omega, inputs, G)
+    else:
+        power = np.concatenate([found.powers(j, omega[inputs == j]) for j in range(m)])
+    keep = power > 0
+    return BandData(omega[keep], inputs[keep], power[keep], G[keep], Ts, m, origin)
+
+
+def band_data(model: Any, spectrum: ExcitationSpectrum | dict[str, Any] | None = None) -> BandData:
     """Band-limited equivalent data of one source model.
 
     Parameters
@@ -172,8 +183,6 @@ def band_data(model: Any, spectrum: ExcitationSpectrum | dict[str, Any] | None =
     spectrum : ExcitationSpectrum or dict, optional
         The excitation of the source's data; default the one in its provenance. An ARX/FIR
         source without one falls back to the band estimated from P^-1, with a warning.
-    n_samples : int, optional
-        For non-ARX sources, the samples the spectrum stands for (default its own).
 
     Returns
     -------
@@ -208,17 +217,9 @@ def band_data(model: Any, spectrum: ExcitationSpectrum | dict[str, Any] | None =
             "spreads wide bands; estimate it with plantwise (which records the spectrum) or pass spectrum=.",
             PlantwiseWarning, stacklevel=3,
         )
-    omega, inputs = _grid(found, m, Ts)
-    G = _responses(model, omega, inputs)
-    if is_arx:
-        if not model.has_covariance:
-            raise ModelError("an ARX/FIR source needs its parameter covariance (theta ~ N(theta, s^2 P)).")
-        power = _fitted_powers(model, omega, inputs, G)
-    else:
-        n = found.n_samples if n_samples is None else int(n_samples)
-        power = np.concatenate([found.powers(j, omega[inputs == j]) * n / found.n_samples for j in range(m)])
-    keep = power > 0
-    return BandData(omega[keep], inputs[keep], power[keep], G[keep], float(Ts), m, origin)
+    if is_arx and not model.has_covariance:
+        raise ModelError("an ARX/FIR source needs its parameter covariance (theta ~ N(theta, s^2 P)).")
+    return _records(model, found, origin, fitted=is_arx)
 
 
 def response_jacobian(model: Any, data: BandData) -> np.ndarray | None:
@@ -246,7 +247,7 @@ def residual_sensitivity(data: BandData, jacobian: np.ndarray, a: np.ndarray, a_
 
     The residual of a sinusoid is ``amp (A(z) G - B(z)) / A_f(z)``; only G depends on the source.
     """
-    z = _z(data.omega, data.Ts)
+    z = q_inverse(data.omega, data.Ts)
     factor = np.sqrt(data.power / 2.0) * _poly(np.asarray(a, dtype=float), z)
     if a_filter is not None:
         factor = factor / _poly(np.asarray(a_filter, dtype=float), z)
@@ -257,10 +258,4 @@ def residual_sensitivity(data: BandData, jacobian: np.ndarray, a: np.ndarray, a_
 def floor_data(model: Any, spectrum: ExcitationSpectrum | dict[str, Any] | None = None) -> BandData | None:
     """The source's records at its recorded spectrum times N (the floor's data); None without a spectrum."""
     found, origin = source_spectrum(model, spectrum)
-    if found is None:
-        return None
-    omega, inputs = _grid(found, model.n_inputs, model.Ts)
-    power = np.concatenate([found.powers(j, omega[inputs == j]) for j in range(model.n_inputs)])
-    G = _responses(model, omega, inputs)
-    keep = power > 0
-    return BandData(omega[keep], inputs[keep], power[keep], G[keep], float(model.Ts), model.n_inputs, origin)
+    return None if found is None else _records(model, found, origin, fitted=False)

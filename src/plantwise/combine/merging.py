@@ -638,8 +638,8 @@ def merge(
         kind = "band" if method == "band" or (method == "auto" and not same) else method
         info: dict[str, Any] = {"structure": getattr(model, "structure", type(model).__name__), "weight": weight,
                                 "construction": kind,
-                                "data_fingerprint": getattr(model.provenance, "data_fingerprint", None)
-                                if getattr(model, "provenance", None) is not None else None}
+                                "data_fingerprint": getattr(getattr(model, "provenance", None), "data_fingerprint",
+                                                            None)}
         if is_arx:
             info.update(na=model.na, nb=list(model.nb), nk=list(model.nk))
         if kind == "band":

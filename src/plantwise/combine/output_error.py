@@ -14,16 +14,12 @@ from typing import Any
 import numpy as np
 from scipy import linalg
 
-from plantwise.combine.band import BandData, band_rows, residual_sensitivity, response_jacobian
+from plantwise.combine.band import BandData, band_rows, q_inverse, residual_sensitivity, response_jacobian
 from plantwise.errors import ConvergenceError, NumericalError
 
 __all__ = ["fit_output_error"]
 
 _GAUSS_NEWTON_STEPS = 30
-
-
-def _z(omega: np.ndarray, Ts: float) -> np.ndarray:
-    return np.exp(-1j * omega * Ts)
 
 
 def _input_part(data: BandData, j: int) -> BandData:
@@ -46,7 +42,7 @@ def _stacked(parts: list[tuple[float, BandData]], b: np.ndarray, f: np.ndarray, 
     """Weighted output-error residuals (cos and sin rows) and their Jacobian in [b, f]."""
     res, jac = [], []
     for weight, data in parts:
-        G, J = _ratio(b, f, nk, _z(data.omega, data.Ts))
+        G, J = _ratio(b, f, nk, q_inverse(data.omega, data.Ts))
         amp = np.sqrt(weight * data.power / 2.0)
         r = amp * (data.response - G)
         Jw = -amp[:, None] * J
@@ -138,7 +134,7 @@ def fit_output_error(band: Sequence[tuple[float, BandData]], models: Sequence[An
             on = data.inputs == j
             if not np.any(on):
                 continue
-            _, J = _ratio(b_out[j], f_out[j], nk[j], _z(data.omega[on], data.Ts))
+            _, J = _ratio(b_out[j], f_out[j], nk[j], q_inverse(data.omega[on], data.Ts))
             amp = np.sqrt(weight * data.power[on] / 2.0)
             Jw = amp[:, None] * J
             k = np.flatnonzero(on)
@@ -164,6 +160,6 @@ def _source_residual(weight: float, data: BandData, b: Sequence[np.ndarray], f: 
     fitted = np.zeros(data.omega.size, dtype=complex)
     for j in np.unique(data.inputs):
         on = data.inputs == j
-        fitted[on] = _ratio(b[j], f[j], nk[j], _z(data.omega[on], data.Ts))[0]
+        fitted[on] = _ratio(b[j], f[j], nk[j], q_inverse(data.omega[on], data.Ts))[0]
     r = np.sqrt(weight * data.power / 2.0) * (data.response - fitted)
     return np.concatenate([r.real, r.imag])

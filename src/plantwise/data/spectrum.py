@@ -137,8 +137,8 @@ def excitation_spectrum(u: Any, Ts: float = 1.0) -> ExcitationSpectrum:
 
     Parameters
     ----------
-    u : array_like (N, m) or sequence of them
-        Input samples; a sequence is several experiments of one sample time (their
+    u : array_like (N, m), or a list of arrays
+        Input samples; a list of arrays is several experiments of one sample time (their
         periodograms are averaged, weighted by length).
     Ts : float
         Sample time in seconds.
@@ -155,7 +155,7 @@ def excitation_spectrum(u: Any, Ts: float = 1.0) -> ExcitationSpectrum:
         No samples, or non-finite ones.
     """
     Ts = check_sample_time(Ts)
-    raw = u if isinstance(u, (list, tuple)) and u and not np.isscalar(u[0]) and np.ndim(u[0]) >= 1 else [u]
+    raw = list(u) if isinstance(u, (list, tuple)) and u and all(isinstance(x, np.ndarray) for x in u) else [u]
     experiments = []
     for x in raw:
         try:
@@ -172,7 +172,9 @@ def excitation_spectrum(u: Any, Ts: float = 1.0) -> ExcitationSpectrum:
     if m == 0 or any(x.shape[1] != m for x in experiments):
         raise DataError("an excitation spectrum needs at least one input, the same number in every experiment.")
     nperseg = min(max(len(x) for x in experiments), _SEGMENT)
-    nfft = max(4 * nperseg, 1024)
+    # Short records are zero-padded 4 x, for band edges finer than a bin; long ones resolve their bands
+    # without it, and every estimate computes this (4 x the FFT length was 3.6 x the time at 10^5 samples).
+    nfft = max(4 * nperseg, 1024) if nperseg <= 1024 else nperseg
     fine = np.zeros((m, nfft // 2 + 1))
     variance = np.zeros(m)
     total = 0
