@@ -1,12 +1,13 @@
-"""Crash safety and concurrent writers, with real processes on one SQLite file.
+"""Crash safety and concurrent writers, with real processes on one store: an SQLite file, and a
+database on a real PostgreSQL server (``store_url``, see conftest.py).
 
 A writer process puts versions in a loop and prints each version number once
-``put`` has returned. The crash tests kill it with SIGKILL, once at a random
-moment of the loop (three times on one store) and once while its INSERT has
-run but the transaction is not committed. The store must then open, hold
-versions 1..k with k the last acknowledged version (or one more, if the kill
-fell between commit and print), every one of them complete and loading to
-exactly the model that was put. Two writers at once must share out the
+``put`` has returned. The crash tests kill it with SIGKILL, at a random moment
+of the loop (twelve times on one store) and once while its INSERT has run but
+the transaction is not committed. The store must then open, hold versions 1..k
+with k the last acknowledged version (or one more, if the kill fell between
+commit and print), every one of them complete and loading to exactly the model
+that was put. Two and four writers at once, 200 puts each, must share out the
 version numbers of one name without duplicates or gaps.
 """
 
@@ -75,20 +76,26 @@ def _model(item: int):
     return namespace["model"](item)
 
 
-def _start(tmp_path: Path, db: Path, names: str, count: int, hold: int = 0, go: str = "-", tag: str = "w"):
+def _start(tmp_path: Path, db: str, names: str, count: int, hold: int = 0, go: str = "-", tag: str = "w"):
     script = tmp_path / "writer.py"
     script.write_text(textwrap.dedent(WRITER))
     return subprocess.Popen(
-        [sys.executable, str(script), str(db), names, str(count), str(hold), go, tag],
+        [sys.executable, str(script), db, names, str(count), str(hold), go, tag],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
 
 
-def _check_complete(db: Path, name: str) -> list[int]:
+def _sqlite_file(url: str) -> Path | None:
+    return Path(url.removeprefix("sqlite:///")) if url.startswith("sqlite:///") else None
+
+
+def _check_complete(db: str, name: str) -> list[int]:
     """Open the store after a crash; every version must be there, consecutive, and load exactly."""
-    with sqlite3.connect(db) as con:
-        assert con.execute("PRAGMA integrity_check").fetchone() == ("ok",)
-    con.close()
+    path = _sqlite_file(db)
+    if path is not None:
+        with sqlite3.connect(path) as con:
+            assert con.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+        con.close()
     with ModelStore(db, create=False) as store:
         infos = store.versions(name)
         numbers = [v.version for v in infos]
@@ -99,13 +106,14 @@ def _check_complete(db: Path, name: str) -> list[int]:
     return numbers
 
 
-def test_killing_a_writer_at_random_moments_loses_no_committed_version(tmp_path):
-    db = tmp_path / "models.db"
+def test_killing_a_writer_at_random_moments_loses_no_committed_version(store_url, tmp_path):
+    db = store_url
     rng = np.random.default_rng(0)
-    for round_ in range(3):
+    trials = 12
+    for round_ in range(trials):
         writer = _start(tmp_path, db, "boiler", count=10_000)
         acked = []
-        while len(acked) < 15:
+        while len(acked) < 8:
             acked.append(int(writer.stdout.readline().split()[1]))
         time.sleep(rng.uniform(0.0, 0.02))  # lands anywhere in a put: building, encoding, inserting, committing
         os.kill(writer.pid, signal.SIGKILL)
@@ -115,18 +123,20 @@ def test_killing_a_writer_at_random_moments_loses_no_committed_version(tmp_path)
         found = _check_complete(db, "boiler")
         print(f"round {round_}: last acknowledged v{acked[-1]}, found v1..v{found[-1]}")
         assert found[-1] in (acked[-1], acked[-1] + 1)
-    assert acked[-1] >= 45, "each round must add versions to the same store"
+    assert acked[-1] >= 8 * trials, "each round must add versions to the same store"
+    print(f"{db.split(':')[0]}: {trials} SIGKILL trials, v1..v{found[-1]} contiguous and exact, none lost")
 
 
-def test_a_writer_killed_inside_its_transaction_leaves_no_trace(tmp_path):
-    db = tmp_path / "models.db"
+def test_a_writer_killed_inside_its_transaction_leaves_no_trace(store_url, tmp_path):
+    db = store_url
     writer = _start(tmp_path, db, "boiler", count=100, hold=25)
     for _ in range(24):
         writer.stdout.readline()
     assert writer.stdout.readline().strip() == "inserted 25, not committed"
     os.kill(writer.pid, signal.SIGKILL)
     writer.communicate()
-    assert (tmp_path / "models.db-wal").exists(), "the writer must have died without closing the store"
+    if _sqlite_file(db) is not None:
+        assert Path(f"{_sqlite_file(db)}-wal").exists(), "the writer must have died without closing the store"
     assert _check_complete(db, "boiler") == list(range(1, 25))
     with ModelStore(db) as store:
         assert store.put("boiler", _model(25), note="w item 25") == 25
@@ -162,21 +172,24 @@ def test_connections_switching_a_new_file_to_wal_at_once_all_succeed(tmp_path):
     assert failures == []
 
 
-def test_two_concurrent_writers_never_duplicate_or_skip_version_numbers(tmp_path):
-    db, go = tmp_path / "models.db", tmp_path / "go"
-    count = 60
-    writers = [_start(tmp_path, db, f"shared,{tag}", count, go=str(go), tag=tag) for tag in ("a", "b")]
+@pytest.mark.parametrize("n_writers", [2, 4])
+def test_concurrent_writers_never_duplicate_or_skip_version_numbers(store_url, tmp_path, n_writers):
+    db, go = store_url, tmp_path / "go"
+    count = 200
+    tags = "abcd"[:n_writers]
+    writers = [_start(tmp_path, db, f"shared,{tag}", count, go=str(go), tag=tag) for tag in tags]
     for w in writers:
         assert w.stdout.readline().strip() == "ready"
     go.touch()
-    outputs = [w.communicate(timeout=120) for w in writers]
+    outputs = [w.communicate(timeout=600) for w in writers]
     for w, (_, err) in zip(writers, outputs):
         assert w.returncode == 0, err
-    got = {tag: [line.split() for line in out.splitlines()] for tag, (out, _) in zip("ab", outputs)}
+    got = {tag: [line.split() for line in out.splitlines()] for tag, (out, _) in zip(tags, outputs)}
+    n_shared = n_writers * count // 2
     with ModelStore(db, create=False) as store:
         shared = store.versions("shared")
-        assert [v.version for v in shared] == list(range(1, count + 1))
-        for tag in "ab":
+        assert [v.version for v in shared] == list(range(1, n_shared + 1))
+        for tag in tags:
             mine = [int(v) for name, v, _ in got[tag] if name == "shared"]
             assert mine == sorted(mine), "a writer's own versions must increase"
             assert [v.version for v in store.versions(tag)] == list(range(1, count // 2 + 1))
@@ -185,6 +198,7 @@ def test_two_concurrent_writers_never_duplicate_or_skip_version_numbers(tmp_path
                 assert shared[version - 1].note == f"{tag} item {item}"
         order = "".join(v.note[0] for v in shared)
     switches = sum(a != b for a, b in zip(order, order[1:]))
-    print(f"shared versions by writer: {order} ({switches} switches)")
+    print(f"{db.split(':')[0]}: {n_writers} writers x {count} puts: shared v1..v{n_shared} contiguous, "
+          f"no duplicates, {switches} switches between writers")
     assert switches >= 2, "the writers did not overlap in time; the test did not exercise concurrency"
-    assert set(_check_complete(db, "shared")) == set(range(1, count + 1))
+    assert set(_check_complete(db, "shared")) == set(range(1, n_shared + 1))

@@ -20,8 +20,8 @@ def _arx(a1: float, fit: float = 91.5) -> ARX:
 
 
 @pytest.fixture
-def store(tmp_path):
-    with ModelStore(tmp_path / "models.db") as s:
+def store(store_url):
+    with ModelStore(store_url) as s:
         yield s
 
 
@@ -249,3 +249,21 @@ def test_database_urls_are_accepted_and_passwords_kept_out_of_messages(tmp_path)
     with pytest.raises(MissingDependencyError, match="not installed") as info:
         ModelStore("postgresql+nosuchdriver://engineer:secret@localhost/plant")
     assert "secret" not in str(info.value)
+
+
+def test_a_read_only_postgresql_session_refuses_writes_in_the_database(postgres_server):
+    import sqlalchemy as sa
+
+    from plantwise.store import database as db
+
+    url = postgres_server.new_database()
+    with ModelStore(url) as s:
+        s.put("unit", _arx(-0.5))
+    engine = db.open_engine(url, timeout=5.0, read_only=True)
+    try:
+        with pytest.raises(sa.exc.InternalError, match="read-only transaction"), db.write(engine) as conn:
+            conn.execute(sa.delete(db.models))
+    finally:
+        engine.dispose()
+    with ModelStore(url, read_only=True) as s:
+        assert [v.version for v in s.versions("unit")] == [1]

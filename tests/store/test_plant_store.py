@@ -27,10 +27,10 @@ def _house() -> plant_module.Plant:
     return plant
 
 
-def test_a_plant_round_trips_through_the_store_exactly(tmp_path):
+def test_a_plant_round_trips_through_the_store_exactly(store_url):
     plant = _house()
     plant.switch_off("boiler2")
-    with ModelStore(tmp_path / "m.db") as store:
+    with ModelStore(store_url) as store:
         assert store.put("house", plant, note="boiler 2 in maintenance") == 1
         back = store.get("house")
         info = store.info("house")

@@ -77,11 +77,11 @@ def assert_bitwise_equal(a: object, b: object) -> None:
 
 
 @pytest.mark.parametrize("label", list(MODELS))
-def test_every_model_type_round_trips_through_the_store_bit_for_bit(tmp_path, label):
+def test_every_model_type_round_trips_through_the_store_bit_for_bit(store_url, label):
     model = MODELS[label]
-    with ModelStore(tmp_path / "models.db") as store:
+    with ModelStore(store_url) as store:
         store.put("unit", model)
-    with ModelStore(tmp_path / "models.db", create=False) as reopened:
+    with ModelStore(store_url, read_only=True) as reopened:
         assert_bitwise_equal(model, reopened.get("unit"))
 
 

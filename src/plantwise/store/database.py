@@ -4,7 +4,9 @@ SQLite (the default) is set up for safe concurrent use by several processes:
 write-ahead logging, a busy timeout, and SQLite's own transaction control in
 place of the ``sqlite3`` module's implicit one, so that a write transaction is
 ``BEGIN IMMEDIATE``: it takes the write lock before it reads the latest
-version number, and two writers can never allocate the same number. Other
+version number, and two writers can never allocate the same number. PostgreSQL
+(``postgresql+psycopg://``, tested against a real server) gets the same order from
+a transaction-level advisory lock taken first in every write transaction. Other
 databases get the same statements; there the primary key on (name, version)
 catches a concurrent allocation and the caller retries.
 
@@ -75,6 +77,8 @@ active = sa.Table(
 )
 
 _WRITE = "plantwise_write"
+# The key of the writers' advisory lock on PostgreSQL: the bytes of "plantwise" as a signed 64-bit integer.
+_ADVISORY_LOCK = int.from_bytes(b"plantwise"[:8], "big", signed=True)
 
 
 @contextmanager
@@ -134,7 +138,8 @@ def open_engine(url: str, timeout: float, read_only: bool = False) -> Engine:
 
     ``url`` must be a valid SQLAlchemy URL. ``read_only`` opens an SQLite file with
     ``mode=ro`` (``immutable=1`` in a folder that cannot be written, where SQLite could not
-    create its shared-memory file) and leaves its journal mode alone.
+    create its shared-memory file) and leaves its journal mode alone; a PostgreSQL session is
+    opened with ``default_transaction_read_only``.
 
     Raises
     ------
@@ -158,8 +163,13 @@ def open_engine(url: str, timeout: float, read_only: bool = False) -> Engine:
         engine = sa.create_engine("sqlite://", creator=connect)
         event.listen(engine, "begin", _sqlite_begin)
         return engine
+    connect_args: dict[str, Any] = {}
+    if sqlite:
+        connect_args["timeout"] = timeout
+    elif parsed.get_backend_name() == "postgresql" and read_only:
+        connect_args["options"] = "-c default_transaction_read_only=on"
     try:
-        engine = sa.create_engine(url, connect_args={"timeout": timeout} if sqlite else {})
+        engine = sa.create_engine(url, connect_args=connect_args)
     except (ImportError, sa.exc.NoSuchModuleError) as exc:
         raise MissingDependencyError(
             f"the database driver for {parsed.render_as_string(hide_password=True)!r} is not installed "
@@ -213,10 +223,18 @@ def read(engine: Engine) -> Iterator[Connection]:
 
 @contextmanager
 def write(engine: Engine) -> Iterator[Connection]:
-    """A write transaction: committed whole at the end of the block, or not at all."""
+    """A write transaction: committed whole at the end of the block, or not at all.
+
+    Writers of one store take turns, as SQLite's ``BEGIN IMMEDIATE`` makes them: on PostgreSQL the
+    transaction first takes a transaction-level advisory lock, so it reads the latest version number
+    only once no other writer can allocate one, and it is released by commit, rollback or the death of
+    the connection's process.
+    """
     with engine.connect() as conn:
         conn.execution_options(**{_WRITE: True})
         with conn.begin():
+            if conn.dialect.name == "postgresql":
+                conn.execute(sa.text("SELECT pg_advisory_xact_lock(:key)"), {"key": _ADVISORY_LOCK})
             yield conn
 
 
