@@ -267,3 +267,25 @@ def test_a_read_only_postgresql_session_refuses_writes_in_the_database(postgres_
         engine.dispose()
     with ModelStore(url, read_only=True) as s:
         assert [v.version for v in s.versions("unit")] == [1]
+
+
+def test_a_store_nobody_writes_is_one_file_that_opening_and_reading_leave_as_it_was(tmp_path):
+    path = tmp_path / "models.db"
+    with ModelStore(path) as s:
+        s.put("unit", _arx(-0.5))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["models.db"]  # the writer left WAL on closing
+    before = _digest(tmp_path)
+    for read_only in (True, False):
+        with ModelStore(path, read_only=read_only) as s:
+            assert [v.version for v in s.versions("unit")] == [1]
+            s.get("unit")
+        assert _digest(tmp_path) == before
+    while_open = ModelStore(path)
+    while_open.put("unit", _arx(-0.6))
+    with ModelStore(path) as other:
+        other.put("unit", _arx(-0.7))
+    assert (tmp_path / "models.db-wal").exists(), "WAL stays while another writer has the store open"
+    while_open.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["models.db"]
+    with ModelStore(path, read_only=True) as s:
+        assert [v.version for v in s.versions("unit")] == [1, 2, 3]

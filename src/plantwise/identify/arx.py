@@ -17,6 +17,7 @@ import numpy as np
 from scipy import linalg
 
 from plantwise.data import IOData, as_iodata
+from plantwise.data.diagnose import rank_deficiency_causes
 from plantwise.errors import DataError, ExcitationError, InsufficientDataError, StructureError
 from plantwise.identify.estimate import make_estimate
 from plantwise.identify.registry import register_estimator
@@ -243,7 +244,7 @@ def _arx_miso(
     names = ARX(a=np.r_[1.0, np.zeros(na)], b=[np.zeros(b) for b in nb], nk=nk,
                 input_names=data.input_names).parameter_names
     q, r = linalg.qr(phi, mode="economic")
-    _check_excitation(phi, r, names)
+    _check_excitation(phi, r, names, data)
     theta = linalg.solve_triangular(r, q.T @ target)
     r_inv = linalg.solve_triangular(r, np.eye(d))
     p_norm = r_inv @ r_inv.T
@@ -261,8 +262,9 @@ def _arx_miso(
     )
 
 
-def _check_excitation(phi: np.ndarray, r: np.ndarray, names: Sequence[str]) -> None:
-    """Raise ExcitationError naming the parameters a rank-deficient regressor cannot separate.
+def _check_excitation(phi: np.ndarray, r: np.ndarray, names: Sequence[str], data: IOData) -> None:
+    """Raise ExcitationError naming the parameters a rank-deficient regressor cannot separate,
+    and the likely cause in ``data`` (an outlier, an input fed by the unit's own output).
 
     ``r`` is the triangular factor of ``phi``; column scaling commutes with QR, so
     the conditioning of the column-normalized regressor is that of ``r / scale``.
@@ -281,6 +283,6 @@ def _check_excitation(phi: np.ndarray, r: np.ndarray, names: Sequence[str]) -> N
         raise ExcitationError(
             f"the regressor is rank deficient (condition number {sv[0] / max(sv[-1], 1e-300):.2e}): "
             f"the parameters {[n for n, i in zip(names, involved) if i]} cannot be told apart "
-            "from these data. Excite the inputs more richly (e.g. a PRBS), use lower orders, "
-            "or detrend a constant input."
+            "from these data." + (rank_deficiency_causes(data) or " Excite the inputs more richly (e.g. a PRBS), "
+                                  "use lower orders, or detrend a constant input.")
         )

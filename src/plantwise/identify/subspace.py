@@ -51,6 +51,7 @@ import numpy as np
 from scipy import linalg
 
 from plantwise.data import IOData, as_iodata
+from plantwise.data.diagnose import largest_sample
 from plantwise.errors import (
     DataError,
     ExcitationError,
@@ -256,15 +257,8 @@ def check_finite_gram(factor: np.ndarray, data: Any) -> None:
     """NumericalError when the Gram or R factor overflowed, naming the channel and sample if the data are in memory."""
     if np.all(np.isfinite(factor)):
         return
-    where = ""
-    if isinstance(data, IOData):
-        peaks = []
-        for k, exp in enumerate(data.experiments):
-            for kind, values, names in (("output", exp.y, exp.output_names), ("input", exp.u, exp.input_names)):
-                if values.size:
-                    t, c = np.unravel_index(int(np.argmax(np.abs(values))), values.shape)
-                    peaks.append((abs(float(values[t, c])), f"{kind} {names[c]!r} at sample {t} of experiment {k}"))
-        where = f" The largest sample is {max(peaks)[0]:.3g}, {max(peaks)[1]}." if peaks else ""
+    peak = largest_sample(data) if isinstance(data, IOData) else ""
+    where = f" The largest sample is {peak}." if peak else ""
     raise NumericalError(
         "the products of the data overflow double precision (the Hankel Gram holds inf or NaN): a sample of "
         f"magnitude above about 1e150, such as an outlier.{where} Remove or clip it, or scale the signal."

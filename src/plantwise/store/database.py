@@ -1,7 +1,9 @@
 """The store's tables and transactions, in SQLAlchemy Core for every database.
 
 SQLite (the default) is set up for safe concurrent use by several processes:
-write-ahead logging, a busy timeout, and SQLite's own transaction control in
+write-ahead logging (switched on by the first write, and off again by the last
+writer to close, so that a store nobody writes is one file that reading leaves
+bit for bit as it was), a busy timeout, and SQLite's own transaction control in
 place of the ``sqlite3`` module's implicit one, so that a write transaction is
 ``BEGIN IMMEDIATE``: it takes the write lock before it reads the latest
 version number, and two writers can never allocate the same number. PostgreSQL
@@ -40,6 +42,7 @@ __all__ = [
     "write",
     "translate_errors",
     "prepare",
+    "release",
 ]
 
 SCHEMA_VERSION = 1
@@ -176,17 +179,39 @@ def open_engine(url: str, timeout: float, read_only: bool = False) -> Engine:
             f"({exc}); install it with pip, e.g. `pip install psycopg` for postgresql+psycopg://."
         ) from None
     if sqlite:
-        event.listen(engine, "connect", functools.partial(_sqlite_connect, timeout=timeout))
-        event.listen(engine, "begin", _sqlite_begin)
+        engine.plantwise_wrote = False
+        event.listen(engine, "connect", _sqlite_connect)
+        event.listen(engine, "begin", functools.partial(_sqlite_begin, timeout=timeout))
     return engine
 
 
-def _sqlite_connect(dbapi_connection: Any, _record: Any, timeout: float) -> None:
-    # Hand transaction control to SQLite itself; _sqlite_begin emits BEGIN.
+def release(engine: Engine, sqlite_file: str | None) -> None:
+    """Dispose of ``engine``; then, if it wrote and no other connection has ``sqlite_file`` open, leave WAL.
+
+    Switching out of WAL needs the only connection to the file; with a zero busy timeout the switch
+    is skipped at once when another process has the store open (it keeps WAL, and its own close
+    will try again). A process killed while writing never gets here and leaves WAL in place, which
+    the next connection recovers from as usual.
+    """
+    engine.dispose()
+    if sqlite_file is None or not getattr(engine, "plantwise_wrote", False):
+        return
+    try:
+        conn = sqlite3.connect(sqlite_file, timeout=0, isolation_level=None)
+        try:
+            conn.execute("PRAGMA journal_mode=DELETE")
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        pass
+
+
+def _sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
+    # Hand transaction control to SQLite itself; _sqlite_begin emits BEGIN. These settings belong to
+    # the connection: the file is not touched until the first write transaction.
     dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
     try:
-        _set_wal(cursor, time.monotonic() + timeout)
         # FULL: a committed version survives a power cut too, not only a killed process.
         cursor.execute("PRAGMA synchronous=FULL")
         cursor.execute("PRAGMA foreign_keys=ON")
@@ -210,8 +235,19 @@ def _set_wal(cursor: Any, deadline: float) -> None:
             time.sleep(0.005)
 
 
-def _sqlite_begin(conn: Connection) -> None:
-    conn.exec_driver_sql("BEGIN IMMEDIATE" if conn.get_execution_options().get(_WRITE) else "BEGIN")
+def _sqlite_begin(conn: Connection, timeout: float | None = None) -> None:
+    if not conn.get_execution_options().get(_WRITE):
+        conn.exec_driver_sql("BEGIN")
+        return
+    # A file is switched to write-ahead logging by its first write, not by opening or reading it.
+    cursor = conn.connection.dbapi_connection.cursor()
+    try:
+        if cursor.execute("PRAGMA journal_mode").fetchone()[0] != "wal":
+            _set_wal(cursor, time.monotonic() + (timeout or 0.0))
+    finally:
+        cursor.close()
+    conn.engine.plantwise_wrote = True
+    conn.exec_driver_sql("BEGIN IMMEDIATE")
 
 
 @contextmanager

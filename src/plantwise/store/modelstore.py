@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import weakref
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -138,7 +139,14 @@ class ModelStore:
         if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
             db.inspect_sqlite_file(parsed.database, self._url)
         self._engine = db.open_engine(full_url, timeout, read_only=self._read_only)
-        db.prepare(self._engine, self._url, create)
+        try:
+            db.prepare(self._engine, self._url, create)
+        except BaseException:
+            self._engine.dispose()
+            raise
+        sqlite_file = None if self._read_only or parsed.get_backend_name() != "sqlite" else parsed.database
+        # Run by close(), by garbage collection or at exit, whichever comes first.
+        self._finalizer = weakref.finalize(self, db.release, self._engine, sqlite_file)
 
     def _require_writable(self, action: str) -> None:
         if self._read_only:
@@ -153,8 +161,13 @@ class ModelStore:
         return f"ModelStore({self._url!r})"
 
     def close(self) -> None:
-        """Release the database connections."""
-        self._engine.dispose()
+        """Release the database connections.
+
+        The last writer of an SQLite file to close switches it back from write-ahead logging to a
+        rollback journal, so that readers (opened ``mode=ro``) find nothing to create beside it: a
+        store that nobody writes is one file that reading leaves bit for bit as it was.
+        """
+        self._finalizer()
 
     def __enter__(self) -> ModelStore:
         return self

@@ -20,7 +20,7 @@ from typing import Any
 import click
 import numpy as np
 
-from plantwise.errors import ClusterError, DataError, ModelError, StoreError
+from plantwise.errors import ClusterError, DataError, ModelError, PlantwiseError, StoreError, located
 from plantwise.models.polynomial import PolynomialModel
 
 __all__ = ["COMMANDS", "run", "demo", "identify", "merge_models", "assemble_plant", "reduce", "design", "detect",
@@ -212,15 +212,17 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
         raise DataError(f"--unit {unknown} are not submodels to identify; they are {list(settings.identification)}.")
     experiments = [read_experiment(p, plant) for p in data]
     _check_store(store)
-    models = ModelStore(store)
+    # Opened for writing once the units are identified: a failing identification writes nothing.
+    is_file = "://" not in store
+    models = ModelStore(store, read_only=True) if not is_file or Path(store).exists() else None
     chosen = [n for n in (list(units) or list(settings.identification))
               if not methods or settings.identification[n].method in methods]
     boundary = [boundary_datasets(plant, d, chosen) for d in experiments]
     local = {n: [per_unit[n] for per_unit in boundary] for n in chosen}
     keys = {n: unit_key(n, settings.identification[n], local[n]) for n in chosen}
     # As run does: a unit stored under the same key (settings and data fingerprints) is not identified again.
-    reused = {n: found[0] for n in chosen
-              if (found := stored_versions(models, n, keys[n], [d.name for d in local[n]])) is not None}
+    reused = {} if models is None else {
+        n: found[0] for n in chosen if (found := stored_versions(models, n, keys[n], [d.name for d in local[n]]))}
     todo = {n: data for n, data in local.items() if n not in reused}
     with _dask(parallel, scheduler) as client:
         if client is None:
@@ -229,6 +231,9 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
             futures = {n: client.submit(identify_unit, n, settings.identification[n], local, pure=False)
                        for n, local in todo.items()}
             results = {n: f.result() for n, f in futures.items()}
+    if models is not None:
+        models.close()
+    models = ModelStore(store)
     rows = {}
     click.echo(f"{'unit':<16} {'method':<9} {'experiments':>11} {'states':>6} {'merge p':>8}  stored")
     for name, version in reused.items():
@@ -401,15 +406,20 @@ def design(unit: str, input_name: str, store: str, samples: int, gamma: float, l
 
     from plantwise.design import FIRSpectrum, arx_information, design_input
     from plantwise.store import ModelStore
+    from plantwise.workflows.run import check_writable
 
+    check_writable(output.resolve().parent, f"the designed input {output}")
     model = ModelStore(store, read_only=True).get(unit)
     if not isinstance(model, PolynomialModel) or model.structure not in ("arx", "fir"):
         raise DataError(f"{unit} is a {type(model).__name__}; input design needs an ARX model.")
     if input_name not in model.input_names:
         raise DataError(f"{unit} has inputs {list(model.input_names)}; got --input {input_name!r}.")
-    info = arx_information(model, input=input_name)
-    weight = np.eye(info.n_params) if weight_scale is None else weight_scale * np.eye(info.n_params)
-    result = design_input(info, FIRSpectrum(1, lags), samples, gamma, weight=weight).raise_for_status()
+    try:
+        info = arx_information(model, input=input_name)
+        weight = np.eye(info.n_params) if weight_scale is None else weight_scale * np.eye(info.n_params)
+        result = design_input(info, FIRSpectrum(1, lags), samples, gamma, weight=weight).raise_for_status()
+    except PlantwiseError as exc:
+        raise located(exc, f"unit {unit!r}, input {input_name!r}") from exc
     u = result.spectrum.realize(samples, seed)
     output.parent.mkdir(parents=True, exist_ok=True)
     pd.DataFrame({input_name: np.asarray(u).reshape(samples, -1)[:, 0]}).to_csv(output, index_label="sample")

@@ -35,7 +35,7 @@ import numpy as np
 
 from plantwise._files import atomic_write
 from plantwise.data import IOData
-from plantwise.errors import DataError, PlantwiseWarning, StoreError
+from plantwise.errors import DataError, PlantwiseError, PlantwiseWarning, StoreError
 from plantwise.linalg.chunks import progress_bar
 from plantwise.plant import Plant, read_plant
 from plantwise.store import ModelStore
@@ -291,6 +291,9 @@ class _Record:
             "noise": None if result.noise is None else [result.noise[0].tolist(), result.noise[1].tolist()],
             "singular_values": None if result.singular_values is None else result.singular_values.tolist(),
         }
+
+    def save(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         _write_json(self.path, {"version": _RECORD_VERSION, "units": self.units})
 
 
@@ -508,12 +511,12 @@ def run_workflow(
                         f"{list(experiments)}.")
     out = Path(output_dir)
     check_writable(out, "the output folder")
-    if store is not None and "://" not in str(store):
-        check_writable(Path(store).resolve().parent, f"the model store {store}")
-    out.mkdir(parents=True, exist_ok=True)
-    if store is not None and "://" not in str(store):
-        Path(store).resolve().parent.mkdir(parents=True, exist_ok=True)
-    model_store = ModelStore(store) if store is not None else None
+    store_file = Path(store).resolve() if store is not None and "://" not in str(store) else None
+    if store_file is not None:
+        check_writable(store_file.parent, f"the model store {store}")
+    # Read-only until the units are identified: a run that stops on an error writes nothing.
+    model_store = None if store is None or (store_file is not None and not store_file.exists()) \
+        else ModelStore(store, read_only=store_file is not None)
     timings["read"] = time.perf_counter() - t0
     say(f"read {plant_file.name}: {len(plant.submodels)} submodels; {len(experiments)} experiments "
         f"({', '.join(f'{n}: {d.n_samples} samples' for n, d in experiments.items())})")
@@ -532,12 +535,35 @@ def run_workflow(
             units[name] = reused
         else:
             todo[name] = (unit_settings, local, key)
-    with progress_bar(len(todo), progress, unit="units") as bar:
-        for name, result in _identify(todo, client, bar):
-            if model_store is not None:
-                store_unit(model_store, result, todo[name][2])
-                record.keep(name, todo[name][2], result)
-            units[name] = result
+    identified_now: list[str] = []
+
+    def keep_identified() -> ModelStore | None:
+        """Store what was identified and write the record; the first write of the run."""
+        out.mkdir(parents=True, exist_ok=True)
+        writer = model_store
+        if store_file is not None:  # reopened for writing
+            if writer is not None:
+                writer.close()
+            store_file.parent.mkdir(parents=True, exist_ok=True)
+            writer = ModelStore(store)
+        if writer is not None:
+            for done in identified_now:
+                store_unit(writer, units[done], todo[done][2])
+                record.keep(done, todo[done][2], units[done])
+            record.save()
+        return writer
+
+    try:
+        with progress_bar(len(todo), progress, unit="units") as bar:
+            for name, result in _identify(todo, client, bar):
+                units[name] = result
+                identified_now.append(name)
+    except PlantwiseError:
+        raise  # bad data or settings: nothing of this run is written
+    except BaseException:
+        keep_identified()  # interrupted: keep the units done, for the rerun to reuse
+        raise
+    model_store = keep_identified()
     units = {name: units[name] for name in settings.identification}
     timings["identify"] = time.perf_counter() - t
     say(f"identified {len(todo)} units, reused {len(units) - len(todo)} from the store "
