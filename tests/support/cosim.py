@@ -94,3 +94,72 @@ def cosimulate(plant, w, x0=None):
         z_out.append(cs.outputs(sig, wk))
         states = [np.asarray(u.model.A) @ x + np.asarray(u.model.B) @ cs.inputs_of(sig, u) for u, x in zip(cs.units, states)]
     return np.array(z_out), np.array(x_out)
+
+
+def cosimulate_with_delays(plant, w):
+    """Discrete-time co-simulation of units with input and output dead times, by history buffers.
+
+    Written apart from the shift-register absorption of the package: at sample t a unit sees its
+    input j as it was ``input_delay[j]`` samples ago and shows its output k as its undelayed value
+    ``output_delay[k]`` samples ago; only channels without dead time enter the algebraic equations
+    of sample t. Returns z (N, n_z).
+    """
+    cs = CoSimulation(plant)
+    n_sig = len(cs.index)
+    base = cs.M.copy()
+    for u in cs.units:  # drop the feedthrough terms of CoSimulation; they are re-entered below per delay
+        for k, o in enumerate(u.outputs):
+            for j, s in enumerate(u.inputs):
+                base[cs.index[f"{u.name}.{o}"], cs.index[f"{u.name}.{s}"]] += u.model.D[k, j]
+    M = base.copy()
+    for u in cs.units:
+        d_in, d_out = u.model.input_delay, u.model.output_delay
+        for k, o in enumerate(u.outputs):
+            if d_out[k] == 0:
+                for j, s in enumerate(u.inputs):
+                    if d_in[j] == 0:
+                        M[cs.index[f"{u.name}.{o}"], cs.index[f"{u.name}.{s}"]] -= u.model.D[k, j]
+    states = {u.name: np.zeros(u.model.n_states) for u in cs.units}
+    past_u = {u.name: [] for u in cs.units}      # unit inputs u(0..t-1)
+    past_yhat = {u.name: [] for u in cs.units}   # undelayed outputs yhat(0..t-1)
+
+    def ago(history, lag, size):
+        return history[-lag] if lag <= len(history) else np.zeros(size)
+
+    z_out = []
+    for wk in np.atleast_2d(w):
+        rhs = cs.Mw @ wk
+        for u in cs.units:
+            model, x = u.model, states[u.name]
+            d_in, d_out = model.input_delay, model.output_delay
+            Cx = np.asarray(model.C) @ x if model.n_states else np.zeros(model.n_outputs)
+            for k, o in enumerate(u.outputs):
+                row = cs.index[f"{u.name}.{o}"]
+                if d_out[k] > 0:
+                    rhs[row] = ago(past_yhat[u.name], d_out[k], model.n_outputs)[k]
+                    continue
+                rhs[row] += Cx[k]
+                for j in range(model.n_inputs):
+                    if d_in[j] > 0:
+                        rhs[row] += model.D[k, j] * ago(past_u[u.name], d_in[j], model.n_inputs)[j]
+        M_t = M.copy()
+        for u in cs.units:  # a delayed output is known: its row is the identity
+            for k, o in enumerate(u.outputs):
+                if u.model.output_delay[k] > 0:
+                    row = cs.index[f"{u.name}.{o}"]
+                    M_t[row] = 0.0
+                    M_t[row, row] = 1.0
+        sig = np.linalg.solve(M_t, rhs) if n_sig else np.zeros(0)
+        z_out.append(cs.outputs(sig, wk))
+        for u in cs.units:
+            model, x = u.model, states[u.name]
+            now = cs.inputs_of(sig, u)
+            seen = np.array([now[j] if model.input_delay[j] == 0 else ago(past_u[u.name], model.input_delay[j],
+                                                                            model.n_inputs)[j]
+                             for j in range(model.n_inputs)])
+            Cx = np.asarray(model.C) @ x if model.n_states else np.zeros(model.n_outputs)
+            past_yhat[u.name].append(Cx + model.D @ seen)
+            past_u[u.name].append(now)
+            if model.n_states:
+                states[u.name] = np.asarray(model.A) @ x + np.asarray(model.B) @ seen
+    return np.array(z_out)

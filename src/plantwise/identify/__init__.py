@@ -1,5 +1,6 @@
 """Estimators: least squares (ARX, FIR), subspace methods (MOESP, N4SID, CVA, the robust subid), P4SID with
-prior information, grey-box and cascade methods; the book's relative error (``relative_error``).
+prior information, grey-box and cascade methods; the book's relative error (``relative_error``); dead-time
+estimation (``estimate_delay``) and the feedback test run before estimation (``feedback_test``).
 
 Every estimator is called ``estimator(data, structure, *, <options>, execution=...)``, returns an
 :class:`Estimate` (or a documented subclass) made by :func:`make_estimate`, and is listed in
@@ -9,6 +10,8 @@ Every estimator is called ``estimator(data, structure, *, <options>, execution=.
 from plantwise.identify import priors
 from plantwise.identify.arx import arx, arx_regressor, fir
 from plantwise.identify.closed_loop import ssarx
+from plantwise.identify.delay import DelayEstimate, delay_from_impulse, delay_search, estimate_delay
+from plantwise.identify.feedback import FeedbackTest, feedback_test
 from plantwise.identify.comparison import ResidualAnalysis, compare, predict_k_step, relative_error, resid
 from plantwise.identify.estimate import information_criteria, json_safe, make_estimate, state_space_figures
 from plantwise.identify.registry import ESTIMATORS, EstimatorSpec, OptionSpec, get_estimator, register_estimator
@@ -56,4 +59,5 @@ __all__ = [
     "greyest", "GreyBoxModel", "GreyBoxEstimate",
     "oe", "armax", "bj", "pem", "ssest",
     "relative_error", "resid", "ResidualAnalysis", "compare", "predict_k_step", "ssarx",
+    "estimate_delay", "delay_search", "delay_from_impulse", "DelayEstimate", "feedback_test", "FeedbackTest",
 ]

@@ -196,13 +196,21 @@ class StateSpace:
         Unique signal names; default ``u0, u1, ...``, ``y0, ...``, ``x0, ...``.
     name : str, optional
         Name of the model (used to label states in interconnections).
+    input_delay, output_delay : int or sequence of int, optional
+        Dead times in samples (discrete time only), one per input / output or one for all:
+        ``y_i[k] = yhat_i[k - output_delay[i]]`` with ``yhat`` the output of (A, B, C, D) driven by
+        ``u_j[k - input_delay[j]]``. ``A``, ``B``, ``C``, ``D`` are those of the delay-free
+        dynamics; :meth:`simulate`, :meth:`freqresp` (an exact ``e^{-j w Ts d}`` per channel) and
+        every interconnection take the delays into account, :meth:`absorb_delay` turns them into
+        states, and :meth:`poles` are those of the dynamics (as MATLAB's ``pole``).
 
     Raises
     ------
     ModelError
         A matrix has the wrong shape (the message names the matrix and the
         expected shape), contains NaN or inf, ``Ts`` is not positive, or names
-        are missing or duplicated.
+        are missing or duplicated; a delay is negative, fractional, or given to a
+        continuous-time model.
 
     Notes
     -----
@@ -231,6 +239,7 @@ class StateSpace:
     __slots__ = (
         "_A", "_B", "_C", "_D", "_Ts",
         "_input_names", "_output_names", "_state_names", "_name", "_provenance",
+        "_input_delay", "_output_delay",
     )
     # Makes ``ndarray * model`` call StateSpace.__rmul__ instead of broadcasting.
     __array_ufunc__ = None
@@ -248,6 +257,8 @@ class StateSpace:
         name: str | None = None,
         *,
         provenance: Provenance | None = None,
+        input_delay: Any = None,
+        output_delay: Any = None,
     ) -> None:
         A, B, C = (_empty_as_2d(M) for M in (A, B, C))
         sparse = any(sp.issparse(M) for M in (A, B, C))
@@ -288,6 +299,11 @@ class StateSpace:
         if provenance is not None and not isinstance(provenance, Provenance):
             raise ModelError(f"provenance must be a plantwise Provenance or None; got {type(provenance).__name__}.")
         self._provenance = provenance
+        self._input_delay = _delays(input_delay, m, "input_delay", self._input_names)
+        self._output_delay = _delays(output_delay, p, "output_delay", self._output_names)
+        if self._Ts is None and any(self._input_delay + self._output_delay):
+            raise ModelError("delays are whole sample periods of a discrete-time model; this model is continuous "
+                             "(Ts=None): discretize it first, then give the delays in samples.")
         self._name = name
 
     @classmethod
@@ -302,7 +318,8 @@ class StateSpace:
         """
         model = object.__new__(cls)
         values = {"_A": A, "_B": B, "_C": C, "_D": D, "_Ts": Ts, "_input_names": input_names,
-                  "_output_names": output_names, "_state_names": state_names, "_provenance": None}
+                  "_output_names": output_names, "_state_names": state_names, "_provenance": None,
+                  "_input_delay": (0,) * B.shape[1], "_output_delay": (0,) * C.shape[0]}
         for key, value in values.items():
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
@@ -324,6 +341,8 @@ class StateSpace:
     def __setstate__(self, state: dict[str, Any]) -> None:
         # Pickling (Dask workers, multiprocessing) must not trip the immutability guard,
         # and the matrices come back read-only as the constructor leaves them.
+        state = {"_input_delay": (0,) * len(state["_input_names"]),
+                 "_output_delay": (0,) * len(state["_output_names"]), **state}
         for slot in self.__slots__:
             value = state[slot]
             object.__setattr__(self, slot, _read_only(value) if slot in ("_A", "_B", "_C", "_D") else value)
@@ -421,6 +440,7 @@ class StateSpace:
             "A": self._A, "B": self._B, "C": self._C, "D": self._D, "Ts": self._Ts,
             "input_names": self._input_names, "output_names": self._output_names,
             "state_names": self._state_names, "name": self._name, "provenance": self._provenance,
+            "input_delay": self._input_delay, "output_delay": self._output_delay,
         }
         kwargs.update(changes)
         return StateSpace(**kwargs)
@@ -435,8 +455,70 @@ class StateSpace:
         return (
             f"StateSpace(name={self._name!r}, n_states={self.n_states}, "
             f"n_inputs={self.n_inputs}, n_outputs={self.n_outputs}, Ts={self._Ts!r}{sparse}, "
-            f"inputs={names(self._input_names)}, outputs={names(self._output_names)})"
+            f"inputs={names(self._input_names)}, outputs={names(self._output_names)}{self._delay_text()})"
         )
+
+    def _delay_text(self) -> str:
+        text = ""
+        if any(self._input_delay):
+            text += f", input_delay={list(self._input_delay)}"
+        if any(self._output_delay):
+            text += f", output_delay={list(self._output_delay)}"
+        return text
+
+    # ------------------------------------------------------------------ delays
+    @property
+    def input_delay(self) -> np.ndarray:
+        """Dead time of each input in samples (int array, shape (m,)); zeros without delays."""
+        return np.array(self._input_delay, dtype=int)
+
+    @property
+    def output_delay(self) -> np.ndarray:
+        """Dead time of each output in samples (int array, shape (p,)); zeros without delays."""
+        return np.array(self._output_delay, dtype=int)
+
+    @property
+    def has_delay(self) -> bool:
+        """Whether some input or output has a dead time."""
+        return any(self._input_delay) or any(self._output_delay)
+
+    def with_delays(self, input_delay: Any = None, output_delay: Any = None) -> StateSpace:
+        """A copy with these dead times (samples; an int for all channels, or one per channel; None: none)."""
+        return self._replace(input_delay=input_delay, output_delay=output_delay)
+
+    def delay_free(self) -> StateSpace:
+        """The rational part: the same A, B, C, D without the dead times."""
+        return self if not self.has_delay else self._replace(input_delay=None, output_delay=None)
+
+    def absorb_delay(self) -> StateSpace:
+        """The exact delay-free realization: every dead time becomes a shift register of states.
+
+        With the states ``[x; z; w]`` (``z``: a register of ``d_j`` states per delayed input,
+        ``w``: one of ``d_i`` states per delayed output, named ``<signal>.delay1 ...``), the model's
+        input-output map is unchanged sample for sample, and its poles gain a pole at 0 per
+        delay sample. Sparse models stay sparse.
+
+        Returns
+        -------
+        StateSpace
+            The model itself when it has no delay.
+
+        Examples
+        --------
+        >>> g = StateSpace([[0.5]], [[1.0]], [[1.0]], input_delay=2)
+        >>> g.absorb_delay().n_states, g.absorb_delay().simulate([1.0, 0, 0, 0, 0]).ravel().tolist()
+        (3, [0.0, 0.0, 0.0, 1.0, 0.5])
+        """
+        if not self.has_delay:
+            return self
+        A_aug, B_aug, C_aug, D_aug, extra = absorb_delays(
+            self._A, self._B, self._C, self._D, self._input_delay, self._output_delay,
+            self._input_names, self._output_names, self.is_sparse)
+        D_aug = _dense(D_aug)
+        z_names, w_names = extra, []
+        return StateSpace(A_aug, B_aug, C_aug, D_aug, Ts=self._Ts, input_names=self._input_names,
+                          output_names=self._output_names, state_names=[*self._state_names, *z_names, *w_names],
+                          name=self._name, provenance=self._provenance)
 
     def _require_discrete(self, what: str) -> float:
         if self._Ts is None:
@@ -496,6 +578,8 @@ class StateSpace:
         array([0. , 1. , 0.5])
         """
         self._require_discrete("simulate")
+        if self.has_delay:
+            return self._simulate_delayed(u, x0, return_states)
         n, m = self.n_states, self.n_inputs
         u_arr = np.ascontiguousarray(as_signal(u, "u"))
         if u_arr.shape[1] != m:
@@ -522,6 +606,21 @@ class StateSpace:
             self._A, self._B, self._C, self._D, u_arr, x_init, return_states
         )
         return (y, x) if return_states else y
+
+    def _simulate_delayed(self, u: Any, x0: Any, return_states: bool) -> Any:
+        """Simulate :meth:`absorb_delay`, starting the registers at zero (the past inputs were 0)."""
+        full = self.absorb_delay()
+        if x0 is not None:
+            dynamic = self.delay_free()
+            try:
+                dynamic.simulate(np.zeros((1, self.n_inputs)), x0=x0)  # the same checks of x0
+            except DataError:
+                raise
+            x0 = np.r_[np.array(x0, dtype=float).reshape(-1), np.zeros(full.n_states - self.n_states)]
+        result = full.simulate(u, x0=x0, return_states=return_states)
+        if return_states:
+            return result[0], result[1][:, :self.n_states]
+        return result
 
     def step(self, n_samples: int | None = None, t: Any = None) -> TimeResponse:
         """Unit step response from each input, the convention of ``control.step_response``.
@@ -711,7 +810,11 @@ class StateSpace:
         """
         w = as_frequencies(omega)
         points = 1j * w if self._Ts is None else np.exp(1j * w * self._Ts)
-        return FrequencyResponse(w, self._evaluate(points, w))
+        response = self._evaluate(points, w)
+        if self.has_delay:  # exactly e^{-j w Ts (d_out + d_in)} per channel
+            total = np.add.outer(self.output_delay, self.input_delay)
+            response = response * np.exp(-1j * np.multiply.outer(w * self._Ts, total))
+        return FrequencyResponse(w, response)
 
     def _evaluate(self, points: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """Transfer matrix at complex ``points`` (F,) -> (F, p, m)."""
@@ -1124,6 +1227,8 @@ class StateSpace:
         (0.1, ['u0'], 'g')
         """
         control = import_optional("control", "control")
+        if self.has_delay:  # python-control has no discrete delays: they become states
+            return self.absorb_delay().to_control()
         A, B, C, D = self._dense_matrices()
         kwargs: dict[str, Any] = {
             "inputs": list(self._input_names),
@@ -1186,6 +1291,8 @@ class StateSpace:
         >>> StateSpace([[0.5]], [[1.0]], [[1.0]], Ts=0.1).to_scipy().dt
         0.1
         """
+        if self.has_delay:  # SciPy has no delays: they become states
+            return self.absorb_delay().to_scipy()
         A, B, C, D = self._dense_matrices()
         if self._Ts is None:
             return signal.StateSpace(A, B, C, D)
@@ -1256,6 +1363,8 @@ class StateSpace:
             "state_names": list(self._state_names),
             "name": self._name,
             "provenance": None if self._provenance is None else self._provenance.to_dict(),
+            **({"input_delay": list(self._input_delay), "output_delay": list(self._output_delay)}
+               if self.has_delay else {}),
         }
 
     @classmethod
@@ -1287,7 +1396,88 @@ class StateSpace:
             state_names=data.get("state_names"),
             name=data.get("name"),
             provenance=None if data.get("provenance") is None else Provenance.from_dict(data["provenance"]),
+            input_delay=data.get("input_delay"),
+            output_delay=data.get("output_delay"),
         )
+
+
+def _delays(value: Any, count: int, what: str, names: tuple[str, ...]) -> tuple[int, ...]:
+    """Dead times per channel as a tuple of ints >= 0 (a scalar for all; None for none)."""
+    if value is None:
+        return (0,) * count
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        arr = np.full(count, arr)
+    if arr.shape != (count,) or arr.dtype.kind not in "iuf" or arr.dtype == bool:
+        raise ModelError(f"{what} must be one integer or {count} (one per channel {list(names)}); got {value!r}.")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr != np.round(arr)):
+        raise ModelError(f"{what} must be whole numbers of samples >= 0; got {value!r}.")
+    if np.any(arr > 10**6):
+        raise ModelError(f"{what} of {int(arr.max())} samples: a delay of more than 10^6 samples would become "
+                         "as many states; resample the data at a longer sample time.")
+    return tuple(int(v) for v in arr)
+
+
+def _delay_line(delays: Sequence[int], names: Sequence[str]
+                ) -> tuple[sp.csr_array, sp.csr_array, sp.csr_array, sp.csr_array, list[str]]:
+    """Shift registers delaying each channel k by delays[k] samples, as sparse matrices.
+
+    Returns (A, B, S, T, names): register states r(t+1) = A r + B v; the delayed channels are
+    S r + T v (S picks each register's last state, T passes the undelayed channels).
+    """
+    count, total = len(delays), int(sum(delays))
+    a_rows, a_cols, b_rows, b_cols, s_rows, s_cols, state_names, pos = [], [], [], [], [], [], [], 0
+    for k, d in enumerate(delays):
+        if d == 0:
+            continue
+        b_rows.append(pos)
+        b_cols.append(k)
+        a_rows += list(range(pos + 1, pos + d))
+        a_cols += list(range(pos, pos + d - 1))
+        s_rows.append(k)
+        s_cols.append(pos + d - 1)
+        state_names += [f"{names[k]}.delay{i + 1}" for i in range(d)]
+        pos += d
+
+    def ones(rows: list[int], cols: list[int], shape: tuple[int, int]) -> sp.csr_array:
+        return sp.csr_array((np.ones(len(rows)), (rows, cols)), shape=shape)
+
+    passed = [k for k, d in enumerate(delays) if d == 0]
+    return (ones(a_rows, a_cols, (total, total)), ones(b_rows, b_cols, (total, count)),
+            ones(s_rows, s_cols, (count, total)), ones(passed, passed, (count, count)), state_names)
+
+
+def absorb_delays(A: Any, B: Any, C: Any, D: Any, input_delay: Sequence[int], output_delay: Sequence[int],
+                  input_names: Sequence[str], output_names: Sequence[str], sparse: bool
+                  ) -> tuple[Any, Any, Any, Any, list[str]]:
+    """Matrices of the delay-free realization of (A, B, C, D) with per-channel dead times.
+
+    The states are ``[x; z; w]``: ``x`` the model's own, ``z`` a shift register per delayed input
+    (``z_1(t+1) = u_j(t)``, the delayed input is its last state), ``w`` one per delayed output fed
+    by the undelayed output ``C x + D u_delayed``. With ``S_z``/``S_u`` (and ``T_w``/``T_o``) the
+    selections of the delayed and passed channels::
+
+        A_aug = [[A, B S_z, 0], [0, A_z, 0], [B_w C, B_w D S_z, A_w]]
+        B_aug = [[B S_u], [B_z], [B_w D S_u]]
+        C_aug = [T_o C, T_o D S_z, T_w]        D_aug = T_o D S_u
+
+    Returns (A, B, C, D, names of the added states); sparse (CSR) when ``sparse``, else dense.
+    Used by :meth:`StateSpace.absorb_delay` and by the plant assembly, which absorbs the dead
+    times of all its submodels at once behind their own states.
+    """
+    n = A.shape[0]
+    Az, Bz, Sz, Su, z_names = _delay_line(input_delay, input_names)
+    Aw, Bw, Tw, To, w_names = _delay_line(output_delay, output_names)
+    nz, nw = Az.shape[0], Aw.shape[0]
+    B_, C_, D_ = (sp.csr_array(M) for M in (B, C, D))
+    DSz, DSu = D_ @ Sz, D_ @ Su
+    zeros = sp.csr_array
+    A_aug = _block([[A, B_ @ Sz, zeros((n, nw))], [zeros((nz, n)), Az, zeros((nz, nw))],
+                    [Bw @ C_, Bw @ DSz, Aw]], sparse)
+    B_aug = _block([[B_ @ Su], [Bz], [Bw @ DSu]], sparse)
+    C_aug = _block([[To @ C_, To @ DSz, Tw]], sparse)
+    D_aug = To @ DSu
+    return A_aug, B_aug, C_aug, (sp.csr_array(D_aug) if sparse else D_aug.toarray()), z_names + w_names
 
 
 # ---------------------------------------------------------------------- kernels glue
@@ -1359,9 +1549,10 @@ def _reduce_to_full_row_rank_d(
 
 # ---------------------------------------------------------------------- interconnection
 def _check_model(sys: Any, what: str) -> StateSpace:
+    """``sys`` as a delay-free StateSpace: an interconnection carries dead times as states."""
     if not isinstance(sys, StateSpace):
         raise ModelError(f"{what} must be a plantwise StateSpace; got {type(sys).__name__}.")
-    return sys
+    return sys.absorb_delay()
 
 
 def _common_ts(sys1: StateSpace, sys2: StateSpace) -> float | None:

@@ -26,6 +26,7 @@ from scipy.sparse import linalg as splinalg
 
 from plantwise.errors import AlgebraicLoopError
 from plantwise.models import StateSpace
+from plantwise.models.statespace import absorb_delays
 
 __all__ = ["Interconnection", "Block", "block_diagonal", "stack_models", "lft_matrices", "assemble"]
 
@@ -254,9 +255,17 @@ def assemble(blocks: Sequence[Block], conn: Interconnection, Ts: float | None, n
             sp.csr_array(conn.L_uy[u_perm][:, y_perm]), conn.w, conn.z, tuple(ins), tuple(outs),
         )
     A_M, B_M, C_M, D_M = stack_models([b.model for b in blocks])
+    states = [s for b in blocks for s in b.states]
+    if any(b.model.has_delay for b in blocks):
+        # Dead times become shift-register states behind all the units' own states, so that
+        # every unit's states keep their place (and a delay in a loop breaks its algebraic loop).
+        A_M, B_M, C_M, D_M, extra = absorb_delays(
+            A_M, B_M, C_M, D_M, [d for b in blocks for d in b.model.input_delay],
+            [d for b in blocks for d in b.model.output_delay], ins, outs, sparse=True)
+        states += extra
     owners = [b.owner for b in blocks for _ in b.inputs]
     A, B, C, D = lft_matrices(A_M, B_M, C_M, D_M, conn, owners)
     if not (A.shape[0] > DENSE_LIMIT if sparse is None else sparse):
         A, B, C = A.toarray(), B.toarray(), C.toarray()
     return StateSpace(A, B, C, D.toarray(), Ts=Ts, input_names=conn.w, output_names=conn.z,
-                      state_names=[s for b in blocks for s in b.states], name=name)
+                      state_names=states, name=name)

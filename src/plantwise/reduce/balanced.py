@@ -172,10 +172,11 @@ def hankel_singular_values(model: StateSpace) -> np.ndarray:
 
 
 def project(model: StateSpace, T: np.ndarray, W: np.ndarray, name: str | None = None) -> StateSpace:
-    """Petrov-Galerkin projection (W^T A T, W^T B, C T, D)."""
+    """Petrov-Galerkin projection (W^T A T, W^T B, C T, D); dead times are kept as they are."""
     A, B, C = (_dense(M) for M in (model.A, model.B, model.C))
     return StateSpace(W.T @ A @ T, W.T @ B, C @ T, _dense(model.D), Ts=model.Ts, input_names=model.input_names,
-                      output_names=model.output_names, name=name or model.name)
+                      output_names=model.output_names, name=name or model.name, input_delay=model.input_delay,
+                      output_delay=model.output_delay)
 
 
 def residualize(model: StateSpace, r: int) -> StateSpace:
@@ -194,7 +195,8 @@ def residualize(model: StateSpace, r: int) -> StateSpace:
         raise ModelError("the residualized block is singular; singular perturbation is not defined here.") from None
     XA, XB = X[:, :r], X[:, r:]
     return StateSpace(A11 + A12 @ XA, B1 + A12 @ XB, C1 + C2 @ XA, D + C2 @ XB, Ts=model.Ts,
-                      input_names=model.input_names, output_names=model.output_names, name=model.name)
+                      input_names=model.input_names, output_names=model.output_names, name=model.name,
+                      input_delay=model.input_delay, output_delay=model.output_delay)
 
 
 @dataclass(frozen=True)
@@ -319,6 +321,10 @@ def balanced_truncation(
         Reduce only the stable part and keep the marginal and unstable poles exactly (the reduced
         order then counts the kept poles too); the error bound is that of the stable part.
 
+    A model with dead times has its rational part reduced and keeps its delays: the Hankel
+    singular values and the error bound are those of the delay-free dynamics, and the bound holds
+    for the delayed models too (a delay does not change the H-infinity norm of a channel's error).
+
     Returns
     -------
     ReductionResult
@@ -339,6 +345,8 @@ def balanced_truncation(
     0.064657
     """
     model = _statespace(model, "balanced truncation")
+    # Dead times stay outside the reduced dynamics: the rational part is reduced, the delays kept.
+    delays, model = (model.input_delay, model.output_delay), model.delay_free()
     if method not in ("truncate", "spa"):
         raise ModelError(f"method must be 'truncate' or 'spa'; got {method!r}.")
     if (order is None) == (tol is None):
@@ -371,5 +379,7 @@ def balanced_truncation(
         reduced = reduced.parallel(rest) if reduced.n_states else rest
         reduced = StateSpace(*(_dense(M) for M in (reduced.A, reduced.B, reduced.C, reduced.D)), Ts=model.Ts,
                              input_names=model.input_names, output_names=model.output_names, name=model.name)
+    if any(delays[0]) or any(delays[1]):
+        reduced = reduced.with_delays(*delays)
     # the bases in the original state coordinates: x = D x', so T = D T' and W = D^-1 W'
     return ReductionResult(reduced, hsv, error_bound(hsv, r), d[:, None] * T[:, :r], W[:, :r] / d[:, None])

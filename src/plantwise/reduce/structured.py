@@ -127,7 +127,10 @@ def _group_model(plant: Any, units: Sequence[str], name: str) -> StateSpace:
     A, B, C, D = (M.toarray() for M in stack_models([plant[u].model for u in units]))
     ins = [f"{u}.{s}" for u in units for s in plant[u].inputs]
     outs = [f"{u}.{s}" for u in units for s in plant[u].outputs]
-    return StateSpace(A, B, C, D, Ts=plant.Ts, input_names=ins, output_names=outs, name=name)
+    # The units' dead times ride on the group's channels, outside the dynamics that are reduced.
+    return StateSpace(A, B, C, D, Ts=plant.Ts, input_names=ins, output_names=outs, name=name,
+                      input_delay=[d for u in units for d in plant[u].model.input_delay],
+                      output_delay=[d for u in units for d in plant[u].model.output_delay])
 
 
 def _state_offsets(plant: Any) -> dict[str, int]:

@@ -1,0 +1,282 @@
+"""Data-quality screening of routine records: frozen sensors, outliers, saturation, quiet stretches.
+
+:func:`screen` lists the defects of every experiment of an :class:`~plantwise.data.IOData` as
+:class:`Defect` records (kind, channel, sample range); :meth:`Screening.exclude` cuts them out,
+splitting an experiment where a defect sits in its middle. The tests:
+
+- **frozen**: a run of at least ``frozen_samples`` identical consecutive values (a sensor that
+  stopped updating, a historian that repeats its last value);
+- **saturation**: a frozen run at the channel's smallest or largest value, or at a given limit;
+- **outlier**: a sample whose distance from the running median of ``2 * outlier_window + 1``
+  samples exceeds ``outlier_threshold`` robust standard deviations (1.4826 MAD) of those
+  distances over the channel, or of half the channel's own robust spread where that is larger
+  (a Hampel filter; the floor keeps the short pulses of a piecewise-constant input);
+- **quiet**: a window of ``quiet_window`` samples whose inputs add less than ``quiet_fraction``
+  of the record's average information to an ARX structure of ``quiet_lags`` input lags: the
+  smallest eigenvalue of ``M_ref^{-1/2} M_w M_ref^{-1/2}``, with ``M_w`` the window's (detrended)
+  input-regressor Gram and ``M_ref`` the average over the record, is below ``quiet_fraction``.
+  Such a stretch (set points that do not move) adds nothing to the estimate but its noise.
+
+The information test is that of seed Sec. 2.10 (the information matrix of the chosen structure
+decides what an experiment is worth) applied window by window.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from plantwise.data.historian import _runs
+from plantwise.data.iodata import IOData
+from plantwise.errors import DataError, InsufficientDataError
+
+__all__ = ["Defect", "Screening", "screen", "DEFECT_KINDS"]
+
+DEFECT_KINDS = ("frozen", "saturation", "outlier", "quiet")
+
+
+@dataclass(frozen=True)
+class Defect:
+    """One defect of one experiment.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`DEFECT_KINDS`.
+    experiment : int
+        Index of the experiment.
+    channel : str or None
+        The signal (None for ``"quiet"``, a property of all inputs together).
+    start, stop : int
+        Sample range ``[start, stop)`` in the experiment.
+    detail : str
+        What was seen (the frozen value, the outlier's size, the information ratio).
+    """
+
+    kind: str
+    experiment: int
+    channel: str | None
+    start: int
+    stop: int
+    detail: str = ""
+
+    @property
+    def samples(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass(frozen=True)
+class Screening:
+    """The defects found by :func:`screen`, and the means to cut them out.
+
+    Attributes
+    ----------
+    defects : tuple of Defect
+        Every defect, by experiment and start.
+    n_samples : tuple of int
+        Samples per experiment of the screened data.
+    """
+
+    defects: tuple[Defect, ...]
+    n_samples: tuple[int, ...]
+
+    def of_kind(self, kind: str) -> list[Defect]:
+        """The defects of one kind."""
+        return [d for d in self.defects if d.kind == kind]
+
+    def table(self) -> str:
+        """Defects and flagged samples per kind, as text."""
+        total = sum(self.n_samples)
+        lines = [f"{'defect':<11} {'count':>6} {'samples':>9} {'% of data':>9}"]
+        for kind in DEFECT_KINDS:
+            found = self.of_kind(kind)
+            flagged = sum(d.samples for d in found)
+            lines.append(f"{kind:<11} {len(found):>6} {flagged:>9} {100 * flagged / max(total, 1):>9.3f}")
+        return "\n".join(lines)
+
+    def mask(self, experiment: int, margin: int = 0) -> np.ndarray:
+        """Boolean mask of the flagged samples of one experiment, widened by ``margin`` on each side."""
+        flagged = np.zeros(self.n_samples[experiment], bool)
+        for d in self.defects:
+            if d.experiment == experiment:
+                flagged[max(0, d.start - margin):d.stop + margin] = True
+        return flagged
+
+    def exclude(self, data: IOData, margin: int = 0, min_samples: int = 2, kinds: tuple[str, ...] = DEFECT_KINDS
+                ) -> IOData:
+        """The data without the flagged samples: every clean stretch becomes an experiment.
+
+        Parameters
+        ----------
+        data : IOData
+            The data that were screened.
+        margin : int, default 0
+            Samples also dropped on each side of a defect (the transient an outlier leaves in a
+            model's regressor lasts as long as its lags).
+        min_samples : int, default 2
+            Clean stretches shorter than this are dropped.
+        kinds : tuple of str
+            The kinds to exclude.
+
+        Returns
+        -------
+        IOData
+            One experiment per clean stretch, named ``<experiment>/<k>``, each with its start time.
+
+        Raises
+        ------
+        DataError
+            ``data`` are not the data that were screened.
+        InsufficientDataError
+            Nothing of ``min_samples`` samples is left.
+        """
+        if data.samples_per_experiment != self.n_samples:
+            raise DataError(f"these data have experiments of {data.samples_per_experiment} samples; the screening "
+                            f"was of {self.n_samples}.")
+        chosen = Screening(tuple(d for d in self.defects if d.kind in kinds), self.n_samples)
+        pieces = []
+        for e, exp in enumerate(data.experiments):
+            for start, stop in _runs(~chosen.mask(e, margin)):
+                if stop - start >= min_samples:
+                    piece = exp[start:stop]
+                    pieces.append(_renamed(piece, f"{exp.name or f'experiment{e}'}/{len(pieces) + 1}"))
+        if not pieces:
+            raise InsufficientDataError(f"no clean stretch of {min_samples} samples is left after excluding "
+                                        f"{len(chosen.defects)} defects.")
+        return pieces[0] if len(pieces) == 1 else IOData.merge(*pieces, name=data.name)
+
+
+def _renamed(data: IOData, name: str) -> IOData:
+    return IOData(data.y, data.u if data.n_inputs else None, Ts=data.Ts, output_names=data.output_names,
+                  input_names=data.input_names or None, tstart=data.tstart, name=name, allow_constant=True)
+
+
+def screen(
+    data: IOData,
+    *,
+    frozen_samples: int = 20,
+    outlier_threshold: float = 8.0,
+    outlier_window: int = 5,
+    limits: Mapping[str, tuple[float, float]] | None = None,
+    quiet_window: int = 500,
+    quiet_fraction: float = 0.02,
+    quiet_lags: int = 2,
+) -> Screening:
+    """Find frozen sensors, outliers, saturation and stretches without excitation.
+
+    Parameters
+    ----------
+    data : IOData
+        The data (multi-experiment allowed).
+    frozen_samples : int, default 20
+        Shortest run of identical values that counts as frozen.
+    outlier_threshold : float, default 8.0
+        Outlier threshold in robust standard deviations of the distance from the running median.
+    outlier_window : int, default 5
+        Half-width of the running median.
+    limits : mapping of str to (low, high), optional
+        Known limits of channels; a frozen run at a limit (or at the channel's extreme value when
+        no limit is given) is saturation.
+    quiet_window : int, default 500
+        Window length of the quiet test; 0 switches the test off (as do data without inputs).
+    quiet_fraction : float, default 0.02
+        Smallest information ratio of a window that is not quiet.
+    quiet_lags : int, default 2
+        Input lags of the ARX regressor whose information is measured.
+
+    Returns
+    -------
+    Screening
+        The defects.
+
+    Raises
+    ------
+    DataError
+        Bad settings, or a limit for an unknown channel.
+    """
+    for label, value, low in (("frozen_samples", frozen_samples, 2), ("outlier_window", outlier_window, 1),
+                              ("quiet_window", quiet_window, 0), ("quiet_lags", quiet_lags, 1)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise DataError(f"{label} must be an integer >= {low}; got {value!r}.")
+    for label, value in (("outlier_threshold", outlier_threshold), ("quiet_fraction", quiet_fraction)):
+        if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            raise DataError(f"{label} must be a positive number; got {value!r}.")
+    channels = [*data.output_names, *data.input_names]
+    limits = dict(limits or {})
+    unknown = [c for c in limits if c not in channels]
+    if unknown:
+        raise DataError(f"limits for {unknown}, which are not channels of the data ({channels}).")
+    defects: list[Defect] = []
+    for e, exp in enumerate(data.experiments):
+        signals = np.hstack([exp.y, exp.u])
+        for c, channel in enumerate(channels):
+            x = signals[:, c]
+            defects += _frozen(x, e, channel, frozen_samples, limits.get(channel))
+            defects += _outliers(x, e, channel, outlier_threshold, outlier_window)
+        if quiet_window and data.n_inputs and exp.n_samples >= 2 * quiet_window:
+            defects += _quiet(exp.u, e, quiet_window, quiet_fraction, quiet_lags)
+    defects.sort(key=lambda d: (d.experiment, d.start, d.kind))
+    return Screening(tuple(defects), data.samples_per_experiment)
+
+
+def _frozen(x: np.ndarray, e: int, channel: str, length: int, limit: tuple[float, float] | None) -> list[Defect]:
+    same = np.r_[False, x[1:] == x[:-1]]
+    low, high = limit if limit is not None else (np.min(x), np.max(x))
+    found = []
+    for start, stop in _runs(same):
+        start -= 1  # the first of the identical values
+        if stop - start >= length:
+            value = x[start]
+            kind = "saturation" if value <= low or value >= high else "frozen"
+            found.append(Defect(kind, e, channel, start, stop, f"{stop - start} samples at {value:.6g}"))
+    return found
+
+
+def _outliers(x: np.ndarray, e: int, channel: str, threshold: float, half: int) -> list[Defect]:
+    if x.size < 2 * half + 1:
+        return []
+    median = pd.Series(x).rolling(2 * half + 1, center=True, min_periods=1).median().to_numpy()
+    with np.errstate(over="ignore", invalid="ignore"):
+        distance = np.abs(x - median)
+        # The distances of a noisy signal set the scale; a piecewise-constant one (a set point, a PRBS)
+        # has none, and half its own robust spread stands in: a short pulse is not an outlier.
+        spread = 1.4826 * np.median(np.abs(x - np.median(x)))
+        scale = max(1.4826 * np.median(distance), 0.5 * spread)
+        if not np.isfinite(scale) or scale == 0:
+            return []
+        wild = ~(distance <= threshold * scale)
+    return [Defect("outlier", e, channel, start, stop,
+                   f"{x[start + int(np.argmax(distance[start:stop]))]:.6g}, {np.max(distance[start:stop]) / scale:.3g} "
+                   "robust std from the running median")
+            for start, stop in _runs(wild)]
+
+
+def _quiet(u: np.ndarray, e: int, window: int, fraction: float, lags: int) -> list[Defect]:
+    n, m = u.shape
+    starts = range(0, n - window + 1, window)
+    grams = []
+    for s in starts:
+        block = u[s:s + window] - np.mean(u[s:s + window], axis=0)
+        phi = np.hstack([block[lags - 1 - k: window - k] for k in range(lags)])
+        grams.append(phi.T @ phi / phi.shape[0])
+    reference = np.mean(grams, axis=0)
+    vals, vecs = np.linalg.eigh(reference)
+    if vals[-1] <= 0:
+        return []
+    keep = vals > 1e-12 * vals[-1]
+    whiten = vecs[:, keep] / np.sqrt(vals[keep])
+    found = []
+    for s, gram in zip(starts, grams):
+        ratio = float(np.linalg.eigvalsh(whiten.T @ gram @ whiten)[0])
+        if ratio < fraction:
+            found.append(Defect("quiet", e, None, s, s + window, f"information ratio {ratio:.3g}"))
+    merged: list[Defect] = []
+    for d in found:  # adjacent quiet windows are one stretch
+        if merged and merged[-1].stop == d.start:
+            merged[-1] = Defect("quiet", e, None, merged[-1].start, d.stop, merged[-1].detail)
+        else:
+            merged.append(d)
+    return merged
