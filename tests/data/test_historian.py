@@ -122,3 +122,10 @@ def test_a_file_without_the_time_column_is_a_file_format_error(tmp_path):
     pd.DataFrame(CLEAN, columns=NAMES).to_csv(path, index=False)
     with pytest.raises(FileFormatError, match="no time column 'time'"):
         read_historian(path, ["u1", "u2"], ["y"], TS)
+
+
+def test_text_or_complex_stamps_and_values_are_data_errors():
+    with pytest.raises(DataError, match="time must be real numbers"):
+        _segment("t", CLEAN)
+    with pytest.raises(DataError, match="values must be real numbers"):
+        _segment(TIME, CLEAN + 1j)

@@ -85,3 +85,9 @@ def test_excluding_everything_is_insufficient_data():
     found = screen(data)
     with pytest.raises(InsufficientDataError):
         type(found)(found.defects, found.n_samples).exclude(data, min_samples=101)
+
+
+def test_a_pair_of_arrays_is_screened_as_data_and_huge_inputs_do_not_overflow():
+    y, u = _record()
+    assert screen((y, u)).defects == ()
+    assert screen(IOData(y, 1e300 * u)).of_kind("quiet") == []

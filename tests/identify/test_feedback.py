@@ -52,3 +52,8 @@ def test_bad_input_is_refused():
         feedback_test(loop(0, 0.0), alpha=1.5)
     with pytest.raises(InsufficientDataError, match="fewer lags or more data"):
         feedback_test(loop(0, 0.0, n=30), lags=10)
+
+
+def test_more_lags_than_samples_are_refused_before_any_array_is_built():
+    with pytest.raises(InsufficientDataError, match="lags need more than that many samples"):
+        feedback_test(loop(0, 0.0, n=100), lags=2**62)

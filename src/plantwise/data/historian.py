@@ -166,8 +166,7 @@ def segment_record(
         raise DataError(f"fill_gaps must be an integer >= 0 (samples); got {fill_gaps!r}.")
     if isinstance(min_samples, bool) or not isinstance(min_samples, (int, np.integer)) or min_samples < 2:
         raise DataError(f"min_samples must be an integer >= 2; got {min_samples!r}.")
-    t = np.asarray(time, dtype=float).ravel()
-    x = np.asarray(values, dtype=float)
+    t, x = _real(time, "time").ravel(), _real(values, "values")
     if x.ndim != 2 or x.shape[0] != t.size or x.shape[1] != len(names):
         raise DataError(f"values must have shape ({t.size}, {len(names)}) for {t.size} time stamps and "
                         f"{len(names)} names; got {x.shape}.")
@@ -322,6 +321,15 @@ def read_historian(
                               min_samples=min_samples, name=path.stem, lines=lines)
     except DataError as exc:
         raise type(exc)(f"{path}: {exc}") from exc
+
+
+def _real(value: Any, what: str) -> np.ndarray:
+    try:
+        if np.iscomplexobj(value):
+            raise TypeError
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{what} must be real numbers; got {type(value).__name__}.") from None
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

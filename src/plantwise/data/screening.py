@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from plantwise.data.historian import _runs
-from plantwise.data.iodata import IOData
+from plantwise.data.iodata import IOData, as_iodata
 from plantwise.errors import DataError, InsufficientDataError
 
 __all__ = ["Defect", "Screening", "screen", "DEFECT_KINDS"]
@@ -197,6 +197,7 @@ def screen(
     DataError
         Bad settings, or a limit for an unknown channel.
     """
+    data = as_iodata(data)
     for label, value, low in (("frozen_samples", frozen_samples, 2), ("outlier_window", outlier_window, 1),
                               ("quiet_window", quiet_window, 0), ("quiet_lags", quiet_lags, 1)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
@@ -256,6 +257,13 @@ def _outliers(x: np.ndarray, e: int, channel: str, threshold: float, half: int) 
 
 def _quiet(u: np.ndarray, e: int, window: int, fraction: float, lags: int) -> list[Defect]:
     n, m = u.shape
+    if window <= lags:
+        return []
+    with np.errstate(all="ignore"):
+        peak = np.max(np.abs(u), axis=0)
+    if not np.all(np.isfinite(peak)) or np.any(peak == 0):
+        return []  # a constant input adds nothing anywhere: the frozen test reports it
+    u = u / peak  # the ratio is invariant to the scale of each input; this keeps the Grams finite
     starts = range(0, n - window + 1, window)
     grams = []
     for s in starts:

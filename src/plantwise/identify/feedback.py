@@ -117,6 +117,10 @@ def feedback_test(data: IOData, lags: int = 10, alpha: float = 0.01, input_lags:
             raise DataError(f"{label} must be an integer >= 1; got {value!r}.")
     if not (isinstance(alpha, (int, float)) and 0 < alpha < 1):
         raise DataError(f"alpha must be in (0, 1); got {alpha!r}.")
+    longest = max(data.samples_per_experiment)
+    if max(lags, input_lags) >= longest:
+        raise InsufficientDataError(f"{max(lags, input_lags)} lags need more than that many samples in an experiment; "
+                                    f"the longest has {longest}: use fewer lags or more data.")
     return _test(data, int(lags), int(input_lags), float(alpha))
 
 

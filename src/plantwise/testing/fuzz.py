@@ -184,6 +184,18 @@ def _freqresp_ok(model: Any, result: Any, omega: Any) -> bool:
     return ok
 
 
+def _delayed_ok(model: Any, result: Any, u: Any) -> bool:
+    """The delay-free simulation of the inputs shifted by their delays."""
+    U = np.asarray(u, dtype=float)
+    U = U[:, None] if U.ndim == 1 else U
+    shifted = np.zeros_like(U)
+    for j, d in enumerate(model.input_delay):
+        if d < U.shape[0]:
+            shifted[d:, j] = U[:U.shape[0] - d, j]
+    with np.errstate(all="ignore"):
+        return _simulate_ok(model.delay_free(), result, shifted, None)
+
+
 def _simulate_ok(model: Any, result: Any, u: Any, x0: Any) -> bool:
     """The recursion x+ = A x + B u, y = C x + D u, from x0, sample by sample."""
     if model.Ts is None or model.n_states > 4 or np.size(u) > 2000:
@@ -205,7 +217,8 @@ def _simulate_ok(model: Any, result: Any, u: Any, x0: Any) -> bool:
 
 def _targets() -> list[Target]:
     from plantwise import combine, reduce
-    from plantwise.data import IOData, excitation_spectrum
+    from plantwise.data import IOData, excitation_spectrum, screen, segment_record
+    from plantwise.identify import estimate_delay, feedback_test
     from plantwise.linalg.kalman import kalman_gain
     from plantwise.linalg.stability import is_stable
     from plantwise.models import ARX, StateSpace
@@ -289,7 +302,35 @@ def _targets() -> list[Target]:
         A = h.matrix(h.pick((0, 1, 3)))
         return A, is_stable(A, discrete=True)
 
+    def delayed(h: Hostile) -> Any:
+        m = h.statespace(False)
+        delays = h.pick((h.int_(), [h.int_()] * m.n_inputs, h.float_(), "d", [1.5] * m.n_inputs, None))
+        model = StateSpace(m.A, m.B, m.C, m.D, Ts=m.Ts, input_delay=delays)
+        u = h.array(cols=m.n_inputs)
+        return (model, u), model.simulate(u)
+
+    def segment(h: Hostile) -> Any:
+        n = h.pick((0, 1, 5, 200))
+        t = h.pick((np.arange(n, dtype=float), h.values((n,)), np.sort(h.values((n,)).real), "t"))
+        values = h.pick((h.values((n, 2)), h.array(n, 2), h.array()))
+        return None, segment_record(t, values, ["u", "y"], ["u"], ["y"], h.pick((1.0, h.float_())),
+                                    fill_gaps=h.pick((0, 3, h.int_())), min_samples=h.pick((2, h.int_())))
+
+    def screening(h: Hostile) -> Any:
+        return None, screen(h.iodata(), frozen_samples=h.pick((20, h.int_())), quiet_window=h.pick((50, h.int_())),
+                            outlier_threshold=h.pick((8.0, h.float_())))
+
+    def delay(h: Hostile) -> Any:
+        return None, estimate_delay(h.iodata(), max_delay=h.pick((5, h.int_())), method=h.pick(("search", "impulse",
+                                                                                                 "x")))
+
+    def feedback(h: Hostile) -> Any:
+        return None, feedback_test(h.iodata(), lags=h.pick((2, h.int_())), alpha=h.pick((0.01, h.float_())))
+
     out += [
+        Target("models", "StateSpace(input_delay).simulate", delayed, lambda a, r: _delayed_ok(a[0], r, a[1])),
+        Target("data", "segment_record", segment), Target("data", "screen", screening),
+        Target("identify", "estimate_delay", delay), Target("identify", "feedback_test", feedback),
         Target("models", "StateSpace.poles", poles, lambda a, r: _poles_ok(a, r)),
         Target("models", "StateSpace.freqresp", freqresp, lambda a, r: _freqresp_ok(a[0], r, a[1])),
         Target("models", "StateSpace.simulate", simulate, lambda a, r: _simulate_ok(a[0], r, a[1], a[2])),
