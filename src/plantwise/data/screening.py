@@ -7,15 +7,19 @@ splitting an experiment where a defect sits in its middle. The tests:
 - **frozen**: a run of at least ``frozen_samples`` identical consecutive values (a sensor that
   stopped updating, a historian that repeats its last value);
 - **saturation**: a frozen run at the channel's smallest or largest value, or at a given limit;
-- **outlier**: a sample whose distance from the running median of ``2 * outlier_window + 1``
-  samples exceeds ``outlier_threshold`` robust standard deviations (1.4826 MAD) of those
-  distances over the channel, or of half the channel's own robust spread where that is larger
-  (a Hampel filter; the floor keeps the short pulses of a piecewise-constant input);
+- **outlier**: a sample that jumps away from both of its neighbours, in the same direction, by
+  more than ``outlier_threshold`` robust standard deviations (1.4826 MAD) of the channel's
+  first differences: a spike, where a step or a controller's kick moves away from one
+  neighbour only. Where most differences are zero (a piecewise-constant input), half the
+  channel's own robust spread stands in, so that the short pulses of a PRBS are not outliers;
 - **quiet**: a window of ``quiet_window`` samples whose inputs add less than ``quiet_fraction``
   of the record's average information to an ARX structure of ``quiet_lags`` input lags: the
-  smallest eigenvalue of ``M_ref^{-1/2} M_w M_ref^{-1/2}``, with ``M_w`` the window's (detrended)
-  input-regressor Gram and ``M_ref`` the average over the record, is below ``quiet_fraction``.
-  Such a stretch (set points that do not move) adds nothing to the estimate but its noise.
+  geometric mean of the eigenvalues of ``M_ref^{-1/2} M_w M_ref^{-1/2}``, that is
+  ``(det M_w / det M_ref)^(1/d)`` (the D-optimality measure per parameter), with ``M_w`` the
+  window's (detrended) input-regressor Gram and ``M_ref`` the average over the record, is below
+  ``quiet_fraction``. Such a stretch (set points that do not move) adds nothing to the estimate
+  but its noise. (The smallest eigenvalue alone would flag ordinary windows in which one input
+  happens to rest.)
 
 The information test is that of seed Sec. 2.10 (the information matrix of the chosen structure
 decides what an experiment is worth) applied window by window.
@@ -27,7 +31,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from plantwise.data.historian import _runs
 from plantwise.data.iodata import IOData, as_iodata
@@ -159,10 +162,9 @@ def screen(
     *,
     frozen_samples: int = 20,
     outlier_threshold: float = 8.0,
-    outlier_window: int = 5,
     limits: Mapping[str, tuple[float, float]] | None = None,
     quiet_window: int = 500,
-    quiet_fraction: float = 0.02,
+    quiet_fraction: float = 0.01,
     quiet_lags: int = 2,
 ) -> Screening:
     """Find frozen sensors, outliers, saturation and stretches without excitation.
@@ -174,16 +176,14 @@ def screen(
     frozen_samples : int, default 20
         Shortest run of identical values that counts as frozen.
     outlier_threshold : float, default 8.0
-        Outlier threshold in robust standard deviations of the distance from the running median.
-    outlier_window : int, default 5
-        Half-width of the running median.
+        Outlier threshold in robust standard deviations of the channel's first differences.
     limits : mapping of str to (low, high), optional
         Known limits of channels; a frozen run at a limit (or at the channel's extreme value when
         no limit is given) is saturation.
     quiet_window : int, default 500
         Window length of the quiet test; 0 switches the test off (as do data without inputs).
-    quiet_fraction : float, default 0.02
-        Smallest information ratio of a window that is not quiet.
+    quiet_fraction : float, default 0.01
+        Smallest information ratio (geometric mean over the directions) of a window that is not quiet.
     quiet_lags : int, default 2
         Input lags of the ARX regressor whose information is measured.
 
@@ -198,8 +198,8 @@ def screen(
         Bad settings, or a limit for an unknown channel.
     """
     data = as_iodata(data)
-    for label, value, low in (("frozen_samples", frozen_samples, 2), ("outlier_window", outlier_window, 1),
-                              ("quiet_window", quiet_window, 0), ("quiet_lags", quiet_lags, 1)):
+    for label, value, low in (("frozen_samples", frozen_samples, 2), ("quiet_window", quiet_window, 0),
+                              ("quiet_lags", quiet_lags, 1)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise DataError(f"{label} must be an integer >= {low}; got {value!r}.")
     for label, value in (("outlier_threshold", outlier_threshold), ("quiet_fraction", quiet_fraction)):
@@ -216,9 +216,13 @@ def screen(
         for c, channel in enumerate(channels):
             x = signals[:, c]
             defects += _frozen(x, e, channel, frozen_samples, limits.get(channel))
-            defects += _outliers(x, e, channel, outlier_threshold, outlier_window)
+            defects += _outliers(x, e, channel, outlier_threshold)
         if quiet_window and data.n_inputs and exp.n_samples >= 2 * quiet_window:
-            defects += _quiet(exp.u, e, quiet_window, quiet_fraction, quiet_lags)
+            flagged = np.zeros(exp.n_samples, bool)
+            for d in defects:
+                if d.experiment == e and d.channel in data.input_names:
+                    flagged[d.start:d.stop] = True
+            defects += _quiet(exp.u, e, quiet_window, quiet_fraction, quiet_lags, flagged)
     defects.sort(key=lambda d: (d.experiment, d.start, d.kind))
     return Screening(tuple(defects), data.samples_per_experiment)
 
@@ -236,26 +240,31 @@ def _frozen(x: np.ndarray, e: int, channel: str, length: int, limit: tuple[float
     return found
 
 
-def _outliers(x: np.ndarray, e: int, channel: str, threshold: float, half: int) -> list[Defect]:
-    if x.size < 2 * half + 1:
+def _outliers(x: np.ndarray, e: int, channel: str, threshold: float) -> list[Defect]:
+    if x.size < 3:
         return []
-    median = pd.Series(x).rolling(2 * half + 1, center=True, min_periods=1).median().to_numpy()
     with np.errstate(over="ignore", invalid="ignore"):
-        distance = np.abs(x - median)
-        # The distances of a noisy signal set the scale; a piecewise-constant one (a set point, a PRBS)
-        # has none, and half its own robust spread stands in: a short pulse is not an outlier.
-        spread = 1.4826 * np.median(np.abs(x - np.median(x)))
-        scale = max(1.4826 * np.median(distance), 0.5 * spread)
+        step = np.diff(x)
+        scale = 1.4826 * np.median(np.abs(step - np.median(step)))
+        if scale == 0:  # piecewise constant: half the channel's own robust spread stands in
+            scale = 0.5 * 1.4826 * np.median(np.abs(x - np.median(x)))
         if not np.isfinite(scale) or scale == 0:
             return []
-        wild = ~(distance <= threshold * scale)
+        back, ahead = x[1:-1] - x[:-2], x[1:-1] - x[2:]
+        # A spike leaves both neighbours the same way; an edge (a step, a controller's kick) does not.
+        jump = np.where(np.sign(back) == np.sign(ahead), np.minimum(np.abs(back), np.abs(ahead)), 0.0)
+        wild = np.r_[False, ~(jump <= threshold * scale), False]
+        size = np.r_[0.0, jump, 0.0] / scale
     return [Defect("outlier", e, channel, start, stop,
-                   f"{x[start + int(np.argmax(distance[start:stop]))]:.6g}, {np.max(distance[start:stop]) / scale:.3g} "
-                   "robust std from the running median")
+                   f"{x[start + int(np.argmax(size[start:stop]))]:.6g}, a jump of {np.max(size[start:stop]):.3g} "
+                   "robust std of the first differences from both neighbours")
             for start, stop in _runs(wild)]
 
 
-def _quiet(u: np.ndarray, e: int, window: int, fraction: float, lags: int) -> list[Defect]:
+def _quiet(u: np.ndarray, e: int, window: int, fraction: float, lags: int, flagged: np.ndarray) -> list[Defect]:
+    """Quiet windows; windows holding an input defect found already are neither judged nor part of the
+    reference (a saturated valve excites a direction, the difference of two fuels, that the clean
+    windows never do: in the reference it would make every clean window look quiet)."""
     n, m = u.shape
     if window <= lags:
         return []
@@ -264,7 +273,9 @@ def _quiet(u: np.ndarray, e: int, window: int, fraction: float, lags: int) -> li
     if not np.all(np.isfinite(peak)) or np.any(peak == 0):
         return []  # a constant input adds nothing anywhere: the frozen test reports it
     u = u / peak  # the ratio is invariant to the scale of each input; this keeps the Grams finite
-    starts = range(0, n - window + 1, window)
+    starts = [s for s in range(0, n - window + 1, window) if not flagged[s:s + window].any()]
+    if not starts:
+        return []
     grams = []
     for s in starts:
         block = u[s:s + window] - np.mean(u[s:s + window], axis=0)
@@ -274,11 +285,12 @@ def _quiet(u: np.ndarray, e: int, window: int, fraction: float, lags: int) -> li
     vals, vecs = np.linalg.eigh(reference)
     if vals[-1] <= 0:
         return []
-    keep = vals > 1e-12 * vals[-1]
+    keep = vals > 1e-9 * vals[-1]
     whiten = vecs[:, keep] / np.sqrt(vals[keep])
     found = []
     for s, gram in zip(starts, grams):
-        ratio = float(np.linalg.eigvalsh(whiten.T @ gram @ whiten)[0])
+        eig = np.linalg.eigvalsh(whiten.T @ gram @ whiten)
+        ratio = float(np.exp(np.mean(np.log(np.maximum(eig, 1e-300)))))
         if ratio < fraction:
             found.append(Defect("quiet", e, None, s, s + window, f"information ratio {ratio:.3g}"))
     merged: list[Defect] = []

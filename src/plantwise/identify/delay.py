@@ -22,6 +22,7 @@ submodels; the ARX structure of Sec. 2.2 is the one searched).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,8 +88,8 @@ def _check_int(value: object, name: str, low: int) -> int:
     return int(value)
 
 
-def delay_search(data: IOData, output: int | str = 0, input: int | str = 0, max_delay: int = 20, na: int = 1,
-                 nb: int = 1) -> DelayEstimate:
+def delay_search(data: IOData, output: int | str = 0, input: int | str | Sequence[int | str] = 0,
+                 max_delay: int = 20, na: int = 1, nb: int = 1) -> DelayEstimate:
     """Delay of ``input`` to ``output`` by a least-squares search over ARX(na, nb, nk) for nk = 1 .. max_delay + 1.
 
     Other inputs of the data enter every candidate with ``nb`` lags from lag 1 (their delays
@@ -98,8 +99,11 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str = 0, max_
     ----------
     data : IOData or (y, u)
         The data (several experiments allowed).
-    output, input : int or str, default 0
-        The channels.
+    output : int or str, default 0
+        The output.
+    input : int, str or sequence of them, default 0
+        The input, or inputs that share one delay (a pipe's inlet and outlet pressures): they
+        are shifted together.
     max_delay : int, default 20
         Largest candidate delay, samples.
     na, nb : int, default 1
@@ -120,10 +124,15 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str = 0, max_
         The input does not vary.
     """
     data = as_iodata(data)
-    k, j = _channels(data, output, input)
+    group = list(input) if isinstance(input, (list, tuple)) else [input]
+    if not group:
+        raise DataError("input must name at least one input.")
+    picked = [_channels(data, output, one) for one in group]
+    k, shared = picked[0][0], list(dict.fromkeys(j for _, j in picked))
+    j = shared[0]
     max_delay, na, nb = _check_int(max_delay, "max_delay", 0), _check_int(na, "na", 0), _check_int(nb, "nb", 1)
     start = max(na, max_delay + nb)
-    others = [i for i in range(data.n_inputs) if i != j]
+    others = [i for i in range(data.n_inputs) if i not in shared]
     rows, targets, searched = [], [], []
     for exp in data.experiments:
         n = exp.n_samples
@@ -134,15 +143,17 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str = 0, max_
         fixed = [-y[t - i] for i in range(1, na + 1)] + [u[t - i, o] for o in others for i in range(1, nb + 1)]
         rows.append(np.column_stack(fixed) if fixed else np.empty((t.size, 0)))
         targets.append(y[t])
-        searched.append(np.column_stack([u[t - 1 - d - i, j] for d in range(max_delay + 1) for i in range(nb)]))
-    n_params = na + nb * (len(others) + 1)
+        searched.append(np.column_stack([u[t - 1 - d - i, c] for d in range(max_delay + 1) for c in shared
+                                         for i in range(nb)]))
+    width = nb * len(shared)
+    n_params = na + nb * len(others) + width
     n_rows = sum(len(t) for t in targets)
     if n_rows < 4 * n_params:
         raise InsufficientDataError(
             f"{n_rows} equations for {n_params} parameters at delays up to {max_delay}; a delay search needs "
             f"more samples than {start} per experiment, and at least {4 * n_params} equations.")
     fixed, target, shifted = np.vstack(rows), np.concatenate(targets), np.vstack(searched)
-    if np.ptp(shifted[:, 0]) == 0:
+    if np.ptp(shifted[:, :width]) == 0:
         raise ExcitationError(f"input {data.input_names[j]!r} does not vary; its delay cannot be seen.")
     # Project the fixed regressors out once; each candidate then costs one small QR.
     if fixed.shape[1]:
@@ -151,7 +162,7 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str = 0, max_
         shifted = shifted - q @ (q.T @ shifted)
     losses = np.empty(max_delay + 1)
     for d in range(max_delay + 1):
-        block = shifted[:, d * nb:(d + 1) * nb]
+        block = shifted[:, d * width:(d + 1) * width]
         coef, *_ = linalg.lstsq(block, target)
         losses[d] = np.sum((target - block @ coef) ** 2) / n_rows
     losses = np.maximum(losses, np.finfo(float).tiny)
@@ -159,7 +170,7 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str = 0, max_
     weights = np.exp(log_like - log_like.max())
     best = int(np.argmin(losses))
     return DelayEstimate(best, float(weights[best] / weights.sum()), losses, "search",
-                         data.input_names[j], data.output_names[k])
+                         "+".join(data.input_names[c] for c in shared), data.output_names[k])
 
 
 def delay_from_impulse(data: IOData, output: int | str = 0, input: int | str = 0, max_delay: int = 20,
@@ -211,7 +222,7 @@ def delay_from_impulse(data: IOData, output: int | str = 0, input: int | str = 0
                          data.input_names[j], data.output_names[k])
 
 
-def estimate_delay(data: IOData, output: int | str = 0, input: int | str = 0, max_delay: int = 20,
+def estimate_delay(data: IOData, output: int | str = 0, input: int | str | Sequence[int | str] = 0, max_delay: int = 20,
                    method: str = "search", **options: int) -> DelayEstimate:
     """Dead time of one input: :func:`delay_search` (default) or :func:`delay_from_impulse`.
 
@@ -224,7 +235,7 @@ def estimate_delay(data: IOData, output: int | str = 0, input: int | str = 0, ma
     max_delay : int, default 20
         Largest candidate delay, samples.
     method : {"search", "impulse"}
-        The estimator.
+        The estimator (``input`` may list inputs of a common delay for the search).
     **options
         ``na``, ``nb`` (search) or ``tail``, ``z`` (impulse).
 

@@ -29,7 +29,7 @@ boiler's fuel line starts to leak.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +75,9 @@ class NetworkSpec:
     noise_std : dict of str to float
         Equation-noise standard deviation per unit kind (``boiler``,
         ``header``, ``pipe``, ``main``).
+    pipe_delay : dict of str to int
+        House name to the transport delay of its pipe in samples (the flow answers the pressure
+        difference that many samples late: ``nk = 1 + delay``); none by default.
     """
 
     houses: int
@@ -85,9 +88,10 @@ class NetworkSpec:
     main_volume: float
     consumer_gain: float
     noise_std: dict[str, float]
+    pipe_delay: dict[str, int] = field(default_factory=dict)
 
 
-def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
+def network_spec(houses: int = 5, seed: int = 0, pipe_delay: int | tuple[int, int] = 0) -> NetworkSpec:
     """Draw the boilers' T, V, K around the seed's values and the houses' header and pipe sizes.
 
     Parameters
@@ -96,6 +100,9 @@ def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
         Number of boiler houses, three boilers each.
     seed : int or numpy.random.Generator
         Source of the draws; the same seed gives the same plant.
+    pipe_delay : int or (int, int), default 0
+        Transport delay of every pipe in samples, or a range ``(low, high)`` to draw each
+        house's delay from (integers, ``high`` included), after the other draws.
 
     Returns
     -------
@@ -141,8 +148,14 @@ def network_spec(houses: int = 5, seed: int = 0) -> NetworkSpec:
     # fixed, the pipes' total conductance outgrows the header and the sampled plant turns
     # unstable (|z| = 1.04 at 14 houses, 1.12 at 20).
     size = max(1.0, houses / 10)
+    if isinstance(pipe_delay, tuple):
+        delays = {f"h{h}": int(gen.integers(pipe_delay[0], pipe_delay[1] + 1)) for h in range(1, houses + 1)}
+    else:
+        delays = {f"h{h}": int(pipe_delay) for h in range(1, houses + 1)} if pipe_delay else {}
+    if any(d < 0 for d in delays.values()):
+        raise DataError(f"pipe_delay must be samples >= 0; got {pipe_delay!r}.")
     return NetworkSpec(houses, boilers, volume, gain, lag, main_volume=float(np.round(3000.0 * size)),
-                       consumer_gain=float(np.round(300.0 * size)), noise_std=dict(_NOISE_STD))
+                       consumer_gain=float(np.round(300.0 * size)), noise_std=dict(_NOISE_STD), pipe_delay=delays)
 
 
 def fault_unit(spec: NetworkSpec) -> str:
@@ -175,7 +188,8 @@ def _units(spec: NetworkSpec) -> dict[str, ARX]:
                                        input_names=["SF", "F"], output_names=["p"])
         a = float(np.exp(-TS / spec.pipe_lag[house]))
         g = (1.0 - a) * spec.pipe_gain[house]
-        units[f"{house}_pipe"] = ARX(a=[1.0, -a], b=[[g], [-g]], nk=[1, 1], Ts=TS, noise_variance=s2["pipe"],
+        nk = 1 + int(spec.pipe_delay.get(house, 0))
+        units[f"{house}_pipe"] = ARX(a=[1.0, -a], b=[[g], [-g]], nk=[nk, nk], Ts=TS, noise_variance=s2["pipe"],
                                      input_names=["p_in", "p_out"], output_names=["F"])
     k = TS / spec.main_volume
     units["main"] = ARX(a=[1.0, -1.0], b=[[k], [-k]], nk=[1, 1], Ts=TS, noise_variance=s2["main"],
