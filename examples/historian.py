@@ -1,18 +1,19 @@
 """Historian data and dead time (issue 24): a month-like record screened, delays found, feedback tested.
 
 **Historian.** One boiler house of the demo plant (:func:`plantwise.workflows.network_spec`)
-runs under pressure control (:func:`plantwise.workflows.closed_loop_network`) for ``--samples``
-seconds (10^6; 10^5 with ``--quick``): set points step every 100-400 s and the demand drifts,
-except in quiet stretches of 2000-5000 s where nobody moves anything. The record is written as a
-historian export (Parquet, a date-time column) after these defects are injected into the
-measurements: gaps (rows missing, 2-600 s), sensors off line (NaN, 5-300 s), frozen sensors
-(the last value repeated, 100-2000 s), outliers (single samples 15-60 robust standard deviations
-of the channel's first differences off), and a fuel valve saturated at its limit (300-1500 s). :func:`plantwise.data.read_historian`
-splits the record at the gaps, :func:`plantwise.data.screen` lists the defects, and the plant
-model is identified (the closed-loop demo's SSARX settings, merged over the segments) from the
-screened data with the defects cut out (``Screening.exclude``, a margin of 20 samples), from the
-record with its defects left in, and from the clean record; each is validated on the demo's
-noise-free held-out step test (median fit over the plant outputs).
+runs under pressure control for ``--samples`` seconds (10^6; 10^5 with ``--quick``): set points
+step every 100-400 s and the demand drifts, except in quiet stretches of 2000-5000 s where nobody
+moves anything. :func:`plantwise.workflows.historian_demo.historian_record` writes the record as
+a historian export (Parquet, a date-time column) after injecting into the measurements: gaps
+(rows missing, 2-600 s), sensors off line (NaN, 5-300 s), frozen sensors (the last value
+repeated, 100-2000 s), outliers (single samples 15-60 robust standard deviations of the
+channel's first differences off), and a fuel valve saturated at the largest fuel of the record
+(300-1500 s). :func:`plantwise.data.read_historian` splits the record at the gaps,
+:func:`plantwise.data.screen` (default settings) lists the defects, and the plant model is
+identified (the closed-loop demo's SSARX settings, merged over the segments) from the screened
+data with the defects cut out (``Screening.exclude``, a margin of 20 samples), from the record
+with its defects left in, and from the clean record; each is validated on the demo's noise-free
+held-out step test (median fit over the plant outputs).
 
 A defect counts as found when a reported defect of its kind (and channel) overlaps it; a
 reported defect that overlaps no injected one of its kind is a false flag.
@@ -53,7 +54,6 @@ import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from plantwise.data import IOData, read_historian, screen  # noqa: E402
@@ -63,92 +63,18 @@ from plantwise.plant import read_plant  # noqa: E402
 from plantwise.scripting import ScriptParser, print_headline, pyplot, save_figure  # noqa: E402
 from plantwise.workflows import write_demo  # noqa: E402
 from plantwise.workflows.settings import read_settings  # noqa: E402
+from plantwise.workflows.historian_demo import historian_record  # noqa: E402
 from plantwise.workflows.steam_network import (  # noqa: E402
-    _noise_std, _routine, _steps, closed_loop_network, closed_loop_record, network_spec, steam_network,
+    _noise_std, _steps, closed_loop_record, network_spec, steam_network,
 )
 from plantwise.workflows.steam_network import _units as true_units  # noqa: E402
 from plantwise.workflows.steps import assemble, boundary_datasets, identify_unit, read_experiment, validate  # noqa: E402
 
-EPOCH = pd.Timestamp("2026-11-01", tz="UTC")
 MARGIN = 20
 KINDS = ("gap", "frozen", "saturation", "outlier", "quiet")
 
 
 # ----------------------------------------------------------------------------- the historian record
-def plant_record(spec, n: int, gen: np.random.Generator) -> tuple[IOData, list[tuple[int, int]]]:
-    """The closed-loop house with quiet stretches (set points held, demand still); returns the stretches."""
-    system, outputs, units = closed_loop_network(spec)
-    r = _steps(n, 0.5, (100, 400), gen)[:, None]
-    sd = _routine(n, 10.0, gen)
-    quiet = []
-    start = int(gen.integers(20_000, 40_000))
-    while start + 5000 < n - 1000:
-        length = int(gen.integers(2000, 5001))
-        r[start:start + length] = r[start]
-        sd[start:start + length] = sd[start] + 1e-3 * (sd[start:start + length] - sd[start])
-        quiet.append((start, start + length))
-        start += length + int(gen.integers(60_000, 120_000))
-    e = np.column_stack([_noise_std(spec, unit) * gen.standard_normal(n) for unit in units])
-    z = system.simulate(np.column_stack([r, sd, e]))
-    y, fuel = z[:, :len(outputs)], z[:, len(outputs):]
-    inputs = [f"FF_{b.replace('_boiler', 'b')}" for b in spec.boilers] + ["SD"]
-    return IOData(y, np.column_stack([fuel, sd]), output_names=outputs, input_names=inputs, name="historian"), quiet
-
-
-def inject(frame: pd.DataFrame, quiet: list[tuple[int, int]], gen: np.random.Generator
-           ) -> tuple[pd.DataFrame, list[dict]]:
-    """Damage the measurements in disjoint slots away from the quiet stretches; the log of what was done."""
-    n = len(frame)
-    channels = [c for c in frame.columns if c != "time"]
-    busy = np.zeros(n, bool)
-    for a, b in quiet:
-        busy[max(0, a - 200):b + 200] = True
-    log: list[dict] = [{"kind": "quiet", "channel": None, "start": a, "stop": b} for a, b in quiet]
-    values = frame[channels].to_numpy(copy=True)
-    robust = 1.4826 * np.median(np.abs(np.diff(values, axis=0)), axis=0)
-    per_million = {"gap": 12, "offline": 12, "frozen": 12, "outlier": 80, "saturation": 4}
-    least = {"gap": 3, "offline": 3, "frozen": 3, "outlier": 10, "saturation": 2}
-    plan = {k: max(least[k], int(round(v * n / 1e6))) for k, v in per_million.items()}
-    lengths = {"gap": (2, 601), "offline": (5, 301), "frozen": (100, 2001), "outlier": (1, 2),
-               "saturation": (300, 1501)}
-    drop = np.zeros(n, bool)
-    for kind, count in plan.items():
-        for _ in range(count):
-            for _attempt in range(1000):
-                length = int(gen.integers(*lengths[kind]))
-                start = int(gen.integers(1000, n - length - 1000))
-                if not busy[start - 300:start + length + 300].any():
-                    break
-            busy[start - 300:start + length + 300] = True
-            stop = start + length
-            if kind == "gap":
-                drop[start:stop] = True
-                log.append({"kind": "gap", "channel": None, "start": start, "stop": stop})
-            elif kind == "offline":
-                c = int(gen.integers(len(channels)))
-                values[start:stop, c] = np.nan
-                log.append({"kind": "gap", "channel": channels[c], "start": start, "stop": stop})
-            elif kind == "frozen":
-                c = int(gen.integers(len(channels)))
-                values[start:stop, c] = values[start, c]
-                log.append({"kind": "frozen", "channel": channels[c], "start": start, "stop": stop})
-            elif kind == "outlier":
-                c = int(gen.integers(len(channels)))
-                size = gen.uniform(15, 60) * robust[c]
-                values[start, c] += gen.choice([-1, 1]) * size
-                log.append({"kind": "outlier", "channel": channels[c], "start": start, "stop": stop})
-            else:
-                c = channels.index("FF_h1b1")
-                values[start:stop, c] = LIMITS["FF_h1b1"][1]
-                log.append({"kind": "saturation", "channel": channels[c], "start": start, "stop": stop})
-    damaged = frame.copy()
-    damaged[channels] = values
-    return damaged[~drop].reset_index(drop=True), log
-
-
-LIMITS: dict[str, tuple[float, float]] = {}
-
-
 def evaluate(log: list[dict], segmentation, screening) -> dict[str, dict[str, float]]:
     """Found and false flags per kind, on the record's sample grid."""
     seg_start = [int(round((s.tstart - segmentation.segments[0].tstart))) for s in segmentation.segments]
@@ -181,23 +107,16 @@ def identified_fit(plant, settings, experiments: list[IOData], validation: IODat
 
 
 def historian_case(n: int, folder: Path, seed: int = 0) -> dict:
-    gen = np.random.default_rng(seed)
     spec = network_spec(houses=1, seed=seed)
     paths = write_demo(folder / "demo", houses=1, seed=seed, n_samples=1000, closed_loop=True)
     plant = read_plant(paths["plant"])
     settings = read_settings(paths["plant"], plant)
     validation = read_experiment(paths["validation"], plant)
-    clean, quiet = plant_record(spec, n, gen)
-    frame = clean.to_pandas().reset_index(drop=True)
-    frame = frame.drop(columns=[c for c in frame.columns if c == "time"])
-    lo, hi = np.quantile(frame["FF_h1b1"], [0.001, 0.999])
-    LIMITS["FF_h1b1"] = (float(lo), float(hi))
-    frame.insert(0, "time", EPOCH + pd.to_timedelta(np.arange(n), unit="s"))
-    damaged, log = inject(frame, quiet, gen)
+    damaged, log, clean = historian_record(spec, n, seed=seed)
     path = folder / "historian.parquet"
     damaged.to_parquet(path)
     seg = read_historian(path, list(clean.input_names), list(clean.output_names), Ts=1.0, min_samples=200)
-    found = screen(seg.data, limits=LIMITS, quiet_window=500)
+    found = screen(seg.data)
     table = evaluate(log, seg, found)
     screened = found.exclude(seg.data, margin=MARGIN, min_samples=200)
     raw = seg.data

@@ -6,10 +6,12 @@ splitting an experiment where a defect sits in its middle. The tests:
 
 - **frozen**: a run of at least ``frozen_samples`` identical consecutive values (a sensor that
   stopped updating, a historian that repeats its last value);
-- **saturation**: a frozen run at the channel's smallest or largest value, or at a given limit;
+- **saturation**: a frozen run at the channel's smallest or largest value over the record, or at a
+  given limit;
 - **outlier**: a sample that jumps away from both of its neighbours, in the same direction, by
   more than ``outlier_threshold`` robust standard deviations (1.4826 MAD) of the channel's
-  first differences: a spike, where a step or a controller's kick moves away from one
+  first differences over the whole record (not per experiment: a segment that is mostly quiet
+  would set a scale that makes ordinary moves look wild): a spike, where a step or a controller's kick moves away from one
   neighbour only. Where most differences are zero (a piecewise-constant input), half the
   channel's own robust spread stands in, so that the short pulses of a PRBS are not outliers;
 - **quiet**: a window of ``quiet_window`` samples whose inputs add less than ``quiet_fraction``
@@ -211,25 +213,30 @@ def screen(
     if unknown:
         raise DataError(f"limits for {unknown}, which are not channels of the data ({channels}).")
     defects: list[Defect] = []
-    for e, exp in enumerate(data.experiments):
-        signals = np.hstack([exp.y, exp.u])
+    records = [np.hstack([exp.y, exp.u]) for exp in data.experiments]
+    # Scales and extremes of the whole record: a segment that is mostly quiet must not set its own.
+    with np.errstate(all="ignore"):
+        steps = np.vstack([np.diff(r, axis=0) for r in records])
+        whole = np.vstack(records)
+        step_scale = 1.4826 * np.median(np.abs(steps - np.median(steps, axis=0)), axis=0) if steps.size else \
+            np.zeros(whole.shape[1])
+        spread = 1.4826 * np.median(np.abs(whole - np.median(whole, axis=0)), axis=0)
+        low, high = np.min(whole, axis=0), np.max(whole, axis=0)
+    for e, signals in enumerate(records):
         for c, channel in enumerate(channels):
             x = signals[:, c]
-            defects += _frozen(x, e, channel, frozen_samples, limits.get(channel))
-            defects += _outliers(x, e, channel, outlier_threshold)
-        if quiet_window and data.n_inputs and exp.n_samples >= 2 * quiet_window:
-            flagged = np.zeros(exp.n_samples, bool)
-            for d in defects:
-                if d.experiment == e and d.channel in data.input_names:
-                    flagged[d.start:d.stop] = True
-            defects += _quiet(exp.u, e, quiet_window, quiet_fraction, quiet_lags, flagged)
+            defects += _frozen(x, e, channel, frozen_samples, limits.get(channel, (low[c], high[c])))
+            scale = step_scale[c] if step_scale[c] > 0 else 0.5 * spread[c]
+            defects += _outliers(x, e, channel, outlier_threshold, scale)
+    if quiet_window and data.n_inputs:
+        defects += _quiet(data, quiet_window, quiet_fraction, quiet_lags, defects)
     defects.sort(key=lambda d: (d.experiment, d.start, d.kind))
     return Screening(tuple(defects), data.samples_per_experiment)
 
 
-def _frozen(x: np.ndarray, e: int, channel: str, length: int, limit: tuple[float, float] | None) -> list[Defect]:
+def _frozen(x: np.ndarray, e: int, channel: str, length: int, limit: tuple[float, float]) -> list[Defect]:
     same = np.r_[False, x[1:] == x[:-1]]
-    low, high = limit if limit is not None else (np.min(x), np.max(x))
+    low, high = limit
     found = []
     for start, stop in _runs(same):
         start -= 1  # the first of the identical values
@@ -240,16 +247,10 @@ def _frozen(x: np.ndarray, e: int, channel: str, length: int, limit: tuple[float
     return found
 
 
-def _outliers(x: np.ndarray, e: int, channel: str, threshold: float) -> list[Defect]:
-    if x.size < 3:
+def _outliers(x: np.ndarray, e: int, channel: str, threshold: float, scale: float) -> list[Defect]:
+    if x.size < 3 or not np.isfinite(scale) or scale == 0:
         return []
     with np.errstate(over="ignore", invalid="ignore"):
-        step = np.diff(x)
-        scale = 1.4826 * np.median(np.abs(step - np.median(step)))
-        if scale == 0:  # piecewise constant: half the channel's own robust spread stands in
-            scale = 0.5 * 1.4826 * np.median(np.abs(x - np.median(x)))
-        if not np.isfinite(scale) or scale == 0:
-            return []
         back, ahead = x[1:-1] - x[:-2], x[1:-1] - x[2:]
         # A spike leaves both neighbours the same way; an edge (a step, a controller's kick) does not.
         jump = np.where(np.sign(back) == np.sign(ahead), np.minimum(np.abs(back), np.abs(ahead)), 0.0)
@@ -261,42 +262,47 @@ def _outliers(x: np.ndarray, e: int, channel: str, threshold: float) -> list[Def
             for start, stop in _runs(wild)]
 
 
-def _quiet(u: np.ndarray, e: int, window: int, fraction: float, lags: int, flagged: np.ndarray) -> list[Defect]:
-    """Quiet windows; windows holding an input defect found already are neither judged nor part of the
-    reference (a saturated valve excites a direction, the difference of two fuels, that the clean
-    windows never do: in the reference it would make every clean window look quiet)."""
-    n, m = u.shape
+def _quiet(data: IOData, window: int, fraction: float, lags: int, found: list[Defect]) -> list[Defect]:
+    """Quiet windows of every experiment, judged against the average window of the whole record.
+
+    Windows holding an input defect found already are neither judged nor part of the reference
+    (a saturated valve excites a direction, the difference of two fuels, that the clean windows
+    never do: in the reference it would make every clean window look quiet).
+    """
     if window <= lags:
         return []
     with np.errstate(all="ignore"):
-        peak = np.max(np.abs(u), axis=0)
+        peak = np.max([np.max(np.abs(exp.u), axis=0) for exp in data.experiments], axis=0)
     if not np.all(np.isfinite(peak)) or np.any(peak == 0):
         return []  # a constant input adds nothing anywhere: the frozen test reports it
-    u = u / peak  # the ratio is invariant to the scale of each input; this keeps the Grams finite
-    starts = [s for s in range(0, n - window + 1, window) if not flagged[s:s + window].any()]
-    if not starts:
+    windows, grams = [], []
+    for e, exp in enumerate(data.experiments):
+        flagged = np.zeros(exp.n_samples, bool)
+        for d in found:
+            if d.experiment == e and d.channel in data.input_names:
+                flagged[d.start:d.stop] = True
+        u = exp.u / peak  # the ratio is invariant to the scale of each input; this keeps the Grams finite
+        for s in range(0, exp.n_samples - window + 1, window):
+            if flagged[s:s + window].any():
+                continue
+            block = u[s:s + window] - np.mean(u[s:s + window], axis=0)
+            phi = np.hstack([block[lags - 1 - k: window - k] for k in range(lags)])
+            windows.append((e, s))
+            grams.append(phi.T @ phi / phi.shape[0])
+    if len(grams) < 2:
         return []
-    grams = []
-    for s in starts:
-        block = u[s:s + window] - np.mean(u[s:s + window], axis=0)
-        phi = np.hstack([block[lags - 1 - k: window - k] for k in range(lags)])
-        grams.append(phi.T @ phi / phi.shape[0])
-    reference = np.mean(grams, axis=0)
-    vals, vecs = np.linalg.eigh(reference)
+    vals, vecs = np.linalg.eigh(np.mean(grams, axis=0))
     if vals[-1] <= 0:
         return []
     keep = vals > 1e-9 * vals[-1]
     whiten = vecs[:, keep] / np.sqrt(vals[keep])
-    found = []
-    for s, gram in zip(starts, grams):
+    quiet: list[Defect] = []
+    for (e, s), gram in zip(windows, grams):
         eig = np.linalg.eigvalsh(whiten.T @ gram @ whiten)
         ratio = float(np.exp(np.mean(np.log(np.maximum(eig, 1e-300)))))
         if ratio < fraction:
-            found.append(Defect("quiet", e, None, s, s + window, f"information ratio {ratio:.3g}"))
-    merged: list[Defect] = []
-    for d in found:  # adjacent quiet windows are one stretch
-        if merged and merged[-1].stop == d.start:
-            merged[-1] = Defect("quiet", e, None, merged[-1].start, d.stop, merged[-1].detail)
-        else:
-            merged.append(d)
-    return merged
+            if quiet and quiet[-1].experiment == e and quiet[-1].stop == s:  # adjacent windows: one stretch
+                quiet[-1] = Defect("quiet", e, None, quiet[-1].start, s + window, quiet[-1].detail)
+            else:
+                quiet.append(Defect("quiet", e, None, s, s + window, f"information ratio {ratio:.3g}"))
+    return quiet

@@ -74,7 +74,7 @@ _MATRICES = ("A", "B", "C", "D")
 _CSR_PARTS = ("data", "indices", "indptr", "shape")
 _TOP_KEYS = {"plant", "inputs", "submodels", "connections", "outputs"}
 # Settings of the plant-wide workflow (plantwise.workflows.settings); read_plant passes over them.
-WORKFLOW_KEYS = {"identification", "reduction", "detection", "uncertainty"}
+WORKFLOW_KEYS = {"identification", "reduction", "detection", "uncertainty", "data"}
 _PLANT_KEYS = {"name", "Ts", "version", "inputs"}
 _SUBMODEL_KEYS = {"inputs", "outputs", "states", "active", "matrices", "model_name", "Ts"}
 _ZERO_OUTPUT = "0"

@@ -144,11 +144,14 @@ def run(plant_file: Path, data: tuple[Path, ...], validation: Path | None, monit
 @click.option("--quick", is_flag=True, help="A reduced run: 2 houses, 1500 samples.")
 @click.option("--closed-loop", is_flag=True,
               help="Estimate from one record under pressure control (10 x samples), every unit by SSARX.")
+@click.option("--historian", is_flag=True,
+              help="Estimate from a historian export of routine closed-loop operation (10 x samples, at least "
+                   "20000) with gaps, frozen sensors, outliers and quiet stretches, read through a [data] table.")
 @_PARALLEL
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Progress bars (shown only when standard error is a terminal).")
-def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, closed_loop: bool, parallel: bool,
-         progress: bool) -> None:
+def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, closed_loop: bool, historian: bool,
+         parallel: bool, progress: bool) -> None:
     """Simulate the bundled steam network, then run the whole workflow on it and write the report.
 
     \b
@@ -156,6 +159,7 @@ def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, cl
       plantwise demo --output demo-output
       plantwise demo --quick --output /tmp/demo
       plantwise demo --closed-loop --output demo-closed-loop
+      plantwise demo --historian --houses 1 --output demo-historian
     """
     from plantwise.workflows.steam_network import write_demo
 
@@ -164,8 +168,10 @@ def demo(output_dir: Path, houses: int, samples: int, seed: int, quick: bool, cl
     data_dir = output_dir / "data"
     click.echo(f"plantwise demo: {houses} boiler houses feeding a main header (seed Sec. 2.7), Ts = 1 s; "
                f"data in {data_dir}", err=True)
-    paths = write_demo(data_dir, houses=houses, seed=seed, n_samples=samples, closed_loop=closed_loop)
-    estimation = [paths["closed_loop"]] if closed_loop else [paths["step_test"], paths["routine"]]
+    paths = write_demo(data_dir, houses=houses, seed=seed, n_samples=samples, closed_loop=closed_loop,
+                       historian=historian)
+    estimation = ([paths["historian"]] if historian else [paths["closed_loop"]] if closed_loop
+                  else [paths["step_test"], paths["routine"]])
     result = _workflow(paths["plant"], estimation, paths["validation"],
                        paths["monitoring"], str(output_dir / "models.db"), output_dir, parallel, None, progress, True)
     _finish(result, _RUN_KEYS)
@@ -200,7 +206,7 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
     from plantwise.workflows.run import store_unit, stored_versions, unit_key
     from plantwise.workflows.settings import methods as known_methods
     from plantwise.workflows.settings import read_settings
-    from plantwise.workflows.steps import boundary_datasets, identify_unit, read_experiment
+    from plantwise.workflows.steps import boundary_datasets, identify_unit, read_experiment, read_historian_experiment
 
     unknown_methods = [m for m in methods if m not in known_methods()]
     if unknown_methods:
@@ -210,7 +216,8 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
     unknown = [u for u in units if u not in settings.identification]
     if unknown:
         raise DataError(f"--unit {unknown} are not submodels to identify; they are {list(settings.identification)}.")
-    experiments = [read_experiment(p, plant) for p in data]
+    experiments = [read_experiment(p, plant) if settings.data is None else
+                   read_historian_experiment(p, plant, settings.data)[0] for p in data]
     _check_store(store)
     # Opened for writing once the units are identified: a failing identification writes nothing.
     is_file = "://" not in store

@@ -113,6 +113,7 @@ def _unit_row(u: Any) -> dict[str, Any]:
             "simulation fit %": next(iter(u.fit.values()), np.nan),
             "one-step fit %": next(iter(u.fit_one_step.values()), np.nan),
             "merge p-value": None if u.consistency is None else u.consistency["p_value"],
+            "feedback p-value": None if u.feedback is None else u.feedback.p_value,
             "residual tests (99 %)": u.residual_verdict or None,
             "innovation std": None if u.noise is None else float(np.sqrt(u.noise[1][0, 0])),
             "store version": u.store_version, "reused": u.reused}
@@ -124,6 +125,29 @@ def _summary(report: Report, run: RunResult, pages: UnitPages) -> None:
                               f"{', '.join(run.experiments)}.")
     report.table([{"figure": k, "value": v if not isinstance(v, list) else ", ".join(v)}
                   for k, v in s.items() if k != "report"], caption="Headline figures")
+
+
+def _data_quality(report: Report, run: RunResult, pages: UnitPages) -> None:
+    if not run.data_quality:
+        return
+    report.section("Data", "Estimation files read as historian exports ([data] table): split at their gaps into "
+                           "segments, screened for frozen sensors, saturation, outliers and stretches without "
+                           "excitation, and the defects of the kinds excluded cut out with a margin.")
+    report.table([{"file": Path(q.file).name, "samples": q.samples, "segments": len(q.segmentation.segments),
+                   "defects": len(q.screening.defects), "excluded kinds": ", ".join(q.excluded) or None,
+                   "samples kept": q.kept, "kept %": 100.0 * q.kept / max(q.samples, 1), "stretches": q.experiments}
+                  for q in run.data_quality.values()], caption="What was read and kept")
+    report.table([{"file": Path(q.file).name, "found": kind, "count": count, "samples": samples}
+                  for q in run.data_quality.values() for kind, count, samples in q.rows() if count],
+                 caption="Gaps, row events and defects per kind", interactive=True)
+    rows = []
+    for q in run.data_quality.values():
+        starts = [s.tstart for s in q.segmentation.segments]
+        for d in q.screening.defects[:200]:
+            rows.append({"file": Path(q.file).name, "kind": d.kind, "signal": d.channel or "(inputs)",
+                         "from t (s)": starts[d.experiment] + d.start * run.plant.Ts, "samples": d.samples,
+                         "excluded": d.kind in q.excluded, "detail": d.detail})
+    report.table(rows, caption="Defects (the first 200 per file)", interactive=True)
 
 
 def _structure(report: Report, run: RunResult, pages: UnitPages) -> None:
@@ -440,8 +464,8 @@ def write_report(run: RunResult, path: str | Path, figures_dir: str | Path | Non
     pages = UnitPages(unit_paths(list(run.plant.submodels), run.settings.reduction.groups or None, separator),
                       {n: f"{UNITS_DIR}/{f}" for n, f in files.items()}, separator)
     report = Report(f"plantwise run: {run.identified.name}", subtitle=str(run.plant_file))
-    for part in (_summary, _structure, _identification, _uncertainty, _reduction, _validation, _monitoring,
-                 _provenance):
+    for part in (_summary, _data_quality, _structure, _identification, _uncertainty, _reduction, _validation,
+                 _monitoring, _provenance):
         part(report, run, pages)
     if target.parent.is_dir():
         _write_unit_pages(run, target.parent / UNITS_DIR, pages, f"../{target.name}")

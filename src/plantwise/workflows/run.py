@@ -42,6 +42,7 @@ from plantwise.store import ModelStore
 from plantwise.workflows.settings import WorkflowSettings, read_settings
 from plantwise.workflows.steps import (
     ConfigurationReduction,
+    DataQuality,
     Monitoring,
     PlantUncertainty,
     UnitResult,
@@ -54,8 +55,10 @@ from plantwise.workflows.steps import (
     noise_model,
     plant_uncertainty,
     read_experiment,
+    read_historian_experiment,
     reduce_groups,
     residual_tests,
+    unit_feedback,
     validate,
 )
 
@@ -128,6 +131,7 @@ class RunResult:
     output_dir: Path
     timings: dict[str, float] = field(default_factory=dict)
     report: Path | None = None
+    data_quality: dict[str, DataQuality] = field(default_factory=dict)
 
     @property
     def states_full(self) -> int:
@@ -160,6 +164,7 @@ class RunResult:
             "min_fit": float(min(fits.values())) if fits else None,
             "alarms": len(alarms),
             "alarmed_units": self.monitoring.alarmed_units() if self.monitoring is not None else [],
+            "feedback_units": sorted(n for n, u in self.units.items() if u.feedback is not None and u.feedback.feedback),
             "report": None if self.report is None else str(self.report),
             "store": self.store_url,
             "seconds": round(sum(self.timings.values()), 2),
@@ -178,7 +183,7 @@ class RunResult:
         for a in (self.monitoring.result.alarms if self.monitoring is not None else []):
             alarms[a.group] = alarms.get(a.group, 0) + 1
         lines = [f"{'submodel':<14} {'method':<9} {'exp':>3} {'states':>6} {'sim fit %':>9} {'1-step %':>8} "
-                 f"{'merge p':>8} {'alarms':>6} {'residuals':<10} stored"]
+                 f"{'merge p':>8} {'feedback':>8} {'alarms':>6} {'residuals':<10} stored"]
         for name, u in self.units.items():
             fit = next(iter(u.fit.values()), float("nan"))
             one = next(iter(u.fit_one_step.values()), float("nan"))
@@ -187,14 +192,19 @@ class RunResult:
             failed = u.residual_failures
             verdict = ("" if failed is None else "white" if not failed else
                        "not white" if "whiteness" in failed else "correlated")
+            fb = "" if u.feedback is None else ("yes" if u.feedback.feedback else "no")
             lines.append(f"{name:<14} {u.settings.method:<9} {len(u.individual):>3} {u.n_states:>6} {fit:9.2f} "
-                         f"{one:8.2f} {p:>8} {alarms.get(name, 0):>6} {verdict:<10} {stored}")
+                         f"{one:8.2f} {p:>8} {fb:>8} {alarms.get(name, 0):>6} {verdict:<10} {stored}")
         if self.reductions:
             lines.append("")
             lines.append(f"{'group':<8} {'units on':<44} {'states':>11} {'Hinf error':>11} {'relative':>9}")
             for r in self.reductions:
                 lines.append(f"{r.group:<8} {', '.join(r.units_on):<44} {r.states_full:>4} -> {r.states_reduced:<4} "
                              f"{r.hinf_error:11.4g} {r.relative_error:9.4f}")
+        for name, q in self.data_quality.items():
+            lines.append("")
+            lines.append(f"data {name!r}: {q.kept} of {q.samples} samples kept in {q.experiments} stretches; "
+                         + ", ".join(f"{k} {c} ({n} samples)" for k, c, n in q.rows() if c))
         if self.validation is not None:
             lines.append("")
             lines.append(f"validation on {self.validation.name!r}: median fit {self.validation.median_fit:.2f} % over "
@@ -344,8 +354,10 @@ def _reuse(store: ModelStore | None, record: _Record, name: str, key: str, setti
         consistency = merge_estimates(list(individual.values()))[1] \
             if settings.method == "arx" and len(individual) > 1 else None
     tests = {} if noise is None else residual_tests(model, noise, local, [d.name for d in local])
+    feedback = unit_feedback(local)
+    settings = settings.resolved(feedback is not None and feedback.feedback)
     result = UnitResult(name, settings, model, individual, sv, consistency, noise=noise, reused=True,
-                        store_version=versions[0], residual_tests=tests)
+                        store_version=versions[0], residual_tests=tests, feedback=feedback)
     if cached is None:
         record.keep(name, key, result)
     return result
@@ -497,9 +509,12 @@ def run_workflow(
     settings = read_settings(plant_file, plant)
     if not data_files:
         raise DataError("give at least one estimation data file.")
-    experiments = {}
+    experiments, quality = {}, {}
     for path in data_files:
-        data = read_experiment(path, plant)
+        if settings.data is not None:
+            data, quality[Path(path).stem] = read_historian_experiment(path, plant, settings.data)
+        else:
+            data = read_experiment(path, plant)
         if data.name in experiments:
             raise DataError(f"two data files are named {data.name!r}; experiments are named by file stem.")
         experiments[data.name] = data
@@ -520,6 +535,10 @@ def run_workflow(
     timings["read"] = time.perf_counter() - t0
     say(f"read {plant_file.name}: {len(plant.submodels)} submodels; {len(experiments)} experiments "
         f"({', '.join(f'{n}: {d.n_samples} samples' for n, d in experiments.items())})")
+    for name, q in quality.items():
+        say(f"{name}: {len(q.segmentation.segments)} segments, {len(q.screening.defects)} defects found "
+            f"({', '.join(f'{k} {c}' for k, c, _ in q.rows() if c)}), {q.kept} of {q.samples} samples kept "
+            f"in {q.experiments} stretches")
 
     # identification
     t = time.perf_counter()
@@ -599,13 +618,16 @@ def run_workflow(
     if later is not None:
         calibration = (experiments[calibration_name] if calibration_name is not None
                        else list(experiments.values())[-1])
+        if calibration.n_experiments > 1:  # a screened historian export: its longest clean stretch
+            calibration = max(calibration.experiments, key=lambda e: e.n_samples)
         watched = detect_faults(identified, calibration, later, settings.detection,
                                 {n: u.noise for n, u in units.items() if u.noise is not None})
         say(f"fault detection on {later.name!r}: {len(watched.result.alarms)} alarms")
     timings["detect"] = time.perf_counter() - t
 
     result = RunResult(plant_file, plant, identified, settings, experiments, units, uncertainty, reductions,
-                       checked, watched, None if model_store is None else model_store.url, out, timings)
+                       checked, watched, None if model_store is None else model_store.url, out, timings,
+                       data_quality=quality)
     if report:
         from plantwise.workflows.report import write_report
 

@@ -50,6 +50,17 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
     draws = 200                      # Monte Carlo draws of the identified units for the plant-wide bands
     method = "auto"                  # "monte_carlo", "delta" (first order, sparse) or "auto" (by size)
 
+    [data]                           # estimation files are historian exports (plantwise.data.read_historian):
+    fill_gaps = 0                    # gaps split them into experiments (fill runs up to this many samples)
+    min_samples = 200                # shortest segment kept
+    exclude = ["frozen", "saturation", "outlier", "quiet"]   # defects cut out (plantwise.data.screen)
+    margin = 20                      # samples dropped on each side of a defect
+    quiet_window = 500               # and the other options of screen; limits = {"FF_h1b1" = [-2, 2]}
+
+A unit table may also say ``method = "auto"`` with ``order`` (and ``horizon``, ``feedthrough``):
+the feedback test of the unit's data (:func:`plantwise.identify.feedback_test`) chooses SSARX
+when its inputs depend on past outputs, MOESP when they do not.
+
 The methods are those registered in :data:`plantwise.identify.ESTIMATORS`. Three keep the
 tables of the demo's plant descriptions, shorthands for a structure and options of the registered
 estimator (``arx``: ``na``, ``nb``, ``nk``; ``p4sid``: ``order``, ``future``, ``past``, ``priors``;
@@ -84,15 +95,18 @@ from plantwise.identify import priors as prior_module
 from plantwise.plant import Plant
 from plantwise.plant.description import read_document
 
-__all__ = ["UnitSettings", "ReductionSettings", "DetectionSettings", "WorkflowSettings", "read_settings",
-           "methods"]
+__all__ = ["UnitSettings", "ReductionSettings", "DetectionSettings", "DataSettings", "WorkflowSettings",
+           "read_settings", "methods"]
 
 # The tables of the demo's plant descriptions: their keys, as before the registry.
 _UNIT_KEYS = {
     "arx": {"method", "na", "nb", "nk"},
     "subspace": {"method", "order", "horizon", "weighting", "stable"},
     "p4sid": {"method", "order", "future", "past", "priors"},
+    "auto": {"method", "order", "horizon", "feedthrough"},
 }
+AUTO_OPEN_LOOP, AUTO_CLOSED_LOOP = "moesp", "ssarx"
+"""The estimators ``method = "auto"`` chooses between, by the feedback test of the unit's data."""
 _PRIORS = {name: getattr(prior_module, name) for name in
            ("StaticGain", "ZeroGain", "GainRatio", "NoFeedthrough", "Smooth", "SettlingTime", "TimeConstant", "Stable")}
 
@@ -139,6 +153,17 @@ class UnitSettings:
     def estimator(self) -> str:
         """The registered estimator that identifies the unit (``subspace``: its ``weighting``)."""
         return self.options.get("weighting", "moesp") if self.method == "subspace" else self.method
+
+    def resolved(self, feedback: bool) -> UnitSettings:
+        """For ``method = "auto"``: SSARX when the unit's data show feedback, else MOESP (the same
+        ``order``, ``horizon`` and ``feedthrough``); any other method as it is."""
+        if self.method != "auto":
+            return self
+        o = self.options
+        if feedback:
+            return UnitSettings(AUTO_CLOSED_LOOP, {"structure": o["order"],
+                                                   **{k: o[k] for k in ("horizon", "feedthrough") if k in o}})
+        return UnitSettings(AUTO_OPEN_LOOP, {"structure": o["order"], **{k: o[k] for k in ("horizon",) if k in o}})
 
     def structure(self) -> Any:
         """The estimator's structure argument: ``"module:factory"`` called, a list as a tuple.
@@ -279,6 +304,75 @@ class DetectionSettings:
 
 
 @dataclass(frozen=True)
+class DataSettings:
+    """How estimation data files are read: as historian exports, segmented and screened.
+
+    Attributes
+    ----------
+    fill_gaps : int
+        Longest run of missing samples interpolated (:func:`plantwise.data.segment_record`); longer
+        gaps split the record into experiments.
+    min_samples : int
+        Shortest segment (and clean stretch after exclusion) kept.
+    exclude : tuple of str
+        Defect kinds cut out of the data (:data:`plantwise.data.DEFECT_KINDS`); empty: screen and
+        report only.
+    margin : int
+        Samples also dropped on each side of an excluded defect.
+    screening : dict
+        Options of :func:`plantwise.data.screen` (``frozen_samples``, ``outlier_threshold``,
+        ``quiet_window``, ``quiet_fraction``, ``quiet_lags``, ``limits``).
+    """
+
+    fill_gaps: int = 0
+    min_samples: int = 200
+    exclude: tuple[str, ...] = ("frozen", "saturation", "outlier", "quiet")
+    margin: int = 20
+    screening: dict[str, Any] = field(default_factory=dict)
+
+
+_SCREEN_KEYS = {"frozen_samples": int, "outlier_threshold": float, "quiet_window": int,
+                "quiet_fraction": float, "quiet_lags": int}
+
+
+def _data_settings(doc: Mapping[str, Any], plant: Plant, path: Path) -> DataSettings | None:
+    from plantwise.data import DEFECT_KINDS
+
+    if "data" not in doc:
+        return None
+    table = _table(doc, "data", path)
+    extra = sorted(set(table) - {"fill_gaps", "min_samples", "exclude", "margin", "limits", *_SCREEN_KEYS})
+    if extra:
+        raise _fail(path, f"unknown keys {extra} in [data].")
+    for key, low in (("fill_gaps", 0), ("min_samples", 2), ("margin", 0)):
+        if key in table and not _is_int(table[key], low):
+            raise _fail(path, f"data.{key} must be an integer >= {low}; got {table[key]!r}.")
+    exclude = table.get("exclude", list(DataSettings.exclude))
+    if not isinstance(exclude, list) or any(k not in DEFECT_KINDS for k in exclude):
+        raise _fail(path, f"data.exclude must be a list of {list(DEFECT_KINDS)}; got {exclude!r}.")
+    screening: dict[str, Any] = {}
+    for key, kind in _SCREEN_KEYS.items():
+        if key in table:
+            value = table[key]
+            ok = _is_int(value, 0) if kind is int else (isinstance(value, (int, float)) and not isinstance(value, bool)
+                                                        and value > 0)
+            if not ok:
+                raise _fail(path, f"data.{key} must be a positive {'integer' if kind is int else 'number'}; "
+                                  f"got {value!r}.")
+            screening[key] = value
+    limits = table.get("limits", {})
+    signals = set(plant.inputs) | {f"{n}.{o}" for n, u in plant.submodels.items() for o in u.outputs}
+    if not isinstance(limits, Mapping) or any(
+            k not in signals or not isinstance(v, list) or len(v) != 2 for k, v in limits.items()):
+        raise _fail(path, "data.limits must map measured signals (external inputs, unit.output) to "
+                          f"[low, high]; got {limits!r}.")
+    if limits:
+        screening["limits"] = {k: (float(v[0]), float(v[1])) for k, v in limits.items()}
+    return DataSettings(table.get("fill_gaps", 0), table.get("min_samples", 200), tuple(exclude),
+                        table.get("margin", 20), screening)
+
+
+@dataclass(frozen=True)
 class WorkflowSettings:
     """Everything the workflow needs beyond the topology.
 
@@ -292,6 +386,9 @@ class WorkflowSettings:
         Monte Carlo draws of the identified units for the plant-wide uncertainty bands.
     uncertainty_method : {"auto", "monte_carlo", "delta"}
         How the plant-wide uncertainty is computed (:func:`plantwise.workflows.steps.plant_uncertainty`).
+    data : DataSettings or None
+        The ``[data]`` table: estimation files read as historian exports; None reads them as
+        complete experiments.
     """
 
     identification: dict[str, UnitSettings]
@@ -299,6 +396,7 @@ class WorkflowSettings:
     detection: DetectionSettings
     draws: int = 200
     uncertainty_method: str = "auto"
+    data: DataSettings | None = None
 
 
 def _fail(path: Path, message: str) -> FileFormatError:
@@ -323,7 +421,7 @@ def _unit_settings(spec: Any, where: str, path: Path) -> UnitSettings:
     extra = sorted(set(spec) - _UNIT_KEYS[method])
     if extra:
         raise _fail(path, f"unknown keys {extra} in [{where}]; {method} takes {sorted(_UNIT_KEYS[method])}.")
-    required = {"arx": ("na", "nb"), "subspace": ("order",), "p4sid": ("order",)}[method]
+    required = {"arx": ("na", "nb"), "subspace": ("order",), "p4sid": ("order",), "auto": ("order",)}[method]
     missing = [k for k in required if k not in spec]
     if missing:
         raise _fail(path, f"[{where}] lacks {missing} for method {method!r}.")
@@ -403,8 +501,9 @@ def _check_options(method: str, options: Mapping[str, Any], where: str, path: Pa
     if "weighting" in options and options["weighting"] not in ("moesp", "n4sid", "cva", "subid"):
         raise _fail(path, f"[{where}] weighting must be 'moesp', 'n4sid', 'cva' or 'subid'; "
                           f"got {options['weighting']!r}.")
-    if "stable" in options and not isinstance(options["stable"], bool):
-        raise _fail(path, f"[{where}] stable must be true or false; got {options['stable']!r}.")
+    for key in ("stable", "feedthrough"):
+        if key in options and not isinstance(options[key], bool):
+            raise _fail(path, f"[{where}] {key} must be true or false; got {options[key]!r}.")
     if "priors" in options and not isinstance(options["priors"], list):
         raise _fail(path, f"[{where}] priors must be a list of tables; got {options['priors']!r}.")
 
@@ -558,4 +657,4 @@ def read_settings(path: str | Path, plant: Plant) -> WorkflowSettings:
     extra = sorted(set(unc) - {"draws", "method"})
     if extra:
         raise _fail(path, f"unknown keys {extra} in [uncertainty].")
-    return WorkflowSettings(identification, reduction, detection, draws, method)
+    return WorkflowSettings(identification, reduction, detection, draws, method, _data_settings(doc, plant, path))

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -434,7 +435,7 @@ def closed_loop_network(spec: NetworkSpec, gain: float = PRESSURE_GAIN,
 
 
 def closed_loop_record(spec: NetworkSpec, n_samples: int, seed: int = 0, name: str = "closed_loop",
-                       noise: bool = True) -> IOData:
+                       noise: bool = True, quiet: Sequence[tuple[int, int]] = ()) -> IOData:
     """Routine operation under pressure control: set-point changes and demand variation only.
 
     The house pressures follow set points that step between random levels in [-0.5, 0.5]
@@ -453,6 +454,9 @@ def closed_loop_record(spec: NetworkSpec, n_samples: int, seed: int = 0, name: s
         Name of the experiment.
     noise : bool
         Equation noise in every unit (False: the noise-free closed loop).
+    quiet : sequence of (start, stop)
+        Sample ranges in which nobody moves anything: the set points hold their value and the
+        demand stays within a thousandth of its variation (the controllers still answer the noise).
 
     Returns
     -------
@@ -464,6 +468,9 @@ def closed_loop_record(spec: NetworkSpec, n_samples: int, seed: int = 0, name: s
     gen = check_rng(seed)
     r = np.column_stack([_steps(n_samples, 0.5, (100, 400), gen) for _ in range(spec.houses)])
     sd = _routine(n_samples, 10.0, gen)
+    for start, stop in quiet:
+        r[start:stop] = r[start]
+        sd[start:stop] = sd[start] + 1e-3 * (sd[start:stop] - sd[start])
     e = np.column_stack([_noise_std(spec, unit) * gen.standard_normal(n_samples) for unit in units]) * float(noise)
     z = system.simulate(np.column_stack([r, sd, e]))
     y, fuel = z[:, :len(outputs)], z[:, len(outputs):]
@@ -575,10 +582,26 @@ feedthrough = false
 '''
 
 
-def _settings_text(spec: NetworkSpec, closed_loop: bool = False) -> str:
+_HISTORIAN_IDENTIFICATION = _CLOSED_LOOP_IDENTIFICATION.replace(
+    "# closed-loop data: every unit by SSARX, consistent under feedback (plantwise.identify.ssarx)",
+    "# historian data: the feedback test of each unit's data chooses SSARX (feedback) or MOESP",
+).replace('method = "ssarx"\nstructure', 'method = "auto"\norder')
+
+_HISTORIAN_DATA = '''
+[data]                           # the estimation file is a historian export (plantwise.data.read_historian)
+fill_gaps = 0                    # every gap splits the record
+min_samples = 200
+exclude = ["frozen", "saturation", "outlier", "quiet"]
+margin = 20
+'''
+
+
+def _settings_text(spec: NetworkSpec, closed_loop: bool = False, historian: bool = False) -> str:
     groups = "\n".join(f'h{h} = "h{h}_boiler*"' for h in range(1, spec.houses + 1))
-    identification = _CLOSED_LOOP_IDENTIFICATION if closed_loop else _OPEN_LOOP_IDENTIFICATION
-    calibration = "closed_loop" if closed_loop else "routine"
+    identification = (_HISTORIAN_IDENTIFICATION + _HISTORIAN_DATA if historian else
+                      _CLOSED_LOOP_IDENTIFICATION if closed_loop else _OPEN_LOOP_IDENTIFICATION)
+    calibration = "closed_loop" if closed_loop and not historian else "routine" if not historian else None
+    calibration = "" if calibration is None else f'calibration = "{calibration}"'
     return f'''
 # ---- workflow settings (plantwise.workflows.settings) ----{identification}
 [reduction]
@@ -593,7 +616,7 @@ configurations = "all"
 [detection]
 false_alarm_rate = 1e-4
 sensor_std = 0.01
-calibration = "{calibration}"
+{calibration}
 
 [uncertainty]
 draws = 200
@@ -601,7 +624,7 @@ draws = 200
 
 
 def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: int = 3000,
-               fmt: str = "csv", closed_loop: bool = False) -> dict[str, Path]:
+               fmt: str = "csv", closed_loop: bool = False, historian: bool = False) -> dict[str, Path]:
     """Write the demo plant's description and data files into ``folder``.
 
     Returns the paths by role: ``plant`` (the TOML description, submodels declared
@@ -625,6 +648,11 @@ def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: in
         Estimate from one record of routine operation under pressure control instead
         (:func:`closed_loop_record`, ``10 n_samples`` samples: routine data are long), with every
         unit identified by SSARX; the step test and routine files are not written.
+    historian : bool
+        Estimate from a historian export instead: ``historian.parquet``, ``10 n_samples`` seconds
+        of routine closed-loop operation with gaps, off-line sensors, a frozen sensor, outliers, a
+        saturated valve and quiet stretches (:func:`plantwise.workflows.historian_demo.historian_record`,
+        at least 20,000), read through a ``[data]`` table, every unit ``method = "auto"``.
 
     Returns
     -------
@@ -660,10 +688,18 @@ def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: in
     spec = network_spec(houses, seed)
     plant = steam_network(spec, models={})
     topology, _ = write_plant(plant, out / "plant.toml")
-    topology.write_text(topology.read_text(encoding="utf-8") + _settings_text(spec, closed_loop), encoding="utf-8")
+    topology.write_text(topology.read_text(encoding="utf-8") + _settings_text(spec, closed_loop, historian),
+                        encoding="utf-8")
     paths = {"plant": topology}
     experiments = demo_experiments(spec, seed, n_samples)
-    if closed_loop:
+    if historian:
+        from plantwise.workflows.historian_demo import historian_record
+
+        del experiments["step_test"], experiments["routine"]
+        export, _, _ = historian_record(spec, max(10 * n_samples, 20_000), seed=seed + 1)
+        paths["historian"] = out / "historian.parquet"
+        export.to_parquet(paths["historian"])
+    elif closed_loop:
         del experiments["step_test"], experiments["routine"]
         experiments = {"closed_loop": closed_loop_record(spec, 10 * n_samples, seed=seed + 1), **experiments}
     for role, data in experiments.items():

@@ -26,14 +26,15 @@ import numpy as np
 import pandas as pd
 
 from plantwise.combine import delta_method, merge
-from plantwise.data import IOData
+from plantwise.data import DEFECT_KINDS, IOData
 from plantwise.data.files import check_csv_header
 from plantwise.detect import ChiSquareTest, CusumTest, Detector, unit_residuals
 from plantwise.detect.detector import DetectionResult
 from plantwise.errors import (
-    DataError, FileFormatError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError, StructureError, located,
+    DataError, FileFormatError, InsufficientDataError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError,
+    StructureError, located,
 )
-from plantwise.identify import ESTIMATORS, CascadeModel, ResidualAnalysis, compare, resid
+from plantwise.identify import ESTIMATORS, CascadeModel, FeedbackTest, ResidualAnalysis, compare, feedback_test, resid
 from plantwise.linalg.chunks import progress_bar
 from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
@@ -52,7 +53,7 @@ from plantwise.reduce import (
     structured_reduction_from_blocks,
 )
 from plantwise.validation import check_rng
-from plantwise.workflows.settings import DetectionSettings, ReductionSettings, UnitSettings
+from plantwise.workflows.settings import DataSettings, DetectionSettings, ReductionSettings, UnitSettings
 
 __all__ = ["read_experiment", "measured_signals", "boundary_data", "boundary_datasets", "UnitResult", "identify_unit", "merge_estimates", "assemble",
            "PlantUncertainty", "plant_uncertainty", "ConfigurationReduction", "reduce_configuration", "reduce_groups", "Validation",
@@ -151,6 +152,90 @@ def read_experiment(path: str | Path, plant: Plant) -> IOData:
                   output_names=needed[n_in:], input_names=needed[:n_in], name=path.stem)
 
 
+@dataclass(frozen=True)
+class DataQuality:
+    """What reading one historian export found and cut out (the ``[data]`` table).
+
+    Attributes
+    ----------
+    file : str
+        The data file.
+    samples : int
+        Samples on the record's grid between its first and last row.
+    segmentation : Segmentation
+        The segments and the row events (:func:`plantwise.data.read_historian`).
+    screening : Screening
+        The defects found in the segments (:func:`plantwise.data.screen`).
+    excluded : tuple of str
+        The defect kinds cut out.
+    kept : int
+        Samples left for estimation, in ``experiments`` stretches.
+    experiments : int
+        Experiments left.
+    """
+
+    file: str
+    samples: int
+    segmentation: Any
+    screening: Any
+    excluded: tuple[str, ...]
+    kept: int
+    experiments: int
+
+    def rows(self) -> list[tuple[str, int, int]]:
+        """(what, count, samples) per gap kind and defect kind, for tables."""
+        out = [(kind, self.segmentation.count(kind), sum(e.samples for e in self.segmentation.events if e.kind == kind))
+               for kind in ("gap", "filled", "duplicate", "out_of_order", "off_grid", "short")]
+        out += [(kind, len(found), sum(d.samples for d in found))
+                for kind in DEFECT_KINDS for found in [self.screening.of_kind(kind)]]
+        return out
+
+
+def read_historian_experiment(path: str | Path, plant: Plant, settings: DataSettings) -> tuple[IOData, DataQuality]:
+    """Read a historian export as estimation data: segmented at its gaps, screened, defects cut out.
+
+    Parameters
+    ----------
+    path : str or Path
+        A CSV or Parquet file with a ``time`` column (seconds or date-times) and a column per
+        measured signal (:func:`measured_signals`).
+    plant : Plant
+        The plant; its ``Ts`` is the record's sample time.
+    settings : DataSettings
+        The ``[data]`` table.
+
+    Returns
+    -------
+    data : IOData
+        The clean stretches as experiments (named ``<file stem>#<segment>/<stretch>``) with their
+        start times; the whole is named after the file stem.
+    quality : DataQuality
+        What was found and cut out.
+
+    Raises
+    ------
+    FileFormatError, DataError, InsufficientDataError
+        The file cannot be read, lacks columns, or nothing is left (naming the file).
+    """
+    from plantwise.data import read_historian, screen
+
+    path = Path(path)
+    needed = measured_signals(plant)
+    n_in = len(plant.inputs)
+    seg = read_historian(path, needed[:n_in], needed[n_in:], plant.Ts if plant.Ts is not None else 1.0,
+                         fill_gaps=settings.fill_gaps, min_samples=settings.min_samples)
+    try:
+        found = screen(seg.data, **settings.screening)
+        data = found.exclude(seg.data, margin=settings.margin, min_samples=settings.min_samples,
+                             kinds=settings.exclude) if settings.exclude else seg.data
+    except PlantwiseError as exc:
+        raise located(exc, str(path)) from exc
+    data = IOData.merge(*data.experiments, name=path.stem) if data.n_experiments > 1 else data
+    span = int(round((seg.segments[-1].tstart - seg.segments[0].tstart) / seg.data.Ts)) + seg.segments[-1].n_samples
+    quality = DataQuality(str(path), span, seg, found, tuple(settings.exclude), data.n_samples, data.n_experiments)
+    return data, quality
+
+
 def _signals(data: IOData) -> dict[str, np.ndarray]:
     out = {n: data.u[:, k] for k, n in enumerate(data.input_names)}
     out.update({n: data.y[:, k] for k, n in enumerate(data.output_names)})
@@ -214,6 +299,9 @@ def boundary_datasets(plant: Plant, data: IOData, units: Sequence[str] | None = 
     StructureError
         A unit's input is connected to nothing (and no column of its name is in the experiment).
     """
+    if data.n_experiments > 1:  # e.g. the segments of a historian export: each on its own, then merged
+        parts = [boundary_datasets(plant, exp, units) for exp in data.experiments]
+        return {u: IOData.merge(*(p[u] for p in parts), name=data.name) for u in parts[0]}
     conn = plant.interconnection(unconnected="external")
     signals = _signals(data)
     u_row = {name: k for k, name in enumerate(conn.u)}
@@ -287,6 +375,10 @@ class UnitResult:
     reused : bool
         Taken from the model store: same data and settings as a stored version.
     store_version : int or None
+    feedback : FeedbackTest or None
+        The feedback test of the unit's data (:func:`unit_feedback`); None for a unit without
+        inputs or with too little data for it. With ``method = "auto"`` it chose the estimator
+        (``settings`` is then the resolved one).
     """
 
     name: str
@@ -302,6 +394,7 @@ class UnitResult:
     store_version: int | None = None
     residual_tests: dict[str, ResidualAnalysis] = field(default_factory=dict)
     comparison: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    feedback: FeedbackTest | None = None
 
     @property
     def residual_failures(self) -> tuple[str, ...] | None:
@@ -361,6 +454,9 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
     """
     if not experiments:
         raise DataError(f"unit {name!r}: no experiment to identify it from.")
+    feedback = unit_feedback(experiments)
+    if settings.method == "auto":
+        settings = settings.resolved(feedback is not None and feedback.feedback)
     individual, svs, own = {}, None, None
     for k, data in enumerate(experiments):
         label = data.name or f"experiment{k + 1}"
@@ -381,7 +477,47 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
     except PlantwiseError as exc:
         raise located(exc, f"unit {name!r} ({settings.method}), experiments {'+'.join(individual)}") from exc
     return UnitResult(name, settings, model, individual, svs, consistency, noise=noise,
-                      residual_tests=residual_tests(model, noise, experiments, list(individual)))
+                      residual_tests=residual_tests(model, noise, experiments, list(individual)), feedback=feedback)
+
+
+FEEDBACK_SAMPLES = 5000
+"""Samples of a unit's data the workflow's feedback test reads (from the start of its experiments)."""
+
+
+def unit_feedback(experiments: Sequence[IOData], alpha: float = 0.01) -> FeedbackTest | None:
+    """:func:`plantwise.identify.feedback_test` of a unit's boundary data, at level ``alpha``.
+
+    The test reads the first :data:`FEEDBACK_SAMPLES` samples of the experiments taken in order
+    (its power needs no more; the cost stays flat in the record's length) with its default lags.
+
+    Parameters
+    ----------
+    experiments : sequence of IOData
+        The unit's boundary data.
+    alpha : float, default 0.01
+        Level of the test.
+
+    Returns
+    -------
+    FeedbackTest or None
+        None for a unit without inputs, or when no experiment is long enough for the test.
+    """
+    if not experiments or experiments[0].n_inputs == 0:
+        return None
+    pieces, left = [], FEEDBACK_SAMPLES
+    for data in experiments:
+        for exp in data.experiments:
+            if left <= 0:
+                break
+            if exp.n_samples > 100:
+                pieces.append(exp[:left])
+                left -= min(left, exp.n_samples)
+    if not pieces:
+        return None
+    try:
+        return feedback_test(pieces[0] if len(pieces) == 1 else IOData.merge(*pieces), alpha=alpha)
+    except InsufficientDataError:
+        return None
 
 
 def residual_tests(model: Any, noise: tuple[np.ndarray, np.ndarray], experiments: Sequence[IOData],
@@ -436,7 +572,8 @@ def noise_model(model: Any, experiments: Sequence[IOData],
         return K, np.array([[model.noise_variance]])
     if own is not None and model.n_states and np.max(np.abs(model.poles())) >= 1.0:
         return own
-    return prediction_error_gain(model.A, model.C, [data.y - model.simulate(data.u) for data in experiments])
+    return prediction_error_gain(model.A, model.C, [e.y - model.simulate(e.u) for data in experiments
+                                                    for e in data.experiments])
 
 
 def merge_estimates(models: Sequence[PolynomialModel]) -> tuple[PolynomialModel, dict[str, Any]]:
