@@ -49,6 +49,7 @@ nav:
       - Cascade systems: cascade.md
       - Least-costly input design: input_design.md
       - Fault detection and isolation: fault_detection.md
+      - "Historian data, feedback and dead time": historian.md
   - API reference:
       - plantwise.data: api/data.md
       - plantwise.models: api/models.md

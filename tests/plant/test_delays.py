@@ -127,3 +127,24 @@ def test_reduction_keeps_the_delays_outside_the_reduced_dynamics():
     omega = np.linspace(0.0, np.pi, 64)
     error = g.freqresp(omega).response - result.model.freqresp(omega).response
     assert np.max(np.linalg.norm(error, ord=2, axis=(1, 2))) <= result.error_bound
+
+
+def test_fault_detection_residuals_see_the_delays():
+    """On noise-free data of the delayed plant, each unit's residual is zero after the start-up; with its
+    delays ignored it is not."""
+    from plantwise.detect import unit_residuals
+
+    plant = _steam_pipe_loop()
+    w = np.random.default_rng(3).standard_normal((400, 2))
+    plant.add_output("tank1_h", "tank1.h")
+    plant.add_output("pi_q", "pi.q")
+    y = plant.global_model().simulate(w)
+    signals = {"r": w[:, 0], "d": w[:, 1], "tank2.h": y[:, 0], "pipe.f": y[:, 1], "tank1.h": y[:, 2],
+               "pi.q": y[:, 3]}
+    gen = unit_residuals(plant, {name: 1e-3 for name in signals})
+    r, _ = gen.run(np.column_stack([signals[n] for n in gen.signals]))
+    assert np.max(np.abs(r[50:])) < 1e-6 * np.max(np.abs(y))
+    plant.replace_submodel("pipe", plant["pipe"].model.delay_free())
+    r, _ = unit_residuals(plant, {name: 1e-3 for name in signals}).run(
+        np.column_stack([signals[n] for n in gen.signals]))
+    assert np.max(np.abs(r[50:])) > 1e-2 * np.max(np.abs(y))

@@ -508,7 +508,7 @@ def unit_residuals(
                 continue
             why = f"reads unmeasured signals {sorted(set(missing))}" if missing else "has no measured output"
             raise StructureError(f"unit {name!r} {why}; add them to sensors or leave the unit out.")
-        model = unit.model
+        model = unit.model.absorb_delay()  # dead times as states: the residual sees them exactly
         rows = np.array(measured_out)
         model = StateSpace(model.A, model.B, np.asarray(_dense(model.C))[rows], np.asarray(model.D)[rows],
                            Ts=model.Ts)

@@ -528,7 +528,7 @@ def residual_tests(model: Any, noise: tuple[np.ndarray, np.ndarray], experiments
     unit's verdict has the stated level; experiments too short for the lags, or with a
     constant boundary signal, are left out.
     """
-    sys = model.to_statespace() if isinstance(model, PolynomialModel) else model
+    sys = model.to_statespace() if isinstance(model, PolynomialModel) else model.absorb_delay()
     each = 1.0 - (1.0 - level) / max(len(experiments), 1)
     out = {}
     for name, data in zip(names, experiments):
@@ -570,6 +570,7 @@ def noise_model(model: Any, experiments: Sequence[IOData],
     if isinstance(model, PolynomialModel):
         K = np.asarray(model.to_statespace(noise=True).B)[:, -1:]
         return K, np.array([[model.noise_variance]])
+    model = model.absorb_delay()  # (K, Sigma) of the realization with its dead times as states
     if own is not None and model.n_states and np.max(np.abs(model.poles())) >= 1.0:
         return own
     return prediction_error_gain(model.A, model.C, [e.y - model.simulate(e.u) for data in experiments
