@@ -148,3 +148,46 @@ def test_fault_detection_residuals_see_the_delays():
     r, _ = unit_residuals(plant, {name: 1e-3 for name in signals}).run(
         np.column_stack([signals[n] for n in gen.signals]))
     assert np.max(np.abs(r[50:])) > 1e-2 * np.max(np.abs(y))
+
+
+def test_parallel_units_with_delays_are_reduced_with_their_delays_kept_outside():
+    from plantwise.reduce import structured_reduction
+
+    rng = np.random.default_rng(0)
+    p = Plant(Ts=1.0)
+    p.add_input("w")
+    for k in range(3):
+        A = np.diag([0.9, 0.6, 0.3]) + 0.02 * rng.standard_normal((3, 3))
+        p.add_submodel(f"b{k}", StateSpace(A, rng.standard_normal((3, 1)), rng.standard_normal((1, 3)),
+                                           input_names=["u"], output_names=["y"], input_delay=[k + 1]))
+        p.connect(f"b{k}.u", "w")
+    p.add_submodel("hdr", StateSpace([[0.8]], [[0.1]], [[1.0]], input_names=["s"], output_names=["p"]))
+    p.connect("hdr.s", "sum(b*.y)")
+    p.add_output("z", "hdr.p")
+    result = structured_reduction(p, {"g": ["b0", "b1", "b2"]}, 4)
+    assert result.groups["g"].input_delay.tolist() == [1, 2, 3] and result.groups["g"].n_states == 4
+    full = p.global_model()
+    assert (full.n_states, result.model.n_states) == (9 + 1 + 6, 4 + 1 + 6)
+    omega = np.linspace(0.0, np.pi, 200)
+    error = np.max(np.abs(full.freqresp(omega).response - result.model.freqresp(omega).response))
+    assert error <= result.error_bound
+
+
+def test_merging_estimates_of_a_delayed_unit_keeps_the_delay():
+    from plantwise.combine import merge
+    from plantwise.identify import arx, estimate_delay
+
+    rng = np.random.default_rng(4)
+    estimates = []
+    for _ in range(2):
+        u = np.repeat(rng.choice([-1.0, 1.0], 300), 5)
+        y = np.zeros(u.size)
+        for t in range(6, u.size):
+            y[t] = 0.7 * y[t - 1] + 0.5 * u[t - 6]
+        data = (y + 0.05 * rng.standard_normal(u.size), u)
+        found = estimate_delay(data, max_delay=10)
+        estimates.append(arx(data, (1, [1], [found.nk])).model)
+    assert [list(m.nk) for m in estimates] == [[6], [6]]
+    merged = merge(estimates).model
+    assert list(merged.nk) == [6]
+    np.testing.assert_allclose([merged.a[1], merged.b[0][0]], [-0.7, 0.5], atol=0.02)
