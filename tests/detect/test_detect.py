@@ -479,3 +479,15 @@ def test_batch_run_leaves_the_callers_array_untouched_and_names_missing_channels
     data = IOData(s[:, 3:], s[:, :2], Ts=TS, output_names=names[3:], input_names=names[:2])
     with pytest.raises(DataError, match="header.p"):
         det.run(data)
+
+
+def test_calibration_on_several_records_pools_their_residuals_each_from_a_fresh_start():
+    rng = np.random.default_rng(7)
+    records = [_record(rng, n=n) for n in (900, 1300)]
+    pooled = _detector(calibrate=False).calibrate(records)
+    # the whitened residuals of both records, each run from a fresh filter state, are zero mean together
+    z = [pooled.run(r, statistics=False).residuals[pooled.warmup:] for r in records]
+    np.testing.assert_allclose(np.vstack(z).mean(axis=0), 0.0, atol=1e-9)
+    joined = _detector(calibrate=False).calibrate(np.vstack(records))  # one record across the seam: not the same
+    assert not np.allclose(np.vstack([joined.run(r, statistics=False).residuals[joined.warmup:] for r in records]
+                                     ).mean(axis=0), 0.0, atol=1e-9)

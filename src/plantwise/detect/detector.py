@@ -253,15 +253,18 @@ class Detector:
             blocks.append(sla.solve_triangular(L, np.eye(len(cols)), lower=True))
         return sp.csr_array(sp.block_diag(blocks, format="csr"))
 
-    def calibrate(self, data: IOData | np.ndarray, skip: int | None = None) -> Detector:
+    def calibrate(self, data: IOData | np.ndarray | Sequence[np.ndarray], skip: int | None = None) -> Detector:
         """Estimate the residual mean and covariance per group on fault-free data.
 
         Parameters
         ----------
-        data : IOData or ndarray (N, n_signals)
-            Fault-free record with every signal of the generator.
+        data : IOData, ndarray (N, n_signals), or a sequence of such arrays
+            Fault-free records with every signal of the generator. Several records (a list, or
+            the experiments of a multi-experiment IOData, e.g. the clean stretches of a screened
+            historian export) are each filtered from a fresh start, their start-up skipped, and
+            their residuals pooled.
         skip : int, optional
-            Start-up samples left out of the estimates (default: ``warmup``).
+            Start-up samples left out of the estimates, in every record (default: ``warmup``).
 
         Returns
         -------
@@ -279,10 +282,13 @@ class Detector:
         NumericalError
             The estimated covariance of a group is singular.
         """
-        s = self._signal_matrix(data)
         skip = self.warmup if skip is None else int(skip)
-        r, _ = self.generator.run(s)
-        r = r[skip:]
+        if isinstance(data, IOData) and data.n_experiments > 1:
+            data = [self._signal_matrix(exp) for exp in data.experiments]
+        records = [self._signal_matrix(d) for d in data] if isinstance(data, (list, tuple)) else \
+            [self._signal_matrix(data)]
+        pieces = [self.generator.run(s)[0][skip:] for s in records]
+        r = np.vstack([p for p in pieces if p.shape[0]] or [np.empty((0, self.generator.n_residuals))])
         largest = int(np.bincount(self.generator.group_index).max(initial=0))
         if r.shape[0] < 10 * largest + 10:
             raise InsufficientDataError(

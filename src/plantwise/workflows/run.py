@@ -618,8 +618,6 @@ def run_workflow(
     if later is not None:
         calibration = (experiments[calibration_name] if calibration_name is not None
                        else list(experiments.values())[-1])
-        if calibration.n_experiments > 1:  # a screened historian export: its longest clean stretch
-            calibration = max(calibration.experiments, key=lambda e: e.n_samples)
         watched = detect_faults(identified, calibration, later, settings.detection,
                                 {n: u.noise for n, u in units.items() if u.noise is not None})
         say(f"fault detection on {later.name!r}: {len(watched.result.alarms)} alarms")

@@ -1159,7 +1159,8 @@ def detect_faults(plant: Plant, calibration: IOData, monitoring: IOData, setting
     -------
     Monitoring
     """
-    signals = _signals(calibration)
+    pieces = [_signals(e) for e in calibration.experiments]
+    signals = {s: np.concatenate([p[s] for p in pieces]) for s in pieces[0]}
     sensors = {s: max(settings.sensor_std * float(np.std(v)), 1e-9) for s, v in signals.items()}
     predictors = {name: noise for name, noise in (noise_models or {}).items() if plant[name].active}
     generator = unit_residuals(plant, sensors, predictors=predictors)
@@ -1171,6 +1172,8 @@ def detect_faults(plant: Plant, calibration: IOData, monitoring: IOData, setting
         values = _signals(data)
         return np.column_stack([values[s] for s in generator.signals])
 
-    detector.calibrate(stack(calibration), skip=_DETECTION_WARMUP)
+    # Several stretches (a screened historian export): each filtered from a fresh start, residuals pooled.
+    detector.calibrate([stack(e) for e in calibration.experiments if e.n_samples > 2 * _DETECTION_WARMUP],
+                       skip=_DETECTION_WARMUP)
     result = detector.run(stack(monitoring), time=monitoring.time)
     return Monitoring(monitoring.name, monitoring.time, result, generator.groups, settings.false_alarm_rate)
