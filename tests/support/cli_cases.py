@@ -163,7 +163,7 @@ def malformed_toml(folder):
 @case
 def unit_input_not_connected(folder):
     _edit(folder / "data" / "plant.toml", '"h1_pipe.p_out" = "main.p"\n', "")
-    return RUN, r"h1_pipe.*'p_out'.*\[connections\]"
+    return RUN, r"plant\.toml: unit 'h1_pipe'.*'p_out'.*\[connections\]"
 
 
 @case
@@ -270,5 +270,5 @@ def _identify_instead(breaker: Case) -> Case:
 
 
 for _name in ("one huge outlier", "unit fed by its own output", "horizon longer than data", "zero orders",
-              "duplicate column"):
+              "duplicate column", "unit input not connected"):
     CASES[f"identify: {_name}"] = _identify_instead(CASES[_name])

@@ -20,7 +20,7 @@ from typing import Any
 import click
 import numpy as np
 
-from plantwise.errors import ClusterError, DataError, ModelError, PlantwiseError, StoreError, located
+from plantwise.errors import ClusterError, DataError, ModelError, PlantwiseError, StoreError, StructureError, located
 from plantwise.models.polynomial import PolynomialModel
 
 __all__ = ["COMMANDS", "run", "demo", "identify", "merge_models", "assemble_plant", "reduce", "design", "detect",
@@ -224,7 +224,10 @@ def identify(plant_file: Path, data: tuple[Path, ...], units: tuple[str, ...], m
     models = ModelStore(store, read_only=True) if not is_file or Path(store).exists() else None
     chosen = [n for n in (list(units) or list(settings.identification))
               if not methods or settings.identification[n].method in methods]
-    boundary = [boundary_datasets(plant, d, chosen) for d in experiments]
+    try:
+        boundary = [boundary_datasets(plant, d, chosen) for d in experiments]
+    except StructureError as exc:  # the description's fault: say which file
+        raise located(exc, str(plant_file)) from exc
     local = {n: [per_unit[n] for per_unit in boundary] for n in chosen}
     keys = {n: unit_key(n, settings.identification[n], local[n]) for n in chosen}
     # As run does: a unit stored under the same key (settings and data fingerprints) is not identified again.

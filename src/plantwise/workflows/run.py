@@ -35,7 +35,7 @@ import numpy as np
 
 from plantwise._files import atomic_write
 from plantwise.data import IOData
-from plantwise.errors import DataError, PlantwiseError, PlantwiseWarning, StoreError
+from plantwise.errors import DataError, PlantwiseError, PlantwiseWarning, StoreError, StructureError, located
 from plantwise.linalg.chunks import progress_bar
 from plantwise.plant import Plant, read_plant
 from plantwise.store import ModelStore
@@ -545,7 +545,10 @@ def run_workflow(
     record = _Record(out / RECORD_FILE)
     units: dict[str, UnitResult] = {}
     todo = {}
-    boundary = [boundary_datasets(plant, d, list(settings.identification)) for d in experiments.values()]
+    try:
+        boundary = [boundary_datasets(plant, d, list(settings.identification)) for d in experiments.values()]
+    except StructureError as exc:  # the description's fault: say which file
+        raise located(exc, str(plant_file)) from exc
     for name, unit_settings in settings.identification.items():
         local = [per_unit[name] for per_unit in boundary]
         key = unit_key(name, unit_settings, local)
