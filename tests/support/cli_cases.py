@@ -272,3 +272,34 @@ def _identify_instead(breaker: Case) -> Case:
 for _name in ("one huge outlier", "unit fed by its own output", "horizon longer than data", "zero orders",
               "duplicate column", "unit input not connected"):
     CASES[f"identify: {_name}"] = _identify_instead(CASES[_name])
+
+
+def _as_historian(folder: Path) -> None:
+    """Read the estimation files as historian exports: a [data] table in the description."""
+    path = folder / "data" / "plant.toml"
+    path.write_text(path.read_text(encoding="utf-8") + "\n[data]\nmin_samples = 50\n", encoding="utf-8")
+
+
+@case
+def historian_irregular_stamps(folder):
+    _as_historian(folder)
+    frame = _frame(folder)
+    frame["time"] = np.sort(np.random.default_rng(0).uniform(0, len(frame), len(frame)))
+    _save(frame, folder)
+    return RUN, r"step_test\.csv: the time stamps are irregular: \d+ of 1200 rows"
+
+
+@case
+def historian_without_time_column(folder):
+    _as_historian(folder)
+    _save(_frame(folder).drop(columns=["time"]), folder)
+    return RUN, r"step_test\.csv: no time column 'time'"
+
+
+@case
+def historian_all_gaps(folder):
+    _as_historian(folder)
+    frame = _frame(folder)
+    frame.loc[frame.index % 10 == 0, "h1_header.p"] = np.nan
+    _save(frame, folder)
+    return RUN, r"step_test\.csv: no stretch of 50 complete samples"

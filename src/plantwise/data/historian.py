@@ -320,7 +320,8 @@ def read_historian(
         return segment_record(seconds, values, names, inputs, outputs, Ts, fill_gaps=fill_gaps,
                               min_samples=min_samples, name=path.stem, lines=lines)
     except DataError as exc:
-        raise type(exc)(f"{path}: {exc}") from exc
+        message = str(exc).removeprefix(f"{path.stem}: ")  # the file names the record
+        raise type(exc)(f"{path}: {message}") from exc
 
 
 def _real(value: Any, what: str) -> np.ndarray:
