@@ -13,8 +13,9 @@ import pytest
 from plantwise.errors import FileFormatError, InsufficientDataError
 from plantwise.workflows.historian_demo import historian_record
 from plantwise.workflows.run import run_workflow
-from plantwise.workflows.steam_network import network_spec, write_demo
+from plantwise.workflows.steam_network import HISTORIAN_PIPE_DELAY, network_spec, write_demo
 
+SPEC = network_spec(houses=1, seed=0, pipe_delay=HISTORIAN_PIPE_DELAY)  # the plant write_demo(historian=True) runs
 pytestmark = pytest.mark.filterwarnings("ignore::plantwise.errors.PlantwiseWarning")  # SSARX's unstable-A notes
 
 
@@ -30,7 +31,7 @@ def historian_run(tmp_path_factory):
 
 def test_every_injected_defect_is_reported_and_cut_out(historian_run):
     paths, result = historian_run
-    _, log, _ = historian_record(network_spec(houses=1, seed=0), 20_000, seed=1)
+    _, log, _ = historian_record(SPEC, 20_000, seed=1)
     quality = result.data_quality["historian"]
     counts = {kind: count for kind, count, _ in quality.rows()}
     for kind in ("gap", "frozen", "saturation", "outlier", "quiet"):
@@ -55,7 +56,7 @@ def test_what_screening_keeps_is_exactly_the_clean_record_there(historian_run):
     """Every defect is cut out: each kept stretch equals the clean record at its time, sample for sample
     (so the screened plant is the plant of those clean samples)."""
     _, result = historian_run
-    _, _, clean = historian_record(network_spec(houses=1, seed=0), 20_000, seed=1)
+    _, _, clean = historian_record(SPEC, 20_000, seed=1)
     data = result.experiments["historian"]
     t0 = result.data_quality["historian"].segmentation.segments[0].tstart
     for stretch in data.experiments:
@@ -65,6 +66,15 @@ def test_what_screening_keeps_is_exactly_the_clean_record_there(historian_run):
         np.testing.assert_array_equal(stretch.u, piece.u)
         np.testing.assert_array_equal(stretch.y, piece.y)
     assert result.validation.median_fit > 80.0  # 13,000 samples in 18 stretches; the example runs 10^6
+
+
+def test_the_pipes_transport_delay_is_estimated_and_carried_by_its_model(historian_run):
+    _, result = historian_run
+    pipe = result.units["h1_pipe"].model
+    assert pipe.input_delay.tolist() == [HISTORIAN_PIPE_DELAY] * 2
+    assert result.identified.global_model().n_states == sum(
+        u.model.n_states for u in result.units.values()) + 2 * HISTORIAN_PIPE_DELAY
+    assert result.units["h1_pipe"].fit["F"] > 99.0
 
 
 def test_the_report_has_the_data_section(historian_run):
@@ -115,3 +125,17 @@ def test_auto_needs_an_order(tmp_path):
     paths["plant"].write_text(text, encoding="utf-8")
     with pytest.raises(FileFormatError, match=r"lacks \['order'\] for method 'auto'"):
         read_settings(paths["plant"], read_plant(paths["plant"]))
+
+
+def test_a_delay_list_of_the_wrong_length_names_the_unit():
+    from plantwise.errors import StructureError
+    from plantwise.workflows.settings import UnitSettings
+    from plantwise.workflows.steam_network import steam_network
+    from plantwise.workflows.steps import boundary_datasets, identify_unit
+
+    _, _, clean = historian_record(SPEC, 20_000, seed=1)
+    local = boundary_datasets(steam_network(SPEC), clean, ["h1_pipe"])["h1_pipe"]
+    with pytest.raises(StructureError, match=r"unit 'h1_pipe'.*delay lists 1 delays for its 2 inputs"):
+        identify_unit("h1_pipe", UnitSettings("auto", {"order": 1, "delay": [1]}), [local])
+    given = identify_unit("h1_pipe", UnitSettings("subspace", {"order": 1, "horizon": 10, "delay": [1, 1]}), [local])
+    assert given.model.input_delay.tolist() == [1, 1] and given.settings.method == "subspace"

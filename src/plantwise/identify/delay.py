@@ -89,7 +89,8 @@ def _check_int(value: object, name: str, low: int) -> int:
 
 
 def delay_search(data: IOData, output: int | str = 0, input: int | str | Sequence[int | str] = 0,
-                 max_delay: int = 20, na: int = 1, nb: int = 1) -> DelayEstimate:
+                 max_delay: int = 20, na: int = 1, nb: int = 1,
+                 known: dict[int | str, int] | None = None) -> DelayEstimate:
     """Delay of ``input`` to ``output`` by a least-squares search over ARX(na, nb, nk) for nk = 1 .. max_delay + 1.
 
     Other inputs of the data enter every candidate with ``nb`` lags from lag 1 (their delays
@@ -108,6 +109,9 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str | Sequenc
         Largest candidate delay, samples.
     na, nb : int, default 1
         ARX orders of every candidate.
+    known : dict, optional
+        Delays (samples) of other inputs, by name or index; they enter from lag ``1 + delay``
+        (default: lag 1).
 
     Returns
     -------
@@ -131,8 +135,13 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str | Sequenc
     k, shared = picked[0][0], list(dict.fromkeys(j for _, j in picked))
     j = shared[0]
     max_delay, na, nb = _check_int(max_delay, "max_delay", 0), _check_int(na, "na", 0), _check_int(nb, "nb", 1)
-    start = max(na, max_delay + nb)
     others = [i for i in range(data.n_inputs) if i not in shared]
+    lag = dict.fromkeys(others, 0)
+    for which, d in (known or {}).items():
+        index = _channels(data, output, which)[1]
+        if index in lag:
+            lag[index] = _check_int(d, f"known delay of {which!r}", 0)
+    start = max(na, max_delay + nb, max(lag.values(), default=0) + nb)
     rows, targets, searched = [], [], []
     for exp in data.experiments:
         n = exp.n_samples
@@ -140,7 +149,8 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str | Sequenc
             continue
         y, u = exp.y[:, k], exp.u
         t = np.arange(start, n)
-        fixed = [-y[t - i] for i in range(1, na + 1)] + [u[t - i, o] for o in others for i in range(1, nb + 1)]
+        fixed = [-y[t - i] for i in range(1, na + 1)] + [u[t - lag[o] - i, o] for o in others
+                                                          for i in range(1, nb + 1)]
         rows.append(np.column_stack(fixed) if fixed else np.empty((t.size, 0)))
         targets.append(y[t])
         searched.append(np.column_stack([u[t - 1 - d - i, c] for d in range(max_delay + 1) for c in shared

@@ -59,7 +59,11 @@ The topology file (:mod:`plantwise.plant.description`) may carry four more table
 
 A unit table may also say ``method = "auto"`` with ``order`` (and ``horizon``, ``feedthrough``):
 the feedback test of the unit's data (:func:`plantwise.identify.feedback_test`) chooses SSARX
-when its inputs depend on past outputs, MOESP when they do not.
+when its inputs depend on past outputs, MOESP when they do not. ``auto`` and ``subspace`` tables
+take ``delay = "estimate"`` (each input's dead time found by
+:func:`plantwise.identify.delay_search`, up to ``max_delay``, 10 by default) or ``delay = [d1, ...]``
+(samples per input): the dynamics are identified from the inputs shifted by their delays, and the
+unit's StateSpace carries them as ``input_delay``.
 
 The methods are those registered in :data:`plantwise.identify.ESTIMATORS`. Three keep the
 tables of the demo's plant descriptions, shorthands for a structure and options of the registered
@@ -101,9 +105,9 @@ __all__ = ["UnitSettings", "ReductionSettings", "DetectionSettings", "DataSettin
 # The tables of the demo's plant descriptions: their keys, as before the registry.
 _UNIT_KEYS = {
     "arx": {"method", "na", "nb", "nk"},
-    "subspace": {"method", "order", "horizon", "weighting", "stable"},
+    "subspace": {"method", "order", "horizon", "weighting", "stable", "delay", "max_delay"},
     "p4sid": {"method", "order", "future", "past", "priors"},
-    "auto": {"method", "order", "horizon", "feedthrough"},
+    "auto": {"method", "order", "horizon", "feedthrough", "delay", "max_delay"},
 }
 AUTO_OPEN_LOOP, AUTO_CLOSED_LOOP = "moesp", "ssarx"
 """The estimators ``method = "auto"`` chooses between, by the feedback test of the unit's data."""
@@ -504,6 +508,13 @@ def _check_options(method: str, options: Mapping[str, Any], where: str, path: Pa
     for key in ("stable", "feedthrough"):
         if key in options and not isinstance(options[key], bool):
             raise _fail(path, f"[{where}] {key} must be true or false; got {options[key]!r}.")
+    if "delay" in options:
+        value = options["delay"]
+        if value != "estimate" and not (isinstance(value, list) and value and all(_is_int(v, 0) for v in value)):
+            raise _fail(path, f'[{where}] delay must be "estimate" or a list of delays in samples (integers >= 0, '
+                              f"one per input); got {value!r}.")
+    if "max_delay" in options and not _is_int(options["max_delay"], 1):
+        raise _fail(path, f"[{where}] max_delay must be a positive integer; got {options['max_delay']!r}.")
     if "priors" in options and not isinstance(options["priors"], list):
         raise _fail(path, f"[{where}] priors must be a list of tables; got {options['priors']!r}.")
 

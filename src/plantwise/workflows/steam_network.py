@@ -585,7 +585,14 @@ feedthrough = false
 _HISTORIAN_IDENTIFICATION = _CLOSED_LOOP_IDENTIFICATION.replace(
     "# closed-loop data: every unit by SSARX, consistent under feedback (plantwise.identify.ssarx)",
     "# historian data: the feedback test of each unit's data chooses SSARX (feedback) or MOESP",
-).replace('method = "ssarx"\nstructure', 'method = "auto"\norder')
+).replace('method = "ssarx"\nstructure', 'method = "auto"\norder').replace(
+    '[identification."h*_pipe"]\nmethod = "auto"\norder = 1\nhorizon = 10\nfeedthrough = false\n',
+    '[identification."h*_pipe"]\nmethod = "auto"\norder = 1\nhorizon = 10\nfeedthrough = false\n'
+    'delay = "estimate"               # the pipes\' transport delay, found from the data (nk - 1)\nmax_delay = 5\n')
+
+HISTORIAN_PIPE_DELAY = 1
+"""Transport delay (samples) of the pipes in the historian demo of up to 5 houses (the PI pressure
+loops of larger plants do not tolerate it: the closed loop's pole radius is 1.09 at 10 houses)."""
 
 _HISTORIAN_DATA = '''
 [data]                           # the estimation file is a historian export (plantwise.data.read_historian)
@@ -652,7 +659,9 @@ def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: in
         Estimate from a historian export instead: ``historian.parquet``, ``10 n_samples`` seconds
         of routine closed-loop operation with gaps, off-line sensors, a frozen sensor, outliers, a
         saturated valve and quiet stretches (:func:`plantwise.workflows.historian_demo.historian_record`,
-        at least 20,000), read through a ``[data]`` table, every unit ``method = "auto"``.
+        at least 20,000), read through a ``[data]`` table, every unit ``method = "auto"``. The pipes
+        then have a transport delay of :data:`HISTORIAN_PIPE_DELAY` samples (up to 5 houses), which
+        their identification estimates (``delay = "estimate"``).
 
     Returns
     -------
@@ -685,7 +694,7 @@ def write_demo(folder: str | Path, houses: int = 5, seed: int = 0, n_samples: in
         raise DataError(f"fmt must be 'csv' or 'parquet'; got {fmt!r}.")
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    spec = network_spec(houses, seed)
+    spec = network_spec(houses, seed, pipe_delay=HISTORIAN_PIPE_DELAY if historian and houses <= 5 else 0)
     plant = steam_network(spec, models={})
     topology, _ = write_plant(plant, out / "plant.toml")
     topology.write_text(topology.read_text(encoding="utf-8") + _settings_text(spec, closed_loop, historian),

@@ -34,7 +34,9 @@ from plantwise.errors import (
     DataError, FileFormatError, InsufficientDataError, ModelError, PlantwiseError, PlantwiseWarning, StabilityError,
     StructureError, located,
 )
-from plantwise.identify import ESTIMATORS, CascadeModel, FeedbackTest, ResidualAnalysis, compare, feedback_test, resid
+from plantwise.identify import (
+    ESTIMATORS, CascadeModel, FeedbackTest, ResidualAnalysis, compare, delay_search, feedback_test, resid,
+)
 from plantwise.linalg.chunks import progress_bar
 from plantwise.linalg.kalman import predict_one_step, prediction_error_gain
 from plantwise.models import StateSpace
@@ -455,6 +457,15 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
     if not experiments:
         raise DataError(f"unit {name!r}: no experiment to identify it from.")
     feedback = unit_feedback(experiments)
+    delays = None
+    if "delay" in settings.options:
+        try:
+            delays = _unit_input_delays(name, settings, experiments)
+        except PlantwiseError as exc:
+            raise located(exc, f"unit {name!r} ({settings.method}), delay estimate") from exc
+    original = experiments
+    if delays is not None and any(delays):
+        experiments = [shift_inputs(data, delays) for data in experiments]
     if settings.method == "auto":
         settings = settings.resolved(feedback is not None and feedback.feedback)
     individual, svs, own = {}, None, None
@@ -473,11 +484,90 @@ def identify_unit(name: str, settings: UnitSettings, experiments: Sequence[IODat
             model, consistency = merge_estimates(models)
         else:
             model, svs, own = _one(settings, IOData.merge(*experiments, name="+".join(individual)))
+        if delays is not None and any(delays):  # the dynamics from the shifted inputs; the delays on the model
+            model = model.with_delays(input_delay=delays)
+            individual = {k: m.with_delays(input_delay=delays) for k, m in individual.items()}
+            experiments = original
         noise = noise_model(model, experiments, own)
     except PlantwiseError as exc:
         raise located(exc, f"unit {name!r} ({settings.method}), experiments {'+'.join(individual)}") from exc
     return UnitResult(name, settings, model, individual, svs, consistency, noise=noise,
                       residual_tests=residual_tests(model, noise, experiments, list(individual)), feedback=feedback)
+
+
+def _unit_input_delays(name: str, settings: UnitSettings, experiments: Sequence[IOData]) -> list[int]:
+    value = settings.options["delay"]
+    inputs = experiments[0].input_names
+    if value != "estimate":
+        if len(value) != len(inputs):
+            raise StructureError(f"unit {name!r}: delay lists {len(value)} delays for its {len(inputs)} inputs "
+                                 f"{list(inputs)}; give one per input.")
+        return [int(d) for d in value]
+    return list(input_delays(experiments, settings.options.get("max_delay", 10),
+                             na=int(settings.options.get("order", 1))).values())
+
+
+def input_delays(experiments: Sequence[IOData], max_delay: int = 10, na: int = 1) -> dict[str, int]:
+    """Dead time of each input of a unit, by :func:`plantwise.identify.delay_search` on its boundary data.
+
+    Two sweeps of a coordinate search: each input's delay is searched with the others held at
+    their current estimates (from zero), ARX(na, 1) candidates, all experiments together. One B
+    coefficient per input: with two, the candidates d and d + 1 both hold a response that starts
+    at lag d + 2 and the search cannot tell them apart.
+
+    Parameters
+    ----------
+    experiments : sequence of IOData
+        The unit's boundary data.
+    max_delay : int, default 10
+        Largest delay searched, samples.
+    na : int, default 1
+        ARX order of A(q) of the candidates.
+
+    Returns
+    -------
+    dict of str to int
+        Input name to its delay (samples; ``nk - 1``).
+    """
+    pieces = [e for data in experiments for e in data.experiments]
+    data = pieces[0] if len(pieces) == 1 else IOData.merge(*pieces)
+    delays = dict.fromkeys(data.input_names, 0)
+    for _ in range(2):
+        for name in data.input_names:
+            known = {other: d for other, d in delays.items() if other != name}
+            delays[name] = delay_search(data, input=name, max_delay=max_delay, na=na, nb=1, known=known).delay
+    return delays
+
+
+def shift_inputs(data: IOData, delays: Sequence[int]) -> IOData:
+    """The data as the delay-free dynamics see them: input j taken ``delays[j]`` samples earlier.
+
+    Each experiment loses its first ``max(delays)`` samples (their delayed inputs are unknown), and
+    its start time moves by as much.
+
+    Parameters
+    ----------
+    data : IOData
+        Data with one column per input.
+    delays : sequence of int
+        Dead time of each input, samples.
+
+    Returns
+    -------
+    IOData
+        Same names; ``y[t]`` beside ``u_j[t - delays[j]]``.
+    """
+    d = max(delays)
+    pieces = []
+    for exp in data.experiments:
+        n = exp.n_samples - d
+        if n < 2:
+            raise InsufficientDataError(f"experiment {exp.name!r} has {exp.n_samples} samples, fewer than the "
+                                        f"longest input delay {d} + 2.")
+        u = np.column_stack([exp.u[d - dj:d - dj + n, j] for j, dj in enumerate(delays)])
+        pieces.append(IOData(exp.y[d:], u, Ts=exp.Ts, output_names=exp.output_names, input_names=exp.input_names,
+                             tstart=exp.tstart + d * exp.Ts, name=exp.name, allow_constant=True))
+    return pieces[0] if len(pieces) == 1 else IOData.merge(*pieces, name=data.name)
 
 
 FEEDBACK_SAMPLES = 5000
@@ -572,7 +662,10 @@ def noise_model(model: Any, experiments: Sequence[IOData],
         return K, np.array([[model.noise_variance]])
     model = model.absorb_delay()  # (K, Sigma) of the realization with its dead times as states
     if own is not None and model.n_states and np.max(np.abs(model.poles())) >= 1.0:
-        return own
+        K, Sigma = own
+        if K.shape[0] < model.n_states:  # the input delays' registers (behind the states) take no innovation
+            K = np.vstack([K, np.zeros((model.n_states - K.shape[0], K.shape[1]))])
+        return K, Sigma
     return prediction_error_gain(model.A, model.C, [e.y - model.simulate(e.u) for data in experiments
                                                     for e in data.experiments])
 
