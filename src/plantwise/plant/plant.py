@@ -193,8 +193,10 @@ class Plant:
 
     @property
     def n_states(self) -> int:
-        """States of the global model (those of the active submodels), without assembling it."""
-        return sum(self._units[n].model.n_states for n in self.active_submodels)
+        """States of the global model (the active submodels' and their delay registers), without assembling it."""
+        return sum(self._units[n].model.n_states + int(self._units[n].model.input_delay.sum()
+                                                      + self._units[n].model.output_delay.sum())
+                   for n in self.active_submodels)
 
     def sources(self, active_only: bool = False) -> tuple[str, ...]:
         """Names a connection can read: external inputs and submodel outputs.
