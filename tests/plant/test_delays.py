@@ -43,7 +43,7 @@ def test_the_global_model_with_delays_reproduces_the_co_simulation():
     w = np.random.default_rng(0).standard_normal((300, 2))
     model = plant.global_model()
     own = sum(plant[name].model.n_states for name in plant.active_submodels)
-    assert model.n_states == own + 7 + 3  # the units' own states, then 7 + 3 delay states
+    assert model.n_states == own + 7 + 3 == plant.n_states  # the units' own states, then 7 + 3 delay states
     assert model.state_names[-10:][0] == "pipe.h_in.delay1"
     z = model.simulate(w)
     reference = cosimulate_with_delays(plant, w)
