@@ -123,12 +123,12 @@ def check_sample_time(Ts: Any, allow_continuous: bool = False) -> float | None:
     return value
 
 
-def check_order(value: Any, name: str, minimum: int = 0) -> int:
-    """Return ``value`` as an int >= ``minimum`` (orders, delays, horizons)."""
+def check_order(value: Any, name: str, minimum: int = 0, error: type[Exception] = ModelError) -> int:
+    """Return ``value`` as an int >= ``minimum`` (orders, delays, horizons, lags, lengths); else ``error``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ModelError(f"{name} must be an integer >= {minimum}; got {value!r}.")
+        raise error(f"{name} must be an integer >= {minimum}; got {value!r}.")
     if value < minimum:
-        raise ModelError(f"{name} must be >= {minimum}; got {value}.")
+        raise error(f"{name} must be >= {minimum}; got {value}.")
     return int(value)
 
 

@@ -24,6 +24,7 @@ import pandas as pd
 
 from plantwise.data.iodata import IOData
 from plantwise.errors import DataError, FileFormatError, InsufficientDataError
+from plantwise.validation import check_order
 
 __all__ = ["RecordEvent", "Segment", "Segmentation", "segment_record", "read_historian"]
 
@@ -162,10 +163,8 @@ def segment_record(
     """
     if not (isinstance(Ts, (int, float)) and np.isfinite(Ts) and Ts > 0):
         raise DataError(f"Ts must be a positive finite number of seconds; got {Ts!r}.")
-    if isinstance(fill_gaps, bool) or not isinstance(fill_gaps, (int, np.integer)) or fill_gaps < 0:
-        raise DataError(f"fill_gaps must be an integer >= 0 (samples); got {fill_gaps!r}.")
-    if isinstance(min_samples, bool) or not isinstance(min_samples, (int, np.integer)) or min_samples < 2:
-        raise DataError(f"min_samples must be an integer >= 2; got {min_samples!r}.")
+    fill_gaps = check_order(fill_gaps, "fill_gaps", 0, DataError)
+    min_samples = check_order(min_samples, "min_samples", 2, DataError)
     t, x = _real(time, "time").ravel(), _real(values, "values")
     if x.ndim != 2 or x.shape[0] != t.size or x.shape[1] != len(names):
         raise DataError(f"values must have shape ({t.size}, {len(names)}) for {t.size} time stamps and "
@@ -236,14 +235,10 @@ def segment_record(
         pieces.append(IOData(block[:, len(inputs):], block[:, :len(inputs)] if inputs else None, Ts=Ts,
                              output_names=outputs, input_names=inputs or None, tstart=float(t0 + start * Ts),
                              name=f"{name}#{len(pieces) + 1}", allow_constant=True))
-    if len(pieces) == 1:
-        only = pieces[0]
-        pieces[0] = IOData(only.y, only.u if inputs else None, Ts=Ts, output_names=outputs,
-                           input_names=inputs or None, tstart=only.tstart, name=name, allow_constant=True)
     if not pieces:
         raise InsufficientDataError(f"{name}: no stretch of {min_samples} complete samples is left after "
                                     f"splitting at {sum(e.kind == 'gap' for e in events)} gaps.")
-    data = pieces[0] if len(pieces) == 1 else IOData.merge(*pieces, name=name)
+    data = IOData.merge(*pieces, name=name)  # one segment: the data and it are named ``name``
     events.sort(key=lambda e: e.time)
     return Segmentation(data, tuple(segments), tuple(events))
 

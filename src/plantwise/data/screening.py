@@ -37,6 +37,7 @@ import numpy as np
 from plantwise.data.historian import _runs
 from plantwise.data.iodata import IOData, as_iodata
 from plantwise.errors import DataError, InsufficientDataError
+from plantwise.validation import check_order
 
 __all__ = ["Defect", "Screening", "screen", "DEFECT_KINDS"]
 
@@ -129,7 +130,8 @@ class Screening:
         Returns
         -------
         IOData
-            One experiment per clean stretch, named ``<experiment>/<k>``, each with its start time.
+            One experiment per clean stretch, named ``<experiment>/<k>``, each with its start time; the
+            whole keeps the name of ``data`` (a single stretch too).
 
         Raises
         ------
@@ -147,16 +149,11 @@ class Screening:
             for start, stop in _runs(~chosen.mask(e, margin)):
                 if stop - start >= min_samples:
                     piece = exp[start:stop]
-                    pieces.append(_renamed(piece, f"{exp.name or f'experiment{e}'}/{len(pieces) + 1}"))
+                    pieces.append(IOData.merge(piece, name=f"{exp.name or f'experiment{e}'}/{len(pieces) + 1}"))
         if not pieces:
             raise InsufficientDataError(f"no clean stretch of {min_samples} samples is left after excluding "
                                         f"{len(chosen.defects)} defects.")
-        return pieces[0] if len(pieces) == 1 else IOData.merge(*pieces, name=data.name)
-
-
-def _renamed(data: IOData, name: str) -> IOData:
-    return IOData(data.y, data.u if data.n_inputs else None, Ts=data.Ts, output_names=data.output_names,
-                  input_names=data.input_names or None, tstart=data.tstart, name=name, allow_constant=True)
+        return IOData.merge(*pieces, name=data.name)
 
 
 def screen(
@@ -202,8 +199,7 @@ def screen(
     data = as_iodata(data)
     for label, value, low in (("frozen_samples", frozen_samples, 2), ("quiet_window", quiet_window, 0),
                               ("quiet_lags", quiet_lags, 1)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-            raise DataError(f"{label} must be an integer >= {low}; got {value!r}.")
+        check_order(value, label, low, DataError)
     for label, value in (("outlier_threshold", outlier_threshold), ("quiet_fraction", quiet_fraction)):
         if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
             raise DataError(f"{label} must be a positive number; got {value!r}.")

@@ -30,6 +30,7 @@ from scipy import linalg
 
 from plantwise.data import IOData, as_iodata
 from plantwise.errors import DataError, ExcitationError, InsufficientDataError
+from plantwise.validation import check_order
 
 __all__ = ["DelayEstimate", "estimate_delay", "delay_search", "delay_from_impulse"]
 
@@ -82,12 +83,6 @@ def _channels(data: IOData, output: int | str, input: int | str) -> tuple[int, i
     return index(output, data.output_names, "output"), index(input, data.input_names, "input")
 
 
-def _check_int(value: object, name: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise DataError(f"{name} must be an integer >= {low}; got {value!r}.")
-    return int(value)
-
-
 def delay_search(data: IOData, output: int | str = 0, input: int | str | Sequence[int | str] = 0,
                  max_delay: int = 20, na: int = 1, nb: int = 1,
                  known: dict[int | str, int] | None = None) -> DelayEstimate:
@@ -134,13 +129,14 @@ def delay_search(data: IOData, output: int | str = 0, input: int | str | Sequenc
     picked = [_channels(data, output, one) for one in group]
     k, shared = picked[0][0], list(dict.fromkeys(j for _, j in picked))
     j = shared[0]
-    max_delay, na, nb = _check_int(max_delay, "max_delay", 0), _check_int(na, "na", 0), _check_int(nb, "nb", 1)
+    max_delay, na, nb = (check_order(v, label, low, DataError) for v, label, low in
+                         ((max_delay, "max_delay", 0), (na, "na", 0), (nb, "nb", 1)))
     others = [i for i in range(data.n_inputs) if i not in shared]
     lag = dict.fromkeys(others, 0)
     for which, d in (known or {}).items():
         index = _channels(data, output, which)[1]
         if index in lag:
-            lag[index] = _check_int(d, f"known delay of {which!r}", 0)
+            lag[index] = check_order(d, f"known delay of {which!r}", 0, DataError)
     start = max(na, max_delay + nb, max(lag.values(), default=0) + nb)
     rows, targets, searched = [], [], []
     for exp in data.experiments:
@@ -214,7 +210,7 @@ def delay_from_impulse(data: IOData, output: int | str = 0, input: int | str = 0
 
     data = as_iodata(data)
     k, j = _channels(data, output, input)
-    max_delay, tail = _check_int(max_delay, "max_delay", 0), _check_int(tail, "tail", 1)
+    max_delay, tail = check_order(max_delay, "max_delay", 0, DataError), check_order(tail, "tail", 1, DataError)
     lags = max_delay + tail
     single = data.channels(outputs=[data.output_names[k]], inputs=[data.input_names[j]])
     estimate = fir(single, ([lags], [1]))

@@ -27,6 +27,7 @@ from scipy import linalg, stats
 
 from plantwise.data import IOData, as_iodata
 from plantwise.errors import DataError, InsufficientDataError
+from plantwise.validation import check_order
 
 __all__ = ["FeedbackTest", "feedback_test"]
 
@@ -111,17 +112,15 @@ def feedback_test(data: IOData, lags: int = 10, alpha: float = 0.01, input_lags:
     data = as_iodata(data)
     if data.n_inputs == 0:
         raise DataError("feedback needs inputs; these data are a time series.")
-    input_lags = 3 * lags if input_lags is None and isinstance(lags, (int, np.integer)) else input_lags
-    for label, value in (("lags", lags), ("input_lags", input_lags)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise DataError(f"{label} must be an integer >= 1; got {value!r}.")
+    lags = check_order(lags, "lags", 1, DataError)
+    input_lags = check_order(3 * lags if input_lags is None else input_lags, "input_lags", 1, DataError)
     if not (isinstance(alpha, (int, float)) and 0 < alpha < 1):
         raise DataError(f"alpha must be in (0, 1); got {alpha!r}.")
     longest = max(data.samples_per_experiment)
     if max(lags, input_lags) >= longest:
         raise InsufficientDataError(f"{max(lags, input_lags)} lags need more than that many samples in an experiment; "
                                     f"the longest has {longest}: use fewer lags or more data.")
-    return _test(data, int(lags), int(input_lags), float(alpha))
+    return _test(data, lags, input_lags, float(alpha))
 
 
 def _lagged_from(x: np.ndarray, lags: int, start: int) -> np.ndarray:

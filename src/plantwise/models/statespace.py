@@ -514,10 +514,8 @@ class StateSpace:
         A_aug, B_aug, C_aug, D_aug, extra = absorb_delays(
             self._A, self._B, self._C, self._D, self._input_delay, self._output_delay,
             self._input_names, self._output_names, self.is_sparse)
-        D_aug = _dense(D_aug)
-        z_names, w_names = extra, []
-        return StateSpace(A_aug, B_aug, C_aug, D_aug, Ts=self._Ts, input_names=self._input_names,
-                          output_names=self._output_names, state_names=[*self._state_names, *z_names, *w_names],
+        return StateSpace(A_aug, B_aug, C_aug, _dense(D_aug), Ts=self._Ts, input_names=self._input_names,
+                          output_names=self._output_names, state_names=[*self._state_names, *extra],
                           name=self._name, provenance=self._provenance)
 
     def _require_discrete(self, what: str) -> float:
@@ -587,23 +585,8 @@ class StateSpace:
                 f"u has {u_arr.shape[1]} channels, but the model has {m} inputs "
                 f"{list(self._input_names)}; pass an array of shape (N, {m})."
             )
-        if x0 is None:
-            x_init = np.zeros(n)
-        else:
-            try:
-                if np.iscomplexobj(x0):
-                    raise TypeError
-                x_init = np.array(x0, dtype=float).reshape(-1)
-            except (TypeError, ValueError):
-                raise DataError(f"x0 must be {n} real numbers (the initial state); got {x0!r}.") from None
-            if x_init.shape != (n,):
-                raise DataError(
-                    f"x0 has {x_init.size} entries, but the model has {n} states."
-                )
-            if not np.all(np.isfinite(x_init)):
-                raise DataError("x0 contains NaN or inf.")
         y, x = _run_kernel(
-            self._A, self._B, self._C, self._D, u_arr, x_init, return_states
+            self._A, self._B, self._C, self._D, u_arr, _initial_state(x0, n), return_states
         )
         return (y, x) if return_states else y
 
@@ -611,12 +594,7 @@ class StateSpace:
         """Simulate :meth:`absorb_delay`, starting the registers at zero (the past inputs were 0)."""
         full = self.absorb_delay()
         if x0 is not None:
-            dynamic = self.delay_free()
-            try:
-                dynamic.simulate(np.zeros((1, self.n_inputs)), x0=x0)  # the same checks of x0
-            except DataError:
-                raise
-            x0 = np.r_[np.array(x0, dtype=float).reshape(-1), np.zeros(full.n_states - self.n_states)]
+            x0 = np.r_[_initial_state(x0, self.n_states), np.zeros(full.n_states - self.n_states)]
         result = full.simulate(u, x0=x0, return_states=return_states)
         if return_states:
             return result[0], result[1][:, :self.n_states]
@@ -1399,6 +1377,23 @@ class StateSpace:
             input_delay=data.get("input_delay"),
             output_delay=data.get("output_delay"),
         )
+
+
+def _initial_state(x0: Any, n: int) -> np.ndarray:
+    """``x0`` as n finite reals (zeros for None); DataError otherwise."""
+    if x0 is None:
+        return np.zeros(n)
+    try:
+        if np.iscomplexobj(x0):
+            raise TypeError
+        x_init = np.array(x0, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise DataError(f"x0 must be {n} real numbers (the initial state); got {x0!r}.") from None
+    if x_init.shape != (n,):
+        raise DataError(f"x0 has {x_init.size} entries, but the model has {n} states.")
+    if not np.all(np.isfinite(x_init)):
+        raise DataError("x0 contains NaN or inf.")
+    return x_init
 
 
 def _delays(value: Any, count: int, what: str, names: tuple[str, ...]) -> tuple[int, ...]:

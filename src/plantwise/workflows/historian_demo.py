@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 
 from plantwise.data import IOData
-from plantwise.validation import check_rng
+from plantwise.errors import DataError
+from plantwise.validation import check_order, check_rng
 from plantwise.workflows.steam_network import NetworkSpec, closed_loop_record
 
 __all__ = ["historian_record", "HISTORIAN_EPOCH", "DEFECTS_PER_MILLION"]
@@ -72,10 +73,7 @@ def historian_record(spec: NetworkSpec, n_samples: int, seed: Any = 0, fuel: str
     >>> sorted({d["kind"] for d in log})
     ['frozen', 'gap', 'outlier', 'quiet', 'saturation']
     """
-    from plantwise.errors import DataError
-
-    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 20_000:
-        raise DataError(f"n_samples must be an integer >= 20000; got {n_samples!r}.")
+    n_samples = check_order(n_samples, "n_samples", 20_000, DataError)
     gen = check_rng(seed)
     quiet = []
     start = int(gen.integers(5_000, 15_000)) if n_samples < 100_000 else int(gen.integers(20_000, 40_000))

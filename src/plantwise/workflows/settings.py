@@ -93,6 +93,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from plantwise.data import DEFECT_KINDS
 from plantwise.errors import FileFormatError
 from plantwise.identify import ESTIMATORS
 from plantwise.identify import priors as prior_module
@@ -340,8 +341,6 @@ _SCREEN_KEYS = {"frozen_samples": int, "outlier_threshold": float, "quiet_window
 
 
 def _data_settings(doc: Mapping[str, Any], plant: Plant, path: Path) -> DataSettings | None:
-    from plantwise.data import DEFECT_KINDS
-
     if "data" not in doc:
         return None
     table = _table(doc, "data", path)

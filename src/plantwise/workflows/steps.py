@@ -232,7 +232,6 @@ def read_historian_experiment(path: str | Path, plant: Plant, settings: DataSett
                              kinds=settings.exclude) if settings.exclude else seg.data
     except PlantwiseError as exc:
         raise located(exc, str(path)) from exc
-    data = IOData.merge(*data.experiments, name=path.stem) if data.n_experiments > 1 else data
     span = int(round((seg.segments[-1].tstart - seg.segments[0].tstart) / seg.data.Ts)) + seg.segments[-1].n_samples
     quality = DataQuality(str(path), span, seg, found, tuple(settings.exclude), data.n_samples, data.n_experiments)
     return data, quality
@@ -301,22 +300,21 @@ def boundary_datasets(plant: Plant, data: IOData, units: Sequence[str] | None = 
     StructureError
         A unit's input is connected to nothing (and no column of its name is in the experiment).
     """
-    if data.n_experiments > 1:  # e.g. the segments of a historian export: each on its own, then merged
-        parts = [boundary_datasets(plant, exp, units) for exp in data.experiments]
-        return {u: IOData.merge(*(p[u] for p in parts), name=data.name) for u in parts[0]}
     conn = plant.interconnection(unconnected="external")
-    signals = _signals(data)
     u_row = {name: k for k, name in enumerate(conn.u)}
+    available = {*data.input_names, *data.output_names}
+    experiments = data.experiments  # several for the stretches of a historian export: each keeps its start
+    signals = [_signals(exp) for exp in experiments]
     out = {}
     for unit in (list(plant.submodels) if units is None else units):
         sub = plant[unit]
         rows = [u_row[sub.signal(i)] for i in sub.inputs]
-        u = np.zeros((data.n_samples, len(rows)))
+        terms = []  # (signals read, their weights into the unit's inputs)
         for L, names in ((conn.L_uw, conn.w), (conn.L_uy, conn.y)):
             block = L[rows]
             used = np.unique(block.indices)  # the columns (signals) these CSR rows touch
             needed = [names[k] for k in used]
-            missing = [name for name in needed if name not in signals]
+            missing = [name for name in needed if name not in available]
             loose = [name for name in missing if name in {sub.signal(i) for i in sub.inputs}]
             if loose:  # an input connected to nothing reads as an external signal of its own name
                 raise StructureError(
@@ -327,13 +325,19 @@ def boundary_datasets(plant: Plant, data: IOData, units: Sequence[str] | None = 
                 raise DataError(f"unit {unit!r}: experiment {data.name!r} lacks signals {missing[:8]} "
                                 "that its inputs are formed from.")
             if used.size:
-                u += np.column_stack([signals[name] for name in needed]) @ block[:, used].toarray().T
-        missing = [sub.signal(o) for o in sub.outputs if sub.signal(o) not in signals]
+                terms.append((needed, block[:, used].toarray().T))
+        missing = [sub.signal(o) for o in sub.outputs if sub.signal(o) not in available]
         if missing:
             raise DataError(f"unit {unit!r}: experiment {data.name!r} lacks its measured outputs {missing}.")
-        y = np.column_stack([signals[sub.signal(o)] for o in sub.outputs])
-        out[unit] = IOData(y, u, Ts=data.Ts, output_names=list(sub.outputs), input_names=list(sub.inputs),
-                           name=data.name)
+        pieces = []
+        for exp, values in zip(experiments, signals):
+            u = np.zeros((exp.n_samples, len(rows)))
+            for needed, weights in terms:
+                u += np.column_stack([values[name] for name in needed]) @ weights
+            y = np.column_stack([values[sub.signal(o)] for o in sub.outputs])
+            pieces.append(IOData(y, u, Ts=data.Ts, output_names=list(sub.outputs), input_names=list(sub.inputs),
+                                 tstart=exp.tstart, name=exp.name))
+        out[unit] = IOData.merge(*pieces, name=data.name)
     return out
 
 
@@ -530,7 +534,7 @@ def input_delays(experiments: Sequence[IOData], max_delay: int = 10, na: int = 1
         Input name to its delay (samples; ``nk - 1``).
     """
     pieces = [e for data in experiments for e in data.experiments]
-    data = pieces[0] if len(pieces) == 1 else IOData.merge(*pieces)
+    data = IOData.merge(*pieces)
     delays = dict.fromkeys(data.input_names, 0)
     for _ in range(2):
         for name in data.input_names:
@@ -567,7 +571,7 @@ def shift_inputs(data: IOData, delays: Sequence[int]) -> IOData:
         u = np.column_stack([exp.u[d - dj:d - dj + n, j] for j, dj in enumerate(delays)])
         pieces.append(IOData(exp.y[d:], u, Ts=exp.Ts, output_names=exp.output_names, input_names=exp.input_names,
                              tstart=exp.tstart + d * exp.Ts, name=exp.name, allow_constant=True))
-    return pieces[0] if len(pieces) == 1 else IOData.merge(*pieces, name=data.name)
+    return IOData.merge(*pieces, name=data.name)
 
 
 FEEDBACK_SAMPLES = 5000
@@ -605,7 +609,7 @@ def unit_feedback(experiments: Sequence[IOData], alpha: float = 0.01) -> Feedbac
     if not pieces:
         return None
     try:
-        return feedback_test(pieces[0] if len(pieces) == 1 else IOData.merge(*pieces), alpha=alpha)
+        return feedback_test(IOData.merge(*pieces), alpha=alpha)
     except InsufficientDataError:
         return None
 
